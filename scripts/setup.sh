@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Idempotent setup: LIGGGHTS (Debian) and the Python package in a virtual environment.
+# Usage: scripts/setup.sh PYTHON VENV [EXTRAS]
+set -euo pipefail
+PYTHON=${1:-python3}
+VENV=${2:-.venv}
+EXTRAS=${3:-test}
+
+if ! command -v liggghts >/dev/null 2>&1 || ! command -v mpirun >/dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ]; then
+        echo "setup: installing LIGGGHTS from Debian (liggghts, with OpenMPI's mpirun)"
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends liggghts >/dev/null
+    else
+        echo "setup: LIGGGHTS is not installed. Install it as root with:" >&2
+        echo "    sudo sh -c 'apt-get update && apt-get install -y --no-install-recommends liggghts'" >&2
+        exit 1
+    fi
+fi
+
+"$PYTHON" - <<'PY' || { echo "setup: Python 3.11 or newer is needed (got $("$PYTHON" --version 2>&1)); set PYTHON=..." >&2; exit 1; }
+import sys
+sys.exit(0 if sys.version_info >= (3, 11) else 1)
+PY
+
+if [ ! -x "$VENV/bin/python" ]; then
+    echo "setup: creating virtual environment $VENV"
+    "$PYTHON" -m venv "$VENV"
+fi
+stamp="$VENV/.installed-$EXTRAS"
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+    echo "setup: installing the suite and its Python dependencies ($EXTRAS) into $VENV"
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e ".[$EXTRAS]"
+    touch "$stamp"
+fi
