@@ -1,0 +1,88 @@
+"""python -m compare fit-stz: fit the STZ model to anyone's ring displacements after a reversal."""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pandas as pd
+
+HELP = ("Fit the STZ model (lam, gamma, zeta, mu_over_sf) to ring displacements after a shear reversal, "
+        "optionally with the normalised torque. The material is taken as prepared by steady shear in the "
+        "negative direction (--prep-theta rad of it), then reversed.")
+
+
+def add_arguments(p):
+    p.add_argument("--displacement", required=True,
+                   help="CSV with columns theta (inner rotation since reversal, rad), r (m), u (m)")
+    p.add_argument("--torque", help="CSV with columns theta (rad since reversal; < 0 before it) and torque_norm "
+                                    "(torque / steady torque, positive in the reversed direction)")
+    p.add_argument("--steady", help="CSV with columns r (m), omega_norm (steady ring angular velocity over the "
+                                    "wall's) for the paper's steady-state first estimates")
+    p.add_argument("--r-in", type=float, required=True, help="inner radius (m)")
+    p.add_argument("--r-out", type=float, required=True, help="outer radius (m)")
+    p.add_argument("--prep-theta", type=float, default=1.0, help="preparation rotation before reversal (rad)")
+    p.add_argument("--stress-law", choices=["1/r", "1/r2"], default="1/r")
+    p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
+                   help="hold a parameter fixed, e.g. --fix mu_over_sf=100 (repeatable)")
+    p.add_argument("--rtol", type=float, default=1e-5, help="solver tolerance inside the fit")
+    p.add_argument("--out", required=True, help="fit.json")
+
+
+def _read(path, columns):
+    try:
+        df = pd.read_csv(path)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise SystemExit(f"error: cannot read {path}: {exc}") from exc
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise SystemExit(f"error: {path} lacks column(s) {missing}; it has {list(df.columns)}")
+    bad = ~np.isfinite(df[columns].to_numpy(float)).all(axis=1)
+    if bad.any():
+        raise SystemExit(f"error: {path} line {int(np.nonzero(bad)[0][0]) + 2}: non-finite value")
+    return df
+
+
+def run(args) -> int:
+    import stz
+    from compare.fit import PARAMS, FitData, FitError, fit, initial_estimates
+
+    fixed = {}
+    for item in args.fix:
+        name, _, val = item.partition("=")
+        if name not in PARAMS:
+            print(f"error: --fix {item}: unknown parameter {name!r} (one of {', '.join(PARAMS)})", file=sys.stderr)
+            return 2
+        fixed[name] = float(val)
+    disp = _read(args.displacement, ["theta", "r", "u"])
+    piv = disp.pivot_table(index="theta", columns="r", values="u")
+    if piv.isna().any().any():
+        print(f"error: {args.displacement}: every ring needs a value at every theta (a full grid)", file=sys.stderr)
+        return 2
+    tq_tau = tq = None
+    if args.torque:
+        t = _read(args.torque, ["theta", "torque_norm"]).sort_values("theta")
+        tq_tau = args.prep_theta + t["theta"].to_numpy()
+        tq = t["torque_norm"].to_numpy()
+    try:
+        cell = stz.Cell(r_in=args.r_in, r_out=args.r_out)
+        data = FitData(cell=cell, segments=[-args.prep_theta, float(piv.index.max())], t_rev=args.prep_theta,
+                       theta=piv.index.to_numpy(float), r=piv.columns.to_numpy(float), u=piv.to_numpy(float),
+                       torque_tau=tq_tau, torque_norm=tq, m0=0.0, stress_law=args.stress_law)
+        if args.steady:
+            st = _read(args.steady, ["r", "omega_norm"])
+            starts = initial_estimates(data, st["r"].to_numpy(), st["omega_norm"].to_numpy())
+        else:
+            starts = [{"lam": lam, "gamma": 18000.0, "zeta": z, "mu_over_sf": 100.0}
+                      for z in (10.0, 100.0, 1000.0) for lam in (0.005, 0.04)]
+        res = fit(data, starts, fixed=fixed, rtol=args.rtol)
+    except (FitError, stz.SolverError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    with open(args.out, "w") as fh:
+        json.dump(res.as_dict(), fh, indent=1)
+    for k in PARAMS:
+        se = res.stderr.get(k)
+        print(f"{k:>11} = {res.values[k]:.6g}" + (f" ± {se:.2g}" if se is not None else " (fixed)"))
+    print(f"{'r_f':>11} = {res.r_f:.6g} ± {res.r_f_stderr:.2g} m")
+    return 0

@@ -1,0 +1,271 @@
+"""Fit the STZ model to ring displacements after reversal and to the normalised torque (section IV).
+
+The layering follows lmfit: `predict` is the model (parameters -> observables, through `stz.solve`), `FitData`
+holds what it is compared with, `fit` is the minimiser (bounded least squares in log-parameters, several
+starts), and `FitResult` carries estimates with standard errors and correlations from the Jacobian.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+import stz
+
+from . import estimates
+
+PARAMS = ("lam", "gamma", "zeta", "mu_over_sf")
+BOUNDS = {"lam": (1e-4, 0.5), "gamma": (1e2, 1e6), "zeta": (1.0, 1e4), "mu_over_sf": (10.0, 1e4)}
+PAPER = {"lam": {"1 mm": 0.04, "2 mm": 0.005}, "gamma": 18000.0, "zeta": 100.0, "mu_over_sf": 100.0}
+
+
+class FitError(RuntimeError):
+    """The fit cannot be done (too little data) or did not converge."""
+
+
+@dataclass
+class FitData:
+    """What the model is fitted to.
+
+    segments: the protocol as signed inner-cylinder rotations (rad) or "stop", from the prepared state m0.
+    t_rev: accumulated |Theta| at the start of the reversal; displacement data are measured from there.
+    theta: (n_theta,) inner rotation since the reversal (rad, >= 0); r: (n_r,) ring radii (m);
+    u: (n_theta, n_r) ring displacement r*phi since the reversal (m).
+    torque_tau, torque_norm: optional normalised torque (torque / steady torque, signed) at accumulated |Theta|.
+    """
+
+    cell: stz.Cell
+    segments: list
+    t_rev: float
+    theta: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    torque_tau: np.ndarray | None = None
+    torque_norm: np.ndarray | None = None
+    m0: float = 0.0
+    stress_law: str = "1/r"
+
+    def __post_init__(self):
+        self.theta = np.asarray(self.theta, float)
+        self.r = np.asarray(self.r, float)
+        self.u = np.asarray(self.u, float)
+        if self.u.shape != (self.theta.size, self.r.size):
+            raise FitError(f"displacement table shape {self.u.shape} != (n_theta={self.theta.size}, n_r={self.r.size})")
+        if self.r.size < 3:
+            raise FitError(f"only {self.r.size} ring(s) with displacement data; the fit needs at least 3")
+        if self.theta.size < 4:
+            raise FitError(f"only {self.theta.size} frame(s) after the reversal; the fit needs at least 4")
+        if not np.all(np.isfinite(self.u)):
+            raise FitError("displacement data contain NaN or inf (an empty ring?); drop those rings first")
+        if np.any((self.r <= self.cell.r_in) | (self.r >= self.cell.r_out)):
+            raise FitError(f"ring radii must lie strictly inside the cell ({self.cell.r_in}, {self.cell.r_out}) m")
+        if self.torque_tau is not None:
+            self.torque_tau = np.asarray(self.torque_tau, float)
+            self.torque_norm = np.asarray(self.torque_norm, float)
+            if not np.all(np.isfinite(self.torque_norm)):
+                raise FitError("torque data contain NaN or inf")
+
+
+@dataclass
+class Prediction:
+    u: np.ndarray                 # (n_theta, n_r)
+    torque_norm: np.ndarray | None
+    s_in_steady: float
+    solution: object = field(repr=False, default=None)
+
+
+def make_params(values: dict, stress_law: str = "1/r") -> stz.Params:
+    return stz.Params(zeta=values["zeta"], gamma=values["gamma"], lam=values["lam"],
+                      mu_over_sf=values["mu_over_sf"], stress_law=stress_law)
+
+
+def predict(values: dict, data: FitData, rtol: float = 1e-5, radii=None, extra_tau=None) -> Prediction:
+    """The model: STZ ring displacements after reversal and the normalised torque for parameter `values`."""
+    taus = [np.array([data.t_rev]), data.t_rev + data.theta]
+    if data.torque_tau is not None:
+        taus.append(data.torque_tau)
+    if extra_tau is not None:
+        taus.append(np.asarray(extra_tau, float))
+    tau_all = np.concatenate(taus)
+    order = np.argsort(tau_all, kind="stable")
+    tau_sorted = tau_all[order]
+    radii = data.r if radii is None else np.asarray(radii, float)
+    sol = stz.solve(make_params(values, data.stress_law), data.cell, m0=data.m0, segments=data.segments,
+                    tau=tau_sorted, radii=radii, rtol=rtol)
+    inv = np.empty_like(order)
+    inv[order] = np.arange(order.size)
+    u = sol.u[inv]
+    s_in = sol.s_in[inv]
+    n_th = data.theta.size
+    s_ref = abs(s_in[0])  # steady stress just before the reversal
+    if not np.isfinite(s_ref) or s_ref == 0:
+        raise FitError(f"model gives no steady stress before the reversal for {values}")
+    du = u[1:1 + n_th, : data.r.size] - u[0, : data.r.size]
+    tq = s_in[1 + n_th: 1 + n_th + data.torque_tau.size] / s_ref if data.torque_tau is not None else None
+    return Prediction(u=du, torque_norm=tq, s_in_steady=s_ref, solution=(sol, inv))
+
+
+@dataclass
+class FitResult:
+    values: dict
+    stderr: dict
+    corr: np.ndarray
+    free: tuple
+    fixed: dict
+    cost: float
+    n_data: int
+    sigma_u: float
+    sigma_torque: float | None
+    ring_rms: np.ndarray          # displacement RMS residual per ring (m)
+    torque_rms: float | None
+    r_f: float
+    r_f_stderr: float
+    starts: list
+    nfev: int
+    wall_time_s: float
+    message: str
+
+    def as_dict(self) -> dict:
+        return {
+            **{k: float(v) for k, v in self.values.items()},
+            **{f"{k}_stderr": float(v) for k, v in self.stderr.items()},
+            "r_f": self.r_f, "r_f_stderr": self.r_f_stderr,
+            "free": list(self.free), "fixed": self.fixed,
+            "correlation": {"names": list(self.free), "matrix": np.round(self.corr, 6).tolist()},
+            "sigma_u": self.sigma_u, "sigma_torque": self.sigma_torque,
+            "ring_rms_u": self.ring_rms.tolist(), "torque_rms": self.torque_rms,
+            "cost": self.cost, "n_data": self.n_data, "nfev": self.nfev,
+            "wall_time_s": self.wall_time_s, "message": self.message,
+            "starts": self.starts,
+        }
+
+
+def initial_estimates(data: FitData, steady_r, steady_omega, zetas=(3.0, 10.0, 30.0, 100.0, 300.0, 1000.0),
+                      mu_over_sf: float = 100.0) -> list[dict]:
+    """Starts from the paper's steady-state procedure, one per zeta on a coarse scan."""
+    phi_end = data.u[-1] / data.r
+    starts = []
+    for zeta in zetas:
+        sf = estimates.fit_steady_profile(steady_r, steady_omega, data.cell.r_in, data.cell.r_out, zeta,
+                                          data.stress_law)
+        try:
+            lam = estimates.lambda_from_reversal(data.r, phi_end, sf.r_f, data.cell.r_out, data.stress_law)
+        except ValueError:
+            lam = 0.02
+        lam = float(np.clip(lam, *BOUNDS["lam"]))
+        gamma = float(np.clip(sf.lam_gamma / lam, *BOUNDS["gamma"]))
+        starts.append({"lam": lam, "gamma": gamma, "zeta": zeta, "mu_over_sf": mu_over_sf})
+    return starts
+
+
+def _clip(values: dict) -> dict:
+    return {k: float(np.clip(v, *BOUNDS[k])) for k, v in values.items()}
+
+
+def fit(data: FitData, starts: list[dict], free=PARAMS, fixed: dict | None = None, rtol: float = 1e-5,
+        n_refine: int = 3, max_nfev: int = 200) -> FitResult:
+    """Bounded least squares in log-parameters from several starts; the best is kept.
+
+    Residuals are scaled by each data set's noise, estimated in a first pass (displacement and torque have
+    different units and noise); standard errors come from the Jacobian at the optimum, scaled by the
+    reduced chi-square (delta method for the log transform).
+    """
+    t0 = time.perf_counter()
+    fixed = dict(fixed or {})
+    free = tuple(p for p in free if p not in fixed)
+    if not free:
+        raise FitError("no free parameter to fit")
+    n_data = data.u.size + (data.torque_norm.size if data.torque_norm is not None else 0)
+    if n_data <= len(free):
+        raise FitError(f"{n_data} data points cannot determine {len(free)} parameters")
+    lo = np.log([BOUNDS[p][0] for p in free])
+    hi = np.log([BOUNDS[p][1] for p in free])
+
+    def values_of(x):
+        v = dict(fixed)
+        v.update({p: float(np.exp(xi)) for p, xi in zip(free, x)})
+        return v
+
+    # pass-1 scales: displacement by its range, torque by 1 (it is normalised)
+    scale = {"u": max(np.ptp(data.u), 1e-12) * 0.01, "t": 0.05}
+    nfev = [0]
+
+    def residuals(x):
+        nfev[0] += 1
+        try:
+            pr = predict(values_of(x), data, rtol=rtol)
+        except (stz.SolverError, FitError):
+            return np.full(n_data, 1e3)  # keeps the minimiser out of a region the solver cannot handle
+        parts = [((pr.u - data.u) / scale["u"]).ravel()]
+        if pr.torque_norm is not None:
+            parts.append((pr.torque_norm - data.torque_norm) / scale["t"])
+        res = np.concatenate(parts)
+        return np.where(np.isfinite(res), res, 1e3)
+
+    def cost(x):
+        r = residuals(x)
+        return 0.5 * float(r @ r)
+
+    tried = []
+    for s in starts:
+        s = _clip({**s, **fixed})
+        x = np.log([s[p] for p in free])
+        tried.append((cost(x), x, s))
+    tried.sort(key=lambda t: t[0])
+    best = None
+    for _, x0, _ in tried[:n_refine]:
+        res = least_squares(residuals, x0, bounds=(lo, hi), method="trf", x_scale=1.0, diff_step=1e-4,
+                            max_nfev=max_nfev)
+        if best is None or res.cost < best.cost:
+            best = res
+    # pass 2: per-set noise from pass-1 residuals, then refit from the optimum
+    pr = predict(values_of(best.x), data, rtol=rtol)
+    sig_u = float(np.sqrt(np.mean((pr.u - data.u) ** 2)))
+    scale["u"] = max(sig_u, 1e-15)
+    sig_t = None
+    if pr.torque_norm is not None:
+        sig_t = float(np.sqrt(np.mean((pr.torque_norm - data.torque_norm) ** 2)))
+        scale["t"] = max(sig_t, 1e-12)
+    best = least_squares(residuals, best.x, bounds=(lo, hi), method="trf", x_scale=1.0, diff_step=1e-4,
+                         max_nfev=max_nfev)
+    if not np.all(np.isfinite(best.x)) or best.status <= 0:
+        raise FitError(f"least squares did not converge: {best.message}")
+    values = values_of(best.x)
+    J = best.jac
+    dof = max(n_data - len(free), 1)
+    chi2_red = 2.0 * best.cost / dof
+    try:
+        cov_log = np.linalg.inv(J.T @ J) * chi2_red
+    except np.linalg.LinAlgError as exc:
+        raise FitError(f"singular Jacobian at the optimum ({exc}): a parameter is not determined by the data; "
+                       "fix it with --fix") from exc
+    se_log = np.sqrt(np.clip(np.diag(cov_log), 0, None))
+    corr = cov_log / np.outer(se_log, se_log)
+    stderr = {p: values[p] * se for p, se in zip(free, se_log)}
+    pr = predict(values, data, rtol=rtol)
+    ring_rms = np.sqrt(np.mean((pr.u - data.u) ** 2, axis=0))
+    trms = None if pr.torque_norm is None else float(np.sqrt(np.mean((pr.torque_norm - data.torque_norm) ** 2)))
+    r_f, r_f_se = _r_f_with_error(values, data, free, cov_log)
+    return FitResult(values=values, stderr=stderr, corr=corr, free=free, fixed=fixed, cost=float(best.cost),
+                     n_data=n_data, sigma_u=sig_u, sigma_torque=sig_t, ring_rms=ring_rms, torque_rms=trms,
+                     r_f=r_f, r_f_stderr=r_f_se, starts=[t[2] for t in tried], nfev=nfev[0],
+                     wall_time_s=time.perf_counter() - t0, message=str(best.message))
+
+
+def r_f_of(values: dict, data: FitData) -> float:
+    """Yield radius of the fitted model in steady flow: where the steady local stress is 1."""
+    s_in = predict(values, data).s_in_steady
+    return float(data.cell.r_in * (s_in if data.stress_law == "1/r" else np.sqrt(s_in)))
+
+
+def _r_f_with_error(values, data, free, cov_log):
+    r_f = r_f_of(values, data)
+    grad = np.empty(len(free))
+    for i, p in enumerate(free):
+        h = 1e-3
+        v = dict(values)
+        v[p] = values[p] * np.exp(h)
+        grad[i] = (r_f_of(v, data) - r_f) / h
+    return r_f, float(np.sqrt(max(grad @ cov_log @ grad, 0.0)))
