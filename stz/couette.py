@@ -1,0 +1,106 @@
+"""The STZ equations for the Taylor-Couette cell (eqs. 15-20) as an ODE system in the drive variable.
+
+Independent variable: tau, the accumulated |Theta| (rad).  Within a protocol segment the drive sign
+d = sign(dTheta/dt) is constant and dTheta/dtau = d.  With tau instead of Theta the drive sign of eq. 19
+cancels against dTheta/dtau = d:
+
+    d eps_i / dtau = gamma lam C(s_i) [sign(s_i) - m_i]                      (eq. 19)
+    d m_i   / dtau = (d eps_i/dtau) / lam * (1 - s_i m_i)                      (eq. 20)
+    d s_in  / dtau = K [d - 2 int (d eps/dtau) / r dr]                         (eq. 16, differentiated)
+    s_i = s_in r_in / r_i   (eq. 15)   or   s_in (r_in / r_i)^2                 (torque balance)
+
+The state is y = [s_in, eps_0..eps_{N-1}, m_0..m_{N-1}].  s_in is carried as a state (rather than formed
+as K [Theta - 2 int eps/r], a difference of two large numbers in steady flow) so that its error is
+controlled directly; eq. 16 is a linear invariant of the system, which Rosenbrock and Runge-Kutta
+methods preserve exactly.
+
+The Jacobian has an arrowhead structure: no equation depends on eps; each m_i-row depends only on m_i
+and s_in; the s_in-row depends on every m_j.  A linear solve with I/(h gamma) - J is therefore O(N)
+(block elimination of the s_in unknown, the rank-one coupling), see ``Stepper``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .grid import RadialGrid
+from .model import Cell, Params, stress_shape, wall_stiffness
+from .rate import RateTable
+
+
+class CouetteSystem:
+    """Constants and right-hand side of the Couette ODE for one (params, cell, grid)."""
+
+    def __init__(self, p: Params, cell: Cell, grid: RadialGrid, rate: RateTable | None = None):
+        self.p = p
+        self.cell = cell
+        self.grid = grid
+        self.n = grid.n
+        self.g = stress_shape(p, cell, grid.r)           # s_i / s_in
+        self.K = wall_stiffness(p, cell)
+        self.wr2K = 2.0 * self.K * grid.w / grid.r       # d s_in/dtau = K d - wr2K . eps'
+        self.gl = p.gamma * p.lam
+        self.gamma = p.gamma
+        self.rate = rate if rate is not None else RateTable(p.zeta, p.rate_form)
+
+    # -- fast pieces used by the integrator ------------------------------------------------------
+    def rhs(self, y: np.ndarray, d: float, out: np.ndarray) -> np.ndarray:
+        n = self.n
+        s_in = y[0]
+        m = y[1 + n:]
+        sg = 1.0 if s_in > 0 else (-1.0 if s_in < 0 else 0.0)
+        s = s_in * self.g
+        Cv = self.rate.value(abs(s_in) * self.g)
+        dm = sg - m
+        fe = out[1:1 + n]
+        np.multiply(Cv, dm, out=fe)
+        fm = out[1 + n:]
+        np.multiply(fe, 1.0 - s * m, out=fm)
+        fm *= self.gamma
+        fe *= self.gl
+        out[0] = self.K * d - self.wr2K.dot(fe)
+        return out
+
+    def rhs_and_jac(self, y: np.ndarray, d: float, out: np.ndarray):
+        """f(y) into ``out`` and the nonzero Jacobian blocks (Jes, Jem, Jms, Jmm, Jss, Jsm)."""
+        n = self.n
+        s_in = y[0]
+        m = y[1 + n:]
+        sg = 1.0 if s_in > 0 else (-1.0 if s_in < 0 else 0.0)
+        g = self.g
+        s = s_in * g
+        Cv, Cp = self.rate.value_and_slope(abs(s_in) * g)
+        dm = sg - m
+        one_sm = 1.0 - s * m
+        gC = self.gamma * Cv
+        fe = out[1:1 + n]
+        np.multiply(Cv, dm, out=fe)
+        out[1 + n:] = gC * dm * one_sm
+        fe *= self.gl
+        out[0] = self.K * d - self.wr2K.dot(fe)
+        dads = sg * g                       # d|s_i|/ds_in
+        CpD = Cp * dads * dm
+        Jes = self.gl * CpD
+        Jem = -self.gl * Cv
+        Jms = self.gamma * CpD * one_sm - gC * dm * g * m
+        Jmm = -gC * (one_sm + s * dm)
+        Jss = -self.wr2K.dot(Jes)
+        Jsm = -self.wr2K * Jem
+        return out, (Jes, Jem, Jms, Jmm, Jss, Jsm), dm
+
+    # -- plain interfaces (for scipy's solve_ivp baselines and for tests) -------------------------
+    def f(self, t, y, d: float = 1.0) -> np.ndarray:
+        return self.rhs(np.asarray(y, dtype=float), d, np.empty(2 * self.n + 1))
+
+    def jac_dense(self, t, y, d: float = 1.0) -> np.ndarray:
+        n = self.n
+        _, (Jes, Jem, Jms, Jmm, Jss, Jsm), _ = self.rhs_and_jac(np.asarray(y, dtype=float), d,
+                                                                np.empty(2 * n + 1))
+        J = np.zeros((2 * n + 1, 2 * n + 1))
+        idx = np.arange(n)
+        J[0, 0] = Jss
+        J[0, 1 + n:] = Jsm
+        J[1 + idx, 0] = Jes
+        J[1 + idx, 1 + n + idx] = Jem
+        J[1 + n + idx, 0] = Jms
+        J[1 + n + idx, 1 + n + idx] = Jmm
+        return J

@@ -1,0 +1,213 @@
+"""``stz.solve``: the Couette cell through a protocol of drive segments and stops (eqs. 15-20)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from .couette import CouetteSystem
+from .grid import RadialGrid, make_grid
+from .model import Cell, Params, SolverError, elastic_phi
+from .rate import RateTable
+from .rodas import integrate_segment
+
+
+@dataclass
+class Solution:
+    """Model output on the requested tau (accumulated |Theta|, rad) and radii (m).
+
+    tau, theta, s_in, segment: (n_tau,); eps, m, s, phi, u: (n_tau, n_radii).
+    theta is the signed cumulative inner-cylinder rotation; s_in the inner-wall shear stress in units of
+    the flow stress (the normalised torque); s the local stress/flow stress; phi(r) the ring rotation
+    int_r^r_out 2 (eps + s/mu)/r' dr' (rad) and u = r phi (m).  ``segment`` is the index of the protocol
+    segment each tau falls in (the first one, at a boundary).
+    """
+
+    tau: np.ndarray
+    theta: np.ndarray
+    radii: np.ndarray
+    s_in: np.ndarray
+    eps: np.ndarray
+    m: np.ndarray
+    s: np.ndarray
+    phi: np.ndarray
+    u: np.ndarray
+    segment: np.ndarray
+    n_grid: int = 0
+    n_steps: int = 0
+    n_rejected: int = 0
+    info: dict = field(default_factory=dict)
+
+
+def default_intervals(rtol: float) -> int:
+    """Simpson intervals across the gap for a target accuracy ``rtol`` (from the grid-convergence study)."""
+    return int(min(2048, max(16, 2 * math.ceil(0.5 * 2.2 * rtol ** -0.25))))
+
+
+def _parse_segments(segments):
+    out = []
+    for i, sgm in enumerate(segments):
+        if isinstance(sgm, str):
+            if sgm.strip().lower() != "stop":
+                raise ValueError(f"segments[{i}]: expected a signed rotation (rad) or 'stop', got {sgm!r}")
+            out.append(0.0)
+            continue
+        try:
+            v = float(sgm)
+        except (TypeError, ValueError):
+            raise ValueError(f"segments[{i}]: expected a signed rotation (rad) or 'stop', got {sgm!r}") from None
+        if not math.isfinite(v):
+            raise ValueError(f"segments[{i}]: rotation must be finite, got {sgm!r}")
+        out.append(v)
+    if not out:
+        raise ValueError("segments: at least one segment is needed")
+    return np.array(out)
+
+
+@lru_cache(maxsize=64)
+def _rate_table(zeta: float, form: str) -> RateTable:
+    return RateTable(zeta, form)
+
+
+@lru_cache(maxsize=64)
+def _grid_cached(r_in: float, r_out: float, radii: tuple, n_intervals: int) -> RadialGrid:
+    return make_grid(r_in, r_out, np.array(radii), n_intervals)
+
+
+def _initial_m(m0, r: np.ndarray, cell: Cell) -> np.ndarray:
+    if callable(m0):
+        m = np.asarray(m0(r), dtype=float)
+        if m.shape == ():
+            m = np.full(r.shape, float(m))
+        if m.shape != r.shape:
+            raise ValueError(f"m0(r) returned shape {m.shape}, expected {r.shape}")
+    elif isinstance(m0, (tuple, list)) and len(m0) == 2 and np.ndim(m0[0]) == 1:
+        rr = np.asarray(m0[0], dtype=float)
+        mm = np.asarray(m0[1], dtype=float)
+        if rr.shape != mm.shape or rr.size < 2:
+            raise ValueError("m0=(r, m): r and m must be 1-d arrays of the same length >= 2")
+        if np.any(np.diff(rr) <= 0):
+            raise ValueError("m0=(r, m): r must be strictly increasing")
+        tol = 1e-9 * (cell.r_out - cell.r_in)
+        if rr[0] > cell.r_in + tol or rr[-1] < cell.r_out - tol:
+            raise ValueError(f"m0=(r, m): r covers [{rr[0]:g}, {rr[-1]:g}] but the cell is "
+                             f"[{cell.r_in:g}, {cell.r_out:g}]; give m0 over the whole gap")
+        m = np.interp(r, rr, mm)  # initial data only; outputs never use a cruder rule than the scheme's own
+    else:
+        try:
+            v = float(m0)
+        except (TypeError, ValueError):
+            raise ValueError(f"m0 must be a number, a callable m0(r) or (r, m) arrays; got {type(m0)}") from None
+        m = np.full(r.shape, v)
+    if not np.all(np.isfinite(m)):
+        raise ValueError("m0 has non-finite values")
+    if np.any(np.abs(m) > 1.0):
+        raise ValueError(f"m0 must lie in [-1, 1] (got values in [{m.min():g}, {m.max():g}])")
+    return m
+
+
+def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None, rtol: float = 1e-6,
+          n_intervals: int | None = None, max_steps: int = 200000) -> Solution:
+    """Integrate the STZ Couette model (eqs. 15-20) through ``segments`` and report at ``tau``, ``radii``.
+
+    p, cell: model parameters and geometry.
+    m0: initial m, a number, a callable m0(r) or a pair (r_array, m_array) (linear interpolation).
+        The initial state has no plastic strain and no stress (Theta = 0).
+    segments: signed inner-cylinder rotations (rad) per segment, or "stop" (no rotation: no state change in
+        this rate-independent model; it only separates segments).  Each segment is integrated separately.
+    tau: sorted accumulated |Theta| values (rad) at which to report; default: the segment ends.
+    radii: output radii (m) in [r_in, r_out]; default: r_in, centre, r_out.  They are grid nodes.
+    rtol: accuracy knob (about the relative error in s_in, u and absolute error in m); fit grade ~1e-3.
+    n_intervals: Simpson intervals across the gap (default chosen from rtol).
+    """
+    if not isinstance(p, Params) or not isinstance(cell, Cell):
+        raise TypeError("solve(p, cell, ...): p must be stz.Params and cell stz.Cell")
+    rtol = float(rtol)
+    if not (1e-13 <= rtol <= 0.1):
+        raise ValueError(f"rtol must be in [1e-13, 0.1], got {rtol!r}")
+    seg = _parse_segments(segments)
+    lengths = np.abs(seg)
+    drive = np.sign(seg)
+    tau_edges = np.concatenate([[0.0], np.cumsum(lengths)])
+    total = tau_edges[-1]
+    if tau is None:
+        tau = tau_edges.copy()
+    tau = np.asarray(tau, dtype=float).ravel()
+    if tau.size == 0:
+        raise ValueError("tau: at least one output point is needed")
+    if not np.all(np.isfinite(tau)) or np.any(np.diff(tau) < 0):
+        raise ValueError("tau must be finite and sorted (non-decreasing)")
+    slack = 1e-12 * max(total, 1.0)
+    if tau[0] < -slack or tau[-1] > total + slack:
+        raise ValueError(f"tau must lie in [0, {total:g}] (the protocol's accumulated |Theta|); "
+                         f"got [{tau[0]:g}, {tau[-1]:g}]")
+    tau = np.clip(tau, 0.0, total)
+    if radii is None:
+        radii = np.array([cell.r_in, 0.5 * (cell.r_in + cell.r_out), cell.r_out])
+    radii = np.asarray(radii, dtype=float).ravel()
+    rs = 1e-12 * cell.r_out
+    if radii.size == 0 or not np.all(np.isfinite(radii)) or radii.min() < cell.r_in - rs or radii.max() > cell.r_out + rs:
+        raise ValueError(f"radii must lie in the cell [{cell.r_in:g}, {cell.r_out:g}] m")
+    radii = np.clip(radii, cell.r_in, cell.r_out)
+    if n_intervals is None:
+        n_intervals = default_intervals(rtol)
+    n_intervals = int(n_intervals)
+    if n_intervals < 2:
+        raise ValueError("n_intervals must be >= 2")
+
+    uniq = np.unique(radii)
+    grid = _grid_cached(cell.r_in, cell.r_out, tuple(uniq.tolist()), n_intervals)
+    sys = CouetteSystem(p, cell, grid, _rate_table(p.zeta, p.rate_form))
+    n = grid.n
+    y = np.zeros(2 * n + 1)
+    y[1 + n:] = _initial_m(m0, grid.r, cell)
+
+    # tolerances: s_in relative to its O(1) scale, eps to the strain scale, m absolute
+    itol = 0.25 * rtol
+    atol = np.empty(2 * n + 1)
+    atol[0] = itol
+    atol[1:1 + n] = itol * (p.lam + 1.0 / p.mu_over_sf)
+    atol[1 + n:] = itol
+
+    states = np.empty((tau.size, 2 * n + 1))
+    segment_of = np.empty(tau.size, dtype=int)
+    n_steps = n_rej = 0
+    for i, (L, dsign) in enumerate(zip(lengths, drive)):
+        lo, hi = tau_edges[i], tau_edges[i + 1]
+        # a tau on a boundary belongs to the earlier segment (the state is continuous there)
+        j0 = 0 if i == 0 else int(np.searchsorted(tau, lo, side="right"))
+        j1 = int(np.searchsorted(tau, hi, side="right"))
+        t_rel = tau[j0:j1] - lo
+        where = f"segment {i} ({seg[i]:+g} rad)"
+        if L == 0.0:
+            states[j0:j1] = y
+            segment_of[j0:j1] = i
+            continue
+        res = integrate_segment(sys, y, float(dsign), float(L), t_rel, itol, atol, max_steps=max_steps,
+                                where=where)
+        states[j0:j1] = res.out
+        segment_of[j0:j1] = i
+        y = res.y
+        n_steps += res.n_steps
+        n_rej += res.n_rejected
+    # theta(tau): linear on each segment, exact
+    theta_edges = np.concatenate([[0.0], np.cumsum(seg)])
+    theta = theta_edges[segment_of] + drive[segment_of] * (tau - tau_edges[segment_of])
+
+    idx = grid.break_index[np.searchsorted(grid.breaks, radii)]
+    bidx = np.searchsorted(grid.breaks, radii)
+    s_in = states[:, 0]
+    eps_grid = states[:, 1:1 + n]
+    eps = eps_grid[:, idx]
+    m = states[:, 1 + n:][:, idx]
+    s = np.multiply.outer(s_in, sys.g[idx])
+    phi_pl = 2.0 * (eps_grid / grid.r) @ grid.tail[bidx].T
+    phi = phi_pl + elastic_phi(p, cell, radii, s_in)
+    u = phi * radii
+    if not (np.all(np.isfinite(states))):
+        raise SolverError("non-finite state in the output")
+    return Solution(tau=tau, theta=theta, radii=radii, s_in=s_in, eps=eps, m=m, s=s, phi=phi, u=u,
+                    segment=segment_of, n_grid=n, n_steps=n_steps, n_rejected=n_rej,
+                    info={"n_intervals": n_intervals, "method": "rodas4", "rtol": rtol})
