@@ -40,45 +40,57 @@ class CouetteSystem:
         self.wr2K = 2.0 * self.K * grid.w / grid.r       # d s_in/dtau = K d - wr2K . eps'
         self.gl = p.gamma * p.lam
         self.gamma = p.gamma
+        self.inv_lam = 1.0 / p.lam
+        self.g_neg_over_lam = -self.g / p.lam
         self.rate = rate if rate is not None else RateTable(p.zeta, p.rate_form)
 
     # -- fast pieces used by the integrator ------------------------------------------------------
     def rhs(self, y: np.ndarray, d: float, out: np.ndarray) -> np.ndarray:
+        """f(y) into ``out`` (the integrator's hot path: few numpy calls, no temporaries kept)."""
         n = self.n
-        s_in = y[0]
-        m = y[1 + n:]
-        sg = 1.0 if s_in > 0 else (-1.0 if s_in < 0 else 0.0)
-        s = s_in * self.g
-        Cv = self.rate.value(abs(s_in) * self.g)
-        dm = sg - m
+        s_in = float(y[0])
         fe = out[1:1 + n]
-        np.multiply(Cv, dm, out=fe)
         fm = out[1 + n:]
-        np.multiply(fe, 1.0 - s * m, out=fm)
-        fm *= self.gamma
+        if s_in == 0.0:
+            # no stress: C(0) = 0, no plastic flow
+            fe.fill(0.0)
+            fm.fill(0.0)
+            out[0] = self.K * d
+            return out
+        sg = 1.0 if s_in > 0 else -1.0
+        m = y[1 + n:]
+        Cv = self.rate.value(abs(s_in) * self.g)
+        # fe = gamma lam C (sg - m);  fm = fe (1 - s m) / lam
+        np.subtract(sg, m, out=fe)
+        fe *= Cv
         fe *= self.gl
+        np.multiply(self.g_neg_over_lam * s_in, m, out=fm)
+        fm += self.inv_lam
+        fm *= fe
         out[0] = self.K * d - self.wr2K.dot(fe)
         return out
 
     def rhs_and_jac(self, y: np.ndarray, d: float, out: np.ndarray):
-        """f(y) into ``out`` and the nonzero Jacobian blocks (Jes, Jem, Jms, Jmm, Jss, Jsm)."""
+        """f(y) into ``out`` and the nonzero Jacobian blocks (Jes, Jem, Jms, Jmm, Jss, Jsm); also sign(s) - m."""
         n = self.n
-        s_in = y[0]
+        s_in = float(y[0])
         m = y[1 + n:]
         sg = 1.0 if s_in > 0 else (-1.0 if s_in < 0 else 0.0)
         g = self.g
         s = s_in * g
-        Cv, Cp = self.rate.value_and_slope(abs(s_in) * g)
         dm = sg - m
+        if s_in == 0.0:
+            Cv = Cp = np.zeros(n)
+        else:
+            Cv, Cp = self.rate.value_and_slope(abs(s_in) * g)
         one_sm = 1.0 - s * m
         gC = self.gamma * Cv
         fe = out[1:1 + n]
         np.multiply(Cv, dm, out=fe)
-        out[1 + n:] = gC * dm * one_sm
         fe *= self.gl
+        out[1 + n:] = gC * dm * one_sm
         out[0] = self.K * d - self.wr2K.dot(fe)
-        dads = sg * g                       # d|s_i|/ds_in
-        CpD = Cp * dads * dm
+        CpD = Cp * (sg * dm) * g            # dC/ds_in (sign(s) - m)
         Jes = self.gl * CpD
         Jem = -self.gl * Cv
         Jms = self.gamma * CpD * one_sm - gC * dm * g * m

@@ -161,7 +161,7 @@ class RateTable:
     12 zeta for the paper's form, i.e. 1e-11 at zeta = 1e4, far inside the solver's tolerances), clipped at 0.
     """
 
-    __slots__ = ("zeta", "form", "a1", "lconst", "lconst_A", "c", "inf")
+    __slots__ = ("zeta", "form", "a1", "c1", "lconst", "lconst_A", "c", "inf")
 
     def __init__(self, zeta: float, form: str = "paper"):
         _check(zeta, form)
@@ -171,42 +171,42 @@ class RateTable:
         if not self.inf:
             delta = stirling_delta(self.zeta)
             self.a1 = self.zeta + 1.0
+            self.c1 = 1.0 + 1.0 / self.zeta
             self.lconst = 0.5 * math.log(2 * math.pi * self.zeta) + delta  # ln B offset
             self.lconst_A = self.lconst - (delta if form == "paper" else 0.0)
             self.c = math.expm1(delta) if form == "paper" else 0.0
 
     def value(self, a: np.ndarray) -> np.ndarray:
-        """C(a) for a = |s| >= 0."""
+        """C(a) for a = |s| > 0 (callers handle a = 0, where C = 0)."""
         if self.inf:
             return np.maximum(a - 1.0, 0.0)
         z = self.zeta
-        with np.errstate(divide="ignore", invalid="ignore"):
-            la = np.log(a)
-            lA = z * (la - a + 1.0) + la - self.lconst_A
-        A = np.exp(np.maximum(lA, _LOG_TINY))
-        A[lA <= _LOG_TINY] = 0.0
-        out = A + (a - 1.0 - 1.0 / z) * gammainc(self.a1, z * a)
-        return np.maximum(out, 0.0, out=out)
+        la = np.log(a)
+        # ln A = zeta (ln a - a + 1) + ln a - const; exp underflows quietly to 0 far below yield
+        lA = la - a
+        lA *= z
+        lA += la
+        lA += z - self.lconst_A
+        Cv = np.exp(lA, out=lA)
+        P = gammainc(self.a1, z * a)
+        P *= a - self.c1
+        Cv += P
+        return np.maximum(Cv, 0.0, out=Cv)
 
     def value_and_slope(self, a: np.ndarray):
-        """(C(a), dC/da) for a = |s| >= 0."""
+        """(C(a), dC/da) for a = |s| > 0."""
         if self.inf:
             return np.maximum(a - 1.0, 0.0), (a > 1.0).astype(float)
         z = self.zeta
-        with np.errstate(divide="ignore", invalid="ignore"):
-            la = np.log(a)
-            lA = z * (la - a + 1.0) + la - self.lconst_A
-        A = np.exp(np.maximum(lA, _LOG_TINY))
-        A[lA <= _LOG_TINY] = 0.0
+        la = np.log(a)
+        lA = z * (la - a + 1.0) + la - self.lconst_A
+        A = np.exp(lA)
         P = gammainc(self.a1, z * a)
-        Cv = A + (a - 1.0 - 1.0 / z) * P
+        Cv = A + (a - self.c1) * P
         np.maximum(Cv, 0.0, out=Cv)
         if self.c:
-            # (A - B) = A (1 - e^-delta) = A c / (1 + c)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                extra = A * (self.c / (1.0 + self.c)) * ((z + 1.0) / a - z)
-            extra[a <= 0] = 0.0
-            dC = P + extra
+            # A - B = A (1 - e^-delta) = A c / (1 + c)
+            dC = P + A * (self.c / (1.0 + self.c)) * ((z + 1.0) / a - z)
         else:
             dC = P
         return Cv, dC

@@ -45,7 +45,13 @@ class SegmentResult:
         self.y, self.out, self.n_steps, self.n_rejected, self.h_last = y, out, n_steps, n_rejected, h_last
 
 
-def integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: float, t_out: np.ndarray,
+def integrate_segment(sys: CouetteSystem, *args, **kwargs) -> SegmentResult:
+    """Integrate one drive segment (see ``_integrate_segment``); overflow in a trial step only rejects it."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        return _integrate_segment(sys, *args, **kwargs)
+
+
+def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: float, t_out: np.ndarray,
                       rtol: float, atol: np.ndarray, h0: float | None = None, max_steps: int = 200000,
                       m_slack: float = 1e-3, where: str = "") -> SegmentResult:
     """Integrate one drive segment of sign ``d`` over tau in [0, length]; dense output at ``t_out``.
@@ -65,26 +71,29 @@ def integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: floa
         return SegmentResult(y, out, 0, 0, h0)
 
     K = np.empty((6, nn))
-    f = np.empty(nn)
     f0 = np.empty(nn)
+    f = np.empty(nn)
     rhs = np.empty(nn)
     yst = np.empty(nn)
+    V = np.empty(2 * n)
     t = 0.0
-    uround = 2.2e-16
     hmin = 1e-13 * length
     if h0 is None or not h0 > 0:
         h0 = min(length, 1e-3 / max(sys.K, 1.0))
     h = min(h0, length)
     n_steps = n_rej = 0
-    first = True
     hacc = erracc = None
     reject = False
+    A_rows = [A[i, :i] for i in range(5)]
+    m_lim = 1.0 + m_slack
+    ke_sl = slice(1, 1 + n)
+    km_sl = slice(1 + n, None)
     while True:
         if n_steps >= max_steps:
             raise SolverError(f"{where}: more than {max_steps} steps at tau={t:.6g} of {length:.6g}; "
                               f"the case is too stiff for rtol={rtol:g} (try a looser rtol)")
         _, (Jes, Jem, Jms, Jmm, Jss, Jsm), dm = sys.rhs_and_jac(y, d, f0)
-        if not np.all(np.isfinite(f0)):
+        if not math.isfinite(f0.sum()):
             raise SolverError(f"{where}: non-finite right-hand side at tau={t:.6g}")
         # Resolve locally unstable m modes (m exponentially close to the wrong fixed point at s > 1):
         # an L-stable method would otherwise damp their physical growth away, below the error control.
@@ -97,59 +106,61 @@ def integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: floa
             last = True
         while True:
             fac = 1.0 / (h * GAMMA)
+            ifac = h * GAMMA
             den_m = fac - Jmm
-            ok = np.all(np.abs(den_m) > 1e-12 * fac)
-            if ok:
+            err = np.inf
+            if np.abs(den_m).min() > 1e-12 * fac:
                 dmi = 1.0 / den_m
                 q = Jsm * dmi
                 den = fac - Jss - q.dot(Jms)
-                ok = abs(den) > 1e-12 * fac
-            if ok:
-                inv_fac = 1.0 / fac
+                if abs(den) > 1e-12 * fac:
+                    # k = M^-1 r by block elimination of the s_in unknown:
+                    #   k_s = (r_s + q.r_m)/den,  k_m = dmi r_m + u k_s,  k_e = ifac r_e + W r_m + v k_s
+                    u = Jms * dmi
+                    W = Jem * (ifac * dmi)
+                    V[:n] = (Jem * u + Jes) * ifac
+                    V[n:] = u
+                    iden = 1.0 / den
 
-                def solve(r, k):
-                    ks = (r[0] + q.dot(r[1 + n:])) / den
-                    km = k[1 + n:]
-                    np.multiply(r[1 + n:] + Jms * ks, dmi, out=km)
-                    k[0] = ks
-                    np.multiply(r[1:1 + n] + Jem * km + Jes * ks, inv_fac, out=k[1:1 + n])
+                    def solve(r, k):
+                        rm = r[km_sl]
+                        ks = (r[0] + q.dot(rm)) * iden
+                        k[0] = ks
+                        kk = k[1:]
+                        np.multiply(V, ks, out=kk)
+                        kk[n:] += dmi * rm
+                        kk[:n] += W * rm
+                        kk[:n] += ifac * r[ke_sl]
 
-                ih = 1.0 / h
-                solve(f0, K[0])
-                for i in range(1, 6):
-                    if i < 5:
-                        np.dot(A[i, :i], K[:i], out=yst)
-                        yst += y
-                    else:
-                        yst += K[4]
-                    sys.rhs(yst, d, f)
-                    np.dot(Cc[i, :i], K[:i], out=rhs)
-                    rhs *= ih
-                    rhs += f
-                    solve(rhs, K[i])
-                ynew = yst + K[5]
-                finite = np.all(np.isfinite(ynew))
-                if finite:
-                    sk = atol + rtol * np.maximum(np.abs(y), np.abs(ynew))
-                    err = float(np.max(np.abs(K[5]) / sk))
-                    mnew = ynew[1 + n:]
-                    over = np.max(np.abs(mnew)) - 1.0
-                    if over > m_slack:
+                    Cch = Cc / h
+                    solve(f0, K[0])
+                    for i in range(1, 6):
+                        if i < 5:
+                            np.dot(A_rows[i], K[:i], out=yst)
+                            yst += y
+                        else:
+                            yst += K[4]
+                        sys.rhs(yst, d, f)
+                        np.dot(Cch[i, :i], K[:i], out=rhs)
+                        rhs += f
+                        solve(rhs, K[i])
+                    ynew = yst + K[5]
+                    sk = np.maximum(np.abs(y), np.abs(ynew))
+                    sk *= rtol
+                    sk += atol
+                    err = float((np.abs(K[5]) / sk).max())
+                    if not math.isfinite(err):
+                        err = np.inf
+                    elif np.abs(ynew[km_sl]).max() > m_lim:
                         err = max(err, 10.0)
-                else:
-                    err = np.inf
-            else:
-                err = np.inf
-                finite = False
             n_steps += 1
-            if not finite:
-                fac_h = 0.25
+            if not math.isfinite(err):
+                fac_h = 4.0
             else:
                 fac_h = max(1 / 6, min(5.0, err ** 0.25 / 0.9))
             hnew = h / fac_h
             if err <= 1.0:
                 break
-            # rejected
             n_rej += 1
             reject = True
             last = False
@@ -159,24 +170,20 @@ def integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: floa
                                   f"the case cannot be solved at rtol={rtol:g}")
             if n_steps >= max_steps:
                 raise SolverError(f"{where}: more than {max_steps} steps at tau={t:.6g}")
-        # accepted
-        if not first and hacc is not None:
+        # accepted: predictive (Gustafsson) step size controller
+        if hacc is not None:
             facgus = (hacc / h) * (err * err / erracc) ** 0.25 / 0.9
-            facgus = max(1 / 6, min(5.0, facgus))
-            fac_h = max(fac_h, facgus)
+            fac_h = max(fac_h, max(1 / 6, min(5.0, facgus)))
             hnew = h / fac_h
         hacc = h
         erracc = max(1e-2, err)
-        first = False
         # clip rounding-level excursions of m beyond +-1 (|m| <= 1 is invariant for the exact flow)
-        mnew = ynew[1 + n:]
+        mnew = ynew[km_sl]
         np.clip(mnew, -1.0, 1.0, out=mnew)
         t_new = length if last else t + h
-        # dense output for the requested points in (t, t_new]
-        j_end = int(np.searchsorted(t_out, t_new, side="right")) if not last else t_out.size
+        j_end = t_out.size if last else int(np.searchsorted(t_out, t_new, side="right"))
         if j_end > j_out:
-            th = (t_out[j_out:j_end] - t) / h
-            th = np.clip(th, 0.0, 1.0)[:, None]
+            th = ((t_out[j_out:j_end] - t) / h)[:, None]
             c23 = D @ K[:5]
             out[j_out:j_end] = (1 - th) * y + th * (ynew + (1 - th) * (c23[0] + th * c23[1]))
             j_out = j_end
@@ -188,6 +195,5 @@ def integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: floa
             hnew = min(hnew, h)
         reject = False
         h = hnew
-    # m at the outputs: same clipping as the state
-    np.clip(out[:, 1 + n:], -1.0, 1.0, out=out[:, 1 + n:])
+    np.clip(out[:, km_sl], -1.0, 1.0, out=out[:, km_sl])
     return SegmentResult(y, out, n_steps, n_rej, h)
