@@ -32,7 +32,7 @@ def eps_inf(s, m0, lam):
     bias = 1.0 - sg * m0  # in [0, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         val = sg * lam / a * np.log1p(a * bias / (1.0 - a))
-    val = np.where(a >= 1.0, sg * np.inf, val)
+        val = np.where(a >= 1.0, sg * np.inf, val)
     val = np.where((bias == 0.0) | (a == 0.0), 0.0, val)
     return val[()] if val.ndim == 0 else val
 
