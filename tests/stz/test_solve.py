@@ -1,0 +1,191 @@
+"""stz.solve: the Couette cell (eqs. 15-20) -- identities, accuracy, protocols, and input errors."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import stz
+from stz.couette import CouetteSystem
+from stz.grid import make_grid
+from stz.model import elastic_phi, wall_stiffness
+
+P = stz.Params(zeta=100.0, gamma=18000.0, lam=0.04, mu_over_sf=100.0)
+CELL = stz.Cell(0.102, 0.146)
+RADII = np.linspace(0.102, 0.146, 7)
+TAU = np.linspace(0.0, 1.0, 51)
+
+
+def errors(sol, ref):
+    """(relative error in s_in, error in u relative to the displacement scale at each tau, abs error in m)."""
+    es = np.max(np.abs(sol.s_in - ref.s_in)) / np.max(np.abs(ref.s_in))
+    scale = np.max(np.abs(ref.u), axis=1)
+    ok = scale > 0
+    eu = np.max(np.abs(sol.u - ref.u)[ok] / scale[ok, None])
+    em = np.max(np.abs(sol.m - ref.m))
+    return es, eu, em
+
+
+@pytest.fixture(scope="module")
+def reference():
+    # converged in time (rtol 1e-10) and space (512 Simpson intervals; the default at 1e-6 is 96)
+    return stz.solve(P, CELL, m0=-1.0, segments=[1.0], tau=TAU, radii=RADII, rtol=1e-10, n_intervals=512)
+
+
+def test_shapes_and_basic_identities(reference):
+    sol = reference
+    assert sol.s_in.shape == sol.theta.shape == sol.tau.shape == (TAU.size,)
+    for a in (sol.eps, sol.m, sol.s, sol.phi, sol.u):
+        assert a.shape == (TAU.size, RADII.size)
+    # the ring rotation at the inner wall equals Theta exactly (eq. 16's prefactor), u(r_out) = 0
+    np.testing.assert_allclose(sol.phi[:, 0], sol.theta, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(sol.u[:, 0], RADII[0] * sol.theta, rtol=1e-10, atol=1e-14)
+    assert np.all(sol.u[:, -1] == 0.0)
+    np.testing.assert_allclose(sol.s, np.outer(sol.s_in, RADII[0] / RADII), rtol=1e-14)
+    # elastic start: s_in = K Theta while the stress is well below the flow stress
+    K = wall_stiffness(P, CELL)
+    early = stz.solve(P, CELL, -1.0, [0.003], tau=[0.001, 0.003], radii=RADII, rtol=1e-8)
+    np.testing.assert_allclose(early.s_in, K * early.tau, rtol=1e-6)
+    assert np.all(np.abs(sol.m) <= 1.0)
+
+
+def test_eq16_is_kept_by_the_integrator():
+    # s_in is integrated as a state; eq. 16 (s_in = K [Theta - 2 int eps/r]) must hold to rounding error
+    radii = np.linspace(CELL.r_in, CELL.r_out, 5)
+    grid = make_grid(CELL.r_in, CELL.r_out, radii, 32)
+    sol = stz.solve(P, CELL, -1.0, [0.7, -0.3], tau=np.linspace(0, 1.0, 11), radii=radii, rtol=1e-5,
+                    n_intervals=32)
+    # phi at r_in from its pieces: phi(r_in) = 2 int eps/r + s_in/K  ==  Theta
+    K = wall_stiffness(P, CELL)
+    plastic = sol.phi[:, 0] - elastic_phi(P, CELL, [CELL.r_in], sol.s_in)[:, 0]
+    np.testing.assert_allclose(K * (sol.theta - plastic), sol.s_in, rtol=1e-9, atol=1e-11)
+    assert grid.n == sol.n_grid
+
+
+@pytest.mark.parametrize("rtol,tol", [(1e-6, 1e-6), (1e-3, 1e-3)])
+def test_accuracy_against_converged_reference(reference, rtol, tol):
+    sol = stz.solve(P, CELL, m0=-1.0, segments=[1.0], tau=TAU, radii=RADII, rtol=rtol)
+    es, eu, em = errors(sol, reference)
+    assert es <= tol and eu <= tol and em <= tol, (es, eu, em)
+
+
+def test_integrator_against_scipy_radau():
+    # an independent integrator on the same grid (scipy Radau, tight tolerances)
+    n_int = 32
+    grid = make_grid(CELL.r_in, CELL.r_out, RADII, n_int)
+    sysm = CouetteSystem(P, CELL, grid)
+    n = grid.n
+    y0 = np.zeros(2 * n + 1)
+    y0[1 + n:] = -1.0
+    tau = np.linspace(0, 0.5, 11)
+    r = solve_ivp(lambda t, y: sysm.f(t, y, 1.0), (0, 0.5), y0, method="Radau", t_eval=tau,
+                  jac=lambda t, y: sysm.jac_dense(t, y, 1.0), rtol=1e-11, atol=1e-13)
+    assert r.success
+    sol = stz.solve(P, CELL, -1.0, [0.5], tau=tau, radii=RADII, rtol=1e-9, n_intervals=n_int)
+    np.testing.assert_allclose(sol.s_in, r.y[0], rtol=2e-8, atol=1e-12)
+    np.testing.assert_allclose(sol.m, r.y[1 + n:][grid.break_index].T, atol=5e-8)
+    np.testing.assert_allclose(sol.eps, r.y[1:1 + n][grid.break_index].T, rtol=2e-8, atol=1e-12)
+
+
+def test_analytic_jacobian_matches_finite_differences():
+    grid = make_grid(CELL.r_in, CELL.r_out, RADII, 16)
+    sysm = CouetteSystem(P, CELL, grid)
+    n = grid.n
+    rng = np.random.default_rng(1)
+    y = np.concatenate([[1.07], rng.uniform(0, 0.1, n), rng.uniform(-1, 1, n)])
+    J = sysm.jac_dense(0, y)
+    h = 1e-7
+    fd = np.empty_like(J)
+    for j in range(y.size):
+        e = np.zeros_like(y)
+        e[j] = h
+        fd[:, j] = (sysm.f(0, y + e) - sysm.f(0, y - e)) / (2 * h)
+    np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-6 * np.abs(J).max())
+
+
+def test_dense_output_matches_exact_stops():
+    # values between steps come from the scheme's dense output; compare with stopping exactly there
+    stops = [0.013, 0.1, 0.37]
+    tau_dense = np.unique(np.concatenate([np.linspace(0, 0.6, 61), stops]))
+    sol = stz.solve(P, CELL, -1.0, [0.6], tau=tau_dense, radii=RADII, rtol=1e-7, n_intervals=32)
+    for t in stops:
+        exact = stz.solve(P, CELL, -1.0, [t], tau=[t], radii=RADII, rtol=1e-7, n_intervals=32)
+        j = int(np.flatnonzero(tau_dense == t)[0])
+        assert exact.s_in[0] == pytest.approx(sol.s_in[j], rel=2e-7)
+        np.testing.assert_allclose(exact.m[0], sol.m[j], atol=2e-7)
+        np.testing.assert_allclose(exact.u[0], sol.u[j], rtol=2e-7, atol=1e-12)
+
+
+def test_reversal_and_stop_mid_run():
+    tau = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    a = stz.solve(P, CELL, -1.0, [0.5, -0.5], tau=tau, radii=RADII, rtol=1e-6)
+    b = stz.solve(P, CELL, -1.0, [0.5, "stop", -0.5], tau=tau, radii=RADII, rtol=1e-6)
+    ref = stz.solve(P, CELL, -1.0, [0.5, -0.5], tau=tau, radii=RADII, rtol=1e-9, n_intervals=256)
+    # a stop changes no state
+    np.testing.assert_allclose(b.s_in, a.s_in, rtol=1e-12)
+    np.testing.assert_allclose(b.u, a.u, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(b.theta, [0.0, 0.25, 0.5, 0.25, 0.0])
+    assert list(b.segment) == [0, 0, 0, 2, 2]
+    # reversal: the stress changes sign, m follows the new drive near the wall
+    assert a.s_in[2] > 1.0 and a.s_in[-1] < -0.9
+    assert a.m[2, 0] > 0.5 and a.m[-1, 0] < -0.5
+    es, eu, em = errors(stz.solve(P, CELL, -1.0, [0.5, -0.5], tau=tau, radii=RADII, rtol=1e-6), ref)
+    assert max(es, eu, em) < 1e-6, (es, eu, em)
+    # one long segment == two equal halves in the same direction (separately integrated)
+    c = stz.solve(P, CELL, -1.0, [0.5, 0.5], tau=tau, radii=RADII, rtol=1e-8)
+    d = stz.solve(P, CELL, -1.0, [1.0], tau=tau, radii=RADII, rtol=1e-8)
+    np.testing.assert_allclose(c.s_in, d.s_in, rtol=1e-7)
+
+
+def test_mirror_symmetry():
+    # negative drive from -m0 is the mirror image of positive drive from m0
+    a = stz.solve(P, CELL, -0.3, [0.4, -0.6], tau=np.linspace(0, 1, 9), radii=RADII, rtol=1e-6)
+    b = stz.solve(P, CELL, 0.3, [-0.4, 0.6], tau=np.linspace(0, 1, 9), radii=RADII, rtol=1e-6)
+    np.testing.assert_allclose(b.s_in, -a.s_in, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(b.m, -a.m, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(b.u, -a.u, rtol=1e-12, atol=1e-16)
+
+
+def test_initial_profiles():
+    f = lambda r: -1.0 + 0.5 * (r - CELL.r_in) / (CELL.r_out - CELL.r_in)  # noqa: E731
+    rr = np.linspace(CELL.r_in, CELL.r_out, 41)
+    a = stz.solve(P, CELL, f, [0.3], tau=[0.0, 0.3], radii=RADII, rtol=1e-6)
+    b = stz.solve(P, CELL, (rr, f(rr)), [0.3], tau=[0.0, 0.3], radii=RADII, rtol=1e-6)
+    np.testing.assert_allclose(a.m[0], f(RADII), rtol=1e-14)
+    np.testing.assert_allclose(b.s_in, a.s_in, rtol=1e-12)
+
+
+def test_default_outputs():
+    sol = stz.solve(P, CELL, -1.0, [0.2, "stop", -0.1])
+    np.testing.assert_allclose(sol.tau, [0.0, 0.2, 0.2, 0.3], rtol=1e-15)
+    np.testing.assert_array_equal(sol.radii, [CELL.r_in, 0.124, CELL.r_out])
+
+
+@pytest.mark.parametrize("bad,match", [
+    (dict(segments=[1.0, "pause"]), "segments\\[1\\]"),
+    (dict(segments=[]), "segments"),
+    (dict(tau=[0.5, 0.2]), "sorted"),
+    (dict(tau=[0.0, 1.5]), "tau must lie"),
+    (dict(radii=[0.1]), "radii"),
+    (dict(m0=1.5), "m0"),
+    (dict(rtol=0.0), "rtol"),
+])
+def test_bad_input_gives_clear_errors(bad, match):
+    kw = dict(m0=-1.0, segments=[1.0], tau=[0.0, 1.0], radii=RADII, rtol=1e-3)
+    kw.update(bad)
+    with pytest.raises(ValueError, match=match):
+        stz.solve(P, CELL, **kw)
+
+
+def test_bad_parameters():
+    with pytest.raises(ValueError, match="zeta"):
+        stz.Params(zeta=0.0)
+    with pytest.raises(ValueError, match="gamma"):
+        stz.Params(gamma=-1.0)
+    with pytest.raises(ValueError, match="stress_law"):
+        stz.Params(stress_law="1/r3")
+    with pytest.raises(ValueError, match="r_out must be > r_in"):
+        stz.Cell(0.146, 0.102)
+
+
+def test_unsolvable_case_raises_solver_error():
+    with pytest.raises(stz.SolverError, match="steps"):
+        stz.solve(P, CELL, -1.0, [1.0], rtol=1e-8, max_steps=5)
