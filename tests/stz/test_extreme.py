@@ -1,0 +1,113 @@
+"""Stiff and extreme cases of the issue: each must give a finite, bounded, converged answer (or a clear error)."""
+import numpy as np
+import pytest
+
+import stz
+from stz.couette import CouetteSystem
+from stz.grid import make_grid
+from stz.model import wall_stiffness
+
+BASE = dict(zeta=100.0, gamma=18000.0, lam=0.04, mu_over_sf=100.0)
+CELL = stz.Cell(0.102, 0.146)
+RADII = np.linspace(CELL.r_in, CELL.r_out, 5)
+TAU = np.linspace(0.0, 1.0, 21)
+SEGMENTS = [0.5, "stop", -0.5]          # a stop and a reversal mid-run
+
+
+def check_sane(sol, m_tol=1e-6):
+    for name in ("s_in", "eps", "m", "s", "phi", "u"):
+        assert np.all(np.isfinite(getattr(sol, name))), name
+    assert np.all(np.abs(sol.m) <= 1.0 + m_tol)
+    np.testing.assert_allclose(sol.u[:, 0], CELL.r_in * sol.theta, rtol=1e-9, atol=1e-13)
+
+
+CASES = [("zeta", v) for v in (1.0, 10.0, 100.0, 1e3, 1e4)] + \
+        [("gamma", v) for v in (1e2, 1e4, 1e6)] + \
+        [("lam", v) for v in (1e-4, 1e-2, 0.5)] + \
+        [("mu_over_sf", v) for v in (10.0, 1e3, 1e4)]
+
+
+@pytest.mark.parametrize("key,value", CASES)
+def test_extreme_parameters_converge(key, value):
+    p = stz.Params(**{**BASE, key: value})
+    n_int = 64
+    loose = stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=1e-5, n_intervals=n_int)
+    tight = stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=1e-8, n_intervals=n_int)
+    check_sane(loose)
+    check_sane(tight)
+    # the time integration converges: rtol 1e-5 within 1e-4 of rtol 1e-8 on the same grid
+    scale = np.max(np.abs(tight.s_in))
+    assert np.max(np.abs(loose.s_in - tight.s_in)) <= 1e-4 * scale
+    assert np.max(np.abs(loose.m - tight.m)) <= 1e-4
+    uscale = np.max(np.abs(tight.u))
+    assert np.max(np.abs(loose.u - tight.u)) <= 1e-4 * uscale
+    # the drive reversal flips the wall stress
+    assert tight.s_in[10] > 0 > tight.s_in[-1]
+
+
+@pytest.mark.parametrize("law", ["1/r", "1/r2"])
+def test_m0_plus_one_is_a_fixed_point(law):
+    # m0 = +1 with positive drive: sign(s) - m = 0 exactly, no plastic flow ever, purely elastic loading
+    p = stz.Params(**BASE, stress_law=law)
+    sol = stz.solve(p, CELL, 1.0, [2.0], tau=np.linspace(0, 2, 11), radii=RADII, rtol=1e-6)
+    assert np.all(sol.eps == 0.0)
+    assert np.all(sol.m == 1.0)
+    np.testing.assert_allclose(sol.s_in, wall_stiffness(p, CELL) * sol.tau, rtol=1e-13)
+    # ... and reversing it flows at once (sign(s) - m = -2 once s < 0)
+    rev = stz.solve(p, CELL, 1.0, [-0.5], tau=[0.5], radii=RADII, rtol=1e-6)
+    assert rev.m[0, 0] < 0 and rev.eps[0, 0] < 0
+
+
+def test_m0_just_below_one_still_yields():
+    # m0 = 1 - 1e-12: the 'no flow' state is unstable once s > 1; the tiny bias must grow (BDF never
+    # yielded here).  The answer is converged, not just finite.
+    p = stz.Params(**BASE)
+    tau = np.linspace(0, 1, 11)
+    a = stz.solve(p, CELL, 1 - 1e-12, [1.0], tau=tau, radii=RADII, rtol=1e-6)
+    b = stz.solve(p, CELL, 1 - 1e-12, [1.0], tau=tau, radii=RADII, rtol=1e-9, n_intervals=a.info["n_intervals"])
+    check_sane(a)
+    assert a.s_in[-1] < 2.0            # yielded (elastic loading alone would give K ~ 166)
+    assert a.m[-1, 0] < 0.95           # m left the fixed point near the wall
+    np.testing.assert_allclose(a.s_in, b.s_in, rtol=1e-5)
+    np.testing.assert_allclose(a.m, b.m, atol=1e-5)
+
+
+def test_grid_point_with_s_exactly_one():
+    p = stz.Params(**{**BASE, "zeta": 1e4})
+    grid = make_grid(CELL.r_in, CELL.r_out, RADII, 16)
+    sysm = CouetteSystem(p, CELL, grid)
+    n = grid.n
+    y = np.zeros(2 * n + 1)
+    y[0] = 1.0                     # s(r_in) = 1 exactly
+    y[1 + n:] = -0.5
+    f = sysm.f(0.0, y)
+    J = sysm.jac_dense(0.0, y)
+    assert np.all(np.isfinite(f)) and np.all(np.isfinite(J))
+    c1 = float(stz.rate.C(1.0, 1e4))
+    assert f[1] == pytest.approx(p.gamma * p.lam * c1 * 1.5, rel=1e-12)
+    # a protocol that stops exactly when s(r_in) = 1 (m0 = 1: purely elastic, s_in = K Theta) and restarts
+    # from there, forwards (stays a fixed point) and backwards (flows)
+    K = wall_stiffness(p, CELL)
+    for second in (0.5, -0.5):
+        sol = stz.solve(p, CELL, 1.0, [1.0 / K, second], tau=[1.0 / K, 0.2, 1.0 / K + 0.5], radii=RADII,
+                        rtol=1e-6)
+        assert sol.s_in[0] == pytest.approx(1.0, rel=1e-14)
+        check_sane(sol)
+        assert (np.all(sol.eps == 0.0) if second > 0 else sol.eps[-1, 0] < 0)
+
+
+def test_yield_radius_node_in_steady_flow():
+    # put a node exactly at r_f and run long: s there tends to 1, m there tends to 1 from below
+    p = stz.Params(**BASE)
+    rf = stz.steady.r_f(p, CELL)
+    radii = np.array([CELL.r_in, rf, CELL.r_out])
+    sol = stz.solve(p, CELL, -1.0, [20.0], tau=[10.0, 20.0], radii=radii, rtol=1e-6)
+    check_sane(sol)
+    assert sol.s[-1, 1] == pytest.approx(1.0, abs=1e-4)
+    assert 0.99 < sol.m[-1, 1] <= 1.0
+
+
+def test_max_steps_gives_solver_error_not_garbage():
+    p = stz.Params(**{**BASE, "gamma": 1e6, "mu_over_sf": 1e4})
+    with pytest.raises(stz.SolverError, match="more than 50 steps"):
+        stz.solve(p, CELL, -1.0, [1.0], rtol=1e-8, max_steps=50)
