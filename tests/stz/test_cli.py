@@ -1,0 +1,100 @@
+"""``python -m stz solve CASE.toml``: outputs and validation errors that name the key."""
+import csv
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import stz
+from stz.cli import main
+
+CASE = """
+[model]
+zeta = 100.0
+gamma = 18000.0
+lam = 0.04
+mu_over_sf = 100.0
+stress_law = "1/r"
+[cell]
+r_in = 0.102
+r_out = 0.146
+[initial]
+m0 = -1.0
+[protocol]
+segments = [0.5, "stop", -0.5]
+[output]
+tau = [0.0, 0.01, 0.5, 1.0]
+radii = [0.102, 0.124, 0.146]
+"""
+
+
+def _read(path):
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def test_solve_writes_torque_and_profiles(tmp_path):
+    case = tmp_path / "case.toml"
+    case.write_text(CASE)
+    rc = main(["solve", str(case), "--out", str(tmp_path / "t.csv"), "--profiles", str(tmp_path / "p.csv")])
+    assert rc == 0
+    head, t = _read(tmp_path / "t.csv")
+    assert head == ["tau", "theta", "s_in"]
+    head, pr = _read(tmp_path / "p.csv")
+    assert head == ["tau", "theta", "r", "s", "eps", "m", "phi", "u"]
+    assert pr.shape == (4 * 3, 8)
+    ref = stz.solve(stz.Params(), stz.Cell(), -1.0, [0.5, "stop", -0.5], tau=[0.0, 0.01, 0.5, 1.0],
+                    radii=[0.102, 0.124, 0.146])
+    np.testing.assert_array_equal(t[:, 2], ref.s_in)
+    np.testing.assert_array_equal(t[:, 1], [0.0, 0.01, 0.5, 0.0])
+    np.testing.assert_array_equal(pr[:, 7].reshape(4, 3), ref.u)
+    np.testing.assert_array_equal(pr[:, 5].reshape(4, 3), ref.m)
+
+
+def test_module_entry_point(tmp_path):
+    case = tmp_path / "case.toml"
+    case.write_text(CASE)
+    r = subprocess.run([sys.executable, "-m", "stz", "solve", str(case)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert lines[0] == "tau,theta,s_in" and len(lines) == 5
+
+
+@pytest.mark.parametrize("edit,message", [
+    (("zeta = 100.0", "zeta = 0.0"), "[model] zeta: must be > 0"),
+    (("zeta = 100.0", "zeta = -3"), "[model] zeta: must be > 0"),
+    (("gamma = 18000.0", "gama = 18000.0"), "[model] unknown key 'gama'"),
+    (("lam = 0.04\n", ""), "[model] missing key 'lam'"),
+    (("r_out = 0.146", "r_out = 0.1"), "[cell] r_out must be > r_in"),
+    (("radii = [0.102, 0.124, 0.146]", "radii = [0.102, 0.2]"), "[output] radii: 0.2 is outside the cell"),
+    (("tau = [0.0, 0.01, 0.5, 1.0]", "tau = [0.0, 2.0]"), "[output] tau must lie in [0, 1]"),
+    (("tau = [0.0, 0.01, 0.5, 1.0]", "tau = [0.5, 0.1]"), "[output] tau must be sorted"),
+    (('"stop"', '"halt"'), "[protocol] segments[1]"),
+    (("m0 = -1.0", "m0 = -2.0"), "[initial] m0 must lie in [-1, 1]"),
+    (('stress_law = "1/r"', 'stress_law = "r"'), "[model] stress_law must be one of"),
+    (("[output]", "[outputs]"), "unknown table [outputs]"),
+    (("mu_over_sf = 100.0", 'mu_over_sf = "100"'), "[model] mu_over_sf: expected a number"),
+])
+def test_case_errors_name_the_key(tmp_path, capsys, edit, message):
+    case = tmp_path / "case.toml"
+    case.write_text(CASE.replace(*edit))
+    assert main(["solve", str(case)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and str(case) in err
+
+
+def test_missing_file(tmp_path, capsys):
+    assert main(["solve", str(tmp_path / "nope.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_solver_options_and_profile_m0(tmp_path):
+    case = tmp_path / "case.toml"
+    text = CASE.replace("m0 = -1.0", "m0 = {r = [0.102, 0.146], m = [-1.0, -0.5]}")
+    text += "[solver]\nrtol = 1e-3\nn_intervals = 20\n"
+    case.write_text(text)
+    assert main(["solve", str(case), "--out", str(tmp_path / "t.csv")]) == 0
+    _, t = _read(tmp_path / "t.csv")
+    assert np.all(np.isfinite(t))
