@@ -1,0 +1,45 @@
+"""``python -m compare fabric``: contact fabric per ring from dump local files of compute pair/gran/local.
+
+    python -m compare fabric LOCAL... --columns pos,id,force[,...] --r-in R1 --r-out R2 [--center X,Y]
+                             [--n-rings 6] [--particles DUMP...] --out fabric.csv
+    python -m compare fabric --run RUNDIR --out fabric.csv
+
+--columns are the compute's keywords in any order (the source's fixed order maps them to columns).
+"""
+from __future__ import annotations
+
+from compare.commands.rings import (_names, add_common_arguments, add_geometry_arguments, cell_and_rings, emit,
+                                    guarded, need_inputs, open_run_arg)
+
+HELP = ("contact fabric F = <n n> per ring in cylindrical components (number-, force-weighted, strong "
+        "network), deviator and coordination (columns step,time,ring,...,n_contacts,F_rr,F_rt,F_tt,F_zz,F_rz,F_tz,...)")
+
+
+def add_arguments(parser):
+    add_common_arguments(parser, "LOCAL", "dump local files of compute pair/gran/local, or globs")
+    add_geometry_arguments(parser)
+    parser.add_argument("--columns", "--keywords", dest="keywords", type=_names,
+                        help="compute pair/gran/local keywords as typed, e.g. pos,id,force,contactPoint "
+                             "(default: the compute's defaults)")
+    parser.add_argument("--particles", nargs="+", metavar="DUMP", help="dump custom files for grains per "
+                        "ring (coordination); default: the contacts' distinct ids")
+    parser.add_argument("--particle-columns", type=_names, help="column names of .bin particle dumps")
+    parser.add_argument("--weighting", choices=["number", "force"], default="number",
+                        help="variant the a_rt, a_norm, a_angle columns describe")
+    parser.add_argument("--strong", action="store_true", help="a_* of the strong network (normal force > mean)")
+
+
+@guarded
+def run(args) -> int:
+    from compare import tables
+    from compare.io.series import open_contacts, open_particles
+    if args.run:
+        r = open_run_arg(args)
+        return emit(tables.fabric(r, args.n_rings, args.weighting, args.strong), args.out)
+    need_inputs(args)
+    cell, rg = cell_and_rings(args)
+    contacts = open_contacts(args.inputs, keywords=args.keywords, allow_truncated=args.allow_truncated)
+    parts = (open_particles(args.particles, args.particle_columns, allow_truncated=args.allow_truncated)
+             if args.particles else None)
+    return emit(tables.fabric_table(contacts, cell, rg, args.dt, args.weighting, args.strong, parts, args.types),
+                args.out)

@@ -1,0 +1,35 @@
+"""``python -m compare stress``: Love-Weber contact stress per ring (compression-positive).
+
+    python -m compare stress LOCAL... --columns pos,id,force[,...] --r-in R1 --r-out R2 --height H --out s.csv
+    python -m compare stress --run RUNDIR --out stress.csv
+"""
+from __future__ import annotations
+
+from compare.commands.rings import (_names, add_common_arguments, add_geometry_arguments, cell_and_rings, emit,
+                                    guarded, need_inputs, open_run_arg)
+
+HELP = ("Love-Weber contact stress per ring, sigma = (1/V) sum f l, in cylindrical components, and the "
+        "pressure (columns step,time,ring,r_lo,r_hi,r_mid,volume,n_contacts,sigma_rr,...,sigma_tz,pressure)")
+
+
+def add_arguments(parser):
+    add_common_arguments(parser, "LOCAL", "dump local files of compute pair/gran/local, or globs")
+    add_geometry_arguments(parser)
+    parser.add_argument("--columns", "--keywords", dest="keywords", type=_names,
+                        help="compute pair/gran/local keywords as typed (must include pos and force)")
+    parser.add_argument("--height", type=float, help="granular bed height (m): ring volume = area x height")
+
+
+@guarded
+def run(args) -> int:
+    from compare import tables
+    from compare.io.series import open_contacts
+    if args.run:
+        r = open_run_arg(args)
+        return emit(tables.stress(r, args.n_rings), args.out)
+    need_inputs(args)
+    if not args.height:
+        raise SystemExit("error: give --height H (m), the bed height that sets the ring volume")
+    cell, rg = cell_and_rings(args)
+    contacts = open_contacts(args.inputs, keywords=args.keywords, allow_truncated=args.allow_truncated)
+    return emit(tables.stress_table(contacts, cell, rg, args.height, args.dt), args.out)

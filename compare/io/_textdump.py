@@ -1,0 +1,349 @@
+"""Shared machinery of the two text dump formats (``dump custom`` and ``dump local``).
+
+Both write, per frame (LIGGGHTS-PUBLIC src/dump_custom.cpp header_item, src/dump_local.cpp)::
+
+    ITEM: TIMESTEP
+    <step>
+    [ITEM: LABEL / <label>]                       (dump custom with a label only)
+    ITEM: NUMBER OF ATOMS | NUMBER OF ENTRIES
+    <n>
+    ITEM: BOX BOUNDS [xy xz yz] <boundary string>
+    <lo> <hi> [tilt]   x3
+    ITEM: ATOMS <names> | ITEM: ENTRIES <names>
+    n rows, each value followed by one space (so every row ends in a trailing space)
+
+The index is built by one scan of the file through ``mmap`` (finding ``ITEM: TIMESTEP``), which costs
+about a raw read; a frame is then parsed from its own byte block only, so memory is one frame.
+Text to numbers goes through pandas' C parser (measured several times faster than ``np.fromstring``
+or ``np.loadtxt`` on these files); any failure falls back to a line-by-line pass that names the bad line.
+"""
+from __future__ import annotations
+
+import io
+import math
+import mmap
+import os
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from compare.io.errors import DumpFormatError
+
+_TIMESTEP = b"ITEM: TIMESTEP"
+
+
+@dataclass(frozen=True)
+class FrameInfo:
+    """Where one frame sits in its file (byte offsets, 1-based line numbers) and what its header says."""
+    index: int
+    step: int
+    n: int
+    box: np.ndarray            # (3, 2) lo/hi, or (3, 3) lo/hi/tilt for triclinic
+    boundary: tuple[str, ...]
+    columns: tuple[str, ...]   # names as written in the ITEM: ATOMS / ENTRIES line
+    offset: int                # byte offset of "ITEM: TIMESTEP"
+    data_offset: int           # first byte of the first row
+    data_end: int              # one past the last byte of the last row
+    line: int                  # line number of "ITEM: TIMESTEP"
+    data_line: int             # line number of the first row
+
+
+@dataclass
+class Frame:
+    """One frame: ``data`` is (n, ncols) float64, columns addressable by name (``frame["x"]``)."""
+    step: int
+    columns: tuple[str, ...]
+    data: np.ndarray
+    box: np.ndarray
+    boundary: tuple[str, ...]
+    path: str
+    index: int
+    _pos: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        self._pos = {c: i for i, c in enumerate(self.columns)}
+
+    def __len__(self) -> int:
+        return self.data.shape[0]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._pos
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self._pos[name]]
+        except KeyError:
+            raise KeyError(f"{self.path}: frame {self.index} (timestep {self.step}) has no column {name!r}; "
+                           f"columns are {list(self.columns)}") from None
+
+    def get(self, name: str, default=None):
+        return self[name] if name in self._pos else default
+
+    def sorted_by(self, name: str = "id") -> "Frame":
+        """The same frame with rows ordered by a column (dumps come in any atom order)."""
+        order = np.argsort(self[name], kind="stable")
+        return Frame(self.step, self.columns, self.data[order], self.box, self.boundary, self.path, self.index)
+
+    def to_frame(self) -> pd.DataFrame:
+        return pd.DataFrame(self.data, columns=list(self.columns))
+
+
+def _parse_box(path, lines, line0, step, k, triclinic):
+    box = []
+    for j, raw in enumerate(lines):
+        toks = raw.split()
+        want = 3 if triclinic else 2
+        try:
+            vals = [float(t) for t in toks]
+        except ValueError:
+            vals = None
+        if vals is None or len(vals) != want or not all(math.isfinite(v) for v in vals):
+            raise DumpFormatError(path, f"box bounds line should hold {want} numbers, got {raw.strip()!r}",
+                                  frame=k, step=step, line=line0 + j,
+                                  hint="the header is damaged; cut this frame off or regenerate the dump")
+        if vals[0] > vals[1]:
+            raise DumpFormatError(path, f"box bounds lo > hi in {raw.strip()!r}", frame=k, step=step,
+                                  line=line0 + j, hint="the header is damaged")
+        box.append(vals)
+    return np.array(box, dtype=float)
+
+
+class TextDump:
+    """Index of a text dump file; subclasses fix the item names and column checks.
+
+    ``allow_truncated=True`` drops an incomplete last frame with a warning instead of raising.
+    """
+    count_item = b"ITEM: NUMBER OF ATOMS"
+    rows_item = b"ITEM: ATOMS"
+    kind = "dump custom"
+    allow_empty = False
+
+    def __init__(self, path, allow_truncated: bool = False):
+        self.path = os.fspath(path)
+        self.allow_truncated = allow_truncated
+        self.frames: list[FrameInfo] = []
+        self._build_index()
+
+    # -- index ---------------------------------------------------------------------------------------
+    def _err(self, what, *, frame=None, step=None, line=None, hint=None):
+        return DumpFormatError(self.path, what, frame=frame, step=step, line=line, hint=hint)
+
+    def _build_index(self):
+        size = os.path.getsize(self.path)
+        if size == 0:
+            raise self._err(f"empty file, no {self.kind} frame in it",
+                            hint="check the dump command wrote to this file (run finished?)")
+        with open(self.path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            pos, line, k = 0, 1, 0
+            while pos < size:
+                # tolerate trailing blank lines at the end of the file
+                if not mm[pos:min(size, pos + 64)].strip():
+                    if not mm[pos:].strip():
+                        break
+                if mm[pos:pos + len(_TIMESTEP)] != _TIMESTEP:
+                    snippet = mm[pos:pos + 60].split(b"\n")[0].decode("latin-1")
+                    raise self._err(f"expected 'ITEM: TIMESTEP', found {snippet!r}", frame=k, line=line,
+                                    hint=f"not a {self.kind} file, or the previous frame has more rows "
+                                         "than its header declares")
+                info, pos, line = self._read_header(mm, pos, line, k, size)
+                self.frames.append(info)
+                k += 1
+        if not self.frames:
+            raise self._err(f"no {self.kind} frame found", hint="the file holds only blank lines")
+        self._check_last()
+
+    def _read_header(self, mm, pos, line, k, size):
+        start, start_line = pos, line
+        hdr = []
+        # the header is at most ~10 short lines; read until the rows item
+        p = pos
+        while True:
+            e = mm.find(b"\n", p)
+            if e < 0:
+                raise self._err("header ends before its rows item", frame=k, line=line + len(hdr),
+                                hint="the file is truncated inside a frame header")
+            text = mm[p:e].decode("latin-1").rstrip("\r")
+            hdr.append(text)
+            p = e + 1
+            if text.startswith(self.rows_item.decode()):
+                break
+            if len(hdr) > 12:
+                raise self._err(f"no '{self.rows_item.decode()}' line in the frame header", frame=k,
+                                line=start_line, hint=f"not a {self.kind} file?")
+        step = None
+        try:
+            step = int(hdr[1].strip())
+        except (IndexError, ValueError):
+            raise self._err(f"timestep is not an integer: {hdr[1:2]!r}", frame=k, line=start_line + 1,
+                            hint="the header is damaged") from None
+        i = 2
+        if hdr[i].startswith("ITEM: LABEL"):
+            i += 2
+        cnt = self.count_item.decode()
+        if not hdr[i].startswith(cnt):
+            raise self._err(f"expected '{cnt}', found {hdr[i]!r}", frame=k, step=step, line=start_line + i,
+                            hint=f"not a {self.kind} file? (dump local says ENTRIES, dump custom ATOMS)")
+        try:
+            n = int(hdr[i + 1].strip())
+            if n < 0:
+                raise ValueError
+        except ValueError:
+            raise self._err(f"row count is not a non-negative integer: {hdr[i + 1]!r}", frame=k, step=step,
+                            line=start_line + i + 1, hint="the header is damaged") from None
+        i += 2
+        if not hdr[i].startswith("ITEM: BOX BOUNDS"):
+            raise self._err(f"expected 'ITEM: BOX BOUNDS', found {hdr[i]!r}", frame=k, step=step,
+                            line=start_line + i, hint="the header is damaged")
+        btoks = hdr[i].split()[3:]
+        triclinic = btoks[:3] == ["xy", "xz", "yz"]
+        boundary = tuple(btoks[3:] if triclinic else btoks)
+        box = _parse_box(self.path, hdr[i + 1:i + 4], start_line + i + 1, step, k, triclinic)
+        i += 4
+        if i != len(hdr) - 1:
+            raise self._err(f"unexpected header lines {hdr[i:-1]!r}", frame=k, step=step, line=start_line + i,
+                            hint="the box bounds should be exactly three lines")
+        columns = tuple(hdr[-1].split()[len(self.rows_item.split()):])
+        data_offset = p
+        data_line = start_line + len(hdr)
+        nxt = mm.find(b"\n" + _TIMESTEP, data_offset - 1)
+        data_end = size if nxt < 0 else nxt + 1
+        info = FrameInfo(k, step, n, box, boundary, columns, start, data_offset, data_end, start_line,
+                         data_line)
+        self._check_header(info)
+        if n == 0 and not self.allow_empty:
+            raise self._err("frame with no rows (NUMBER OF ATOMS is 0)", frame=k, step=step,
+                            line=start_line + 3, hint="drop this frame or dump a group that has atoms")
+        return info, data_end, data_line + n
+
+    def _check_header(self, info: FrameInfo):
+        first = self.frames[0] if self.frames else info
+        if info.columns != first.columns:
+            raise self._err(f"columns {list(info.columns)} differ from the first frame's {list(first.columns)}",
+                            frame=info.index, step=info.step, line=info.data_line - 1,
+                            hint="split the file where the dump command changed")
+        if info.boundary != first.boundary or info.box.shape != first.box.shape:
+            raise self._err(f"box style {info.boundary} differs from the first frame's {first.boundary}",
+                            frame=info.index, step=info.step, line=info.line + 4,
+                            hint="inconsistent box lines; split the file where the box style changed")
+
+    def _check_last(self):
+        last = self.frames[-1]
+        with open(self.path, "rb") as fh:
+            fh.seek(last.data_offset)
+            block = fh.read(last.data_end - last.data_offset)
+        body = block.rstrip(b" \t\r\n")
+        rows = body.count(b"\n") + 1 if body else 0
+        complete = rows == last.n and (last.n == 0 or block.endswith(b"\n"))
+        if complete:
+            return
+        cut = "" if block.endswith(b"\n") or not body else " (last row cut mid-line)"
+        what = f"truncated last frame: header declares {last.n} rows, the file holds {rows}{cut}"
+        if self.allow_truncated and len(self.frames) > 1:
+            warnings.warn(str(self._err(what + "; frame dropped", frame=last.index, step=last.step,
+                                        line=last.data_line + rows)), stacklevel=3)
+            self.frames.pop()
+            return
+        raise self._err(what, frame=last.index, step=last.step, line=last.data_line + rows,
+                        hint="the run is unfinished or was killed; pass allow_truncated=True "
+                             "(--allow-truncated) to drop that frame")
+
+    # -- access --------------------------------------------------------------------------------------
+    @property
+    def steps(self) -> np.ndarray:
+        return np.array([f.step for f in self.frames], dtype=np.int64)
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return self.frames[0].columns
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, k: int) -> Frame:
+        info = self.frames[k]
+        with open(self.path, "rb") as fh:
+            return self._read(fh, info)
+
+    def __iter__(self):
+        with open(self.path, "rb") as fh:
+            for info in self.frames:
+                yield self._read(fh, info)
+
+    def names(self, info: FrameInfo) -> tuple[str, ...]:
+        """Column names given to the arrays (subclasses map dump local's c_X[i] to meanings)."""
+        return info.columns
+
+    def _read(self, fh, info: FrameInfo) -> Frame:
+        fh.seek(info.data_offset)
+        block = fh.read(info.data_end - info.data_offset)
+        data = parse_block(self.path, block, info, len(info.columns))
+        return Frame(info.step, self.names(info), data, info.box, info.boundary, self.path, info.index)
+
+
+def parse_block(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
+    """(n, ncol) float64 from the rows of one frame; raises DumpFormatError naming the first bad line."""
+    n = info.n
+    if n == 0:
+        if block.strip():
+            return _diagnose(path, block, info, ncol)
+        return np.empty((0, ncol))
+    # LIGGGHTS' own layout: single spaces, one trailing space per row -> exact space/newline counts,
+    # which (with the parser's own errors on short rows) rule out long, short or missing rows cheaply
+    nl = block.count(b"\n")
+    sp = block.count(b" ")
+    if nl == n and block.endswith(b"\n") and sp in (n * ncol, n * (ncol - 1)) and b"\t" not in block:
+        try:
+            df = pd.read_csv(io.BytesIO(block), sep=" ", header=None, usecols=range(ncol), dtype=np.float64,
+                             engine="c", na_filter=False)
+            data = df.to_numpy()
+            if data.shape == (n, ncol) and np.isfinite(data).all():
+                return data
+        except (ValueError, pd.errors.ParserError):
+            pass
+    return _diagnose(path, block, info, ncol)
+
+
+def _diagnose(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
+    """Slow exact pass: returns the data if every row is sound (foreign layouts), else names the line."""
+    lines = block.split(b"\n")
+    if lines and lines[-1].strip() == b"":
+        lines.pop()
+    rows = []
+    for j, raw in enumerate(lines):
+        toks = raw.split()
+        line = info.data_line + j
+        if len(toks) != ncol:
+            if j >= info.n:
+                what = f"more rows than the {info.n} the header declares"
+            else:
+                what = f"row has {len(toks)} fields, the header declares {ncol} ({' '.join(info.columns)})"
+            raise DumpFormatError(path, what + f": {raw[:80].decode('latin-1')!r}", frame=info.index,
+                                  step=info.step, line=line,
+                                  hint="the file is damaged or the header does not describe the rows")
+        try:
+            vals = [float(t) for t in toks]
+        except ValueError:
+            bad = next(t for t in toks if not _isfloat(t))
+            raise DumpFormatError(path, f"non-numeric field {bad.decode('latin-1')!r}", frame=info.index,
+                                  step=info.step, line=line, hint="the file is damaged") from None
+        if not all(math.isfinite(v) for v in vals):
+            col = info.columns[next(i for i, v in enumerate(vals) if not math.isfinite(v))]
+            raise DumpFormatError(path, f"NaN or infinite value in column {col!r}", frame=info.index,
+                                  step=info.step, line=line,
+                                  hint="the simulation blew up before this frame; use frames before it")
+        rows.append(vals)
+    if len(rows) != info.n:
+        raise DumpFormatError(path, f"header declares {info.n} rows, the frame holds {len(rows)}",
+                              frame=info.index, step=info.step, line=info.data_line + len(rows),
+                              hint="the frame is truncated or its header is wrong")
+    return np.array(rows, dtype=np.float64).reshape(len(rows), ncol)
+
+
+def _isfloat(t: bytes) -> bool:
+    try:
+        float(t)
+        return True
+    except ValueError:
+        return False

@@ -1,0 +1,92 @@
+"""Contact fabric per ring: F = <n (x) n> in cylindrical components at the contact point.
+
+n is the unit contact normal, along the branch vector l = x1 - x2 (spheres). A contact belongs to the
+ring holding its contact point (``contactPoint`` columns, else the branch midpoint). Components use the
+basis (e_r, e_theta, e_z) at that point. The deviator a = F - I/3 (trace F = 1) gives the r-theta
+anisotropy a_rt that maps to the STZ tensor m (m_DEM = a_rt / a*, see docs/contracts.md; the STZ's
+m of eqs. 1-2 and 17-20), its norm and the principal angle in the r-theta plane.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from compare.geometry import COMPONENTS, Rings, vector_to_cylindrical
+from compare.observables._rings import ring_count, ring_sum, safe_div
+
+__all__ = ["branch_vectors", "contact_points", "normal_force", "strong_mask", "ring_fabric",
+           "fabric_deviator", "coordination_number"]
+
+
+def branch_vectors(x1, x2, box=None, periodic_axes=(False, False, False)) -> np.ndarray:
+    """l = x1 - x2 (N, 3), by minimum image along periodic axes (dumped positions are wrapped)."""
+    l = np.asarray(x1, dtype=float) - np.asarray(x2, dtype=float)
+    if box is not None and any(periodic_axes):
+        box = np.asarray(box, dtype=float)
+        for a in range(3):
+            if periodic_axes[a]:
+                L = box[a, 1] - box[a, 0]
+                l[:, a] -= L * np.round(l[:, a] / L)
+    return l
+
+
+def contact_points(x1, x2, cp=None, l=None) -> np.ndarray:
+    """The dumped contact points, else the branch midpoints x2 + l/2."""
+    if cp is not None:
+        return np.asarray(cp, dtype=float)
+    x2 = np.asarray(x2, dtype=float)
+    l = np.asarray(x1, dtype=float) - x2 if l is None else l
+    return x2 + 0.5 * l
+
+
+def normal_force(f, l) -> np.ndarray:
+    """Normal force magnitude f . n (positive when repulsive), n = l / |l|."""
+    l = np.asarray(l, dtype=float)
+    return np.einsum("ij,ij->i", np.asarray(f, dtype=float), l) / np.linalg.norm(l, axis=1)
+
+
+def strong_mask(fn) -> np.ndarray:
+    """Strong network: contacts with normal force above the mean over all contacts of the frame."""
+    fn = np.asarray(fn, dtype=float)
+    return fn > fn.mean() if fn.size else np.zeros(0, bool)
+
+
+def ring_fabric(l, cp, rings: Rings, center=(0.0, 0.0), weights=None, mask=None):
+    """Fabric per ring: {rr, rt, tt, zz, rz, tz} -> (n_rings,) arrays and the contact count per ring.
+
+    F_ab = sum_c w_c n_a n_b / sum_c w_c over the contacts c whose point is in the ring; w = 1 (number-
+    weighted) or e.g. the normal force (force-weighted). NaN where a ring has no contacts.
+    """
+    l = np.asarray(l, dtype=float)
+    cp = np.asarray(cp, dtype=float)
+    norm = np.linalg.norm(l, axis=1)
+    if (norm == 0).any():
+        raise ValueError(f"{int((norm == 0).sum())} contacts have coincident centres (zero branch vector)")
+    n_vec = l / norm[:, None]
+    ring = rings.assign(np.hypot(cp[:, 0] - center[0], cp[:, 1] - center[1]))
+    if mask is not None:
+        ring = np.where(np.asarray(mask), ring, -1)
+    w = np.ones(len(l)) if weights is None else np.asarray(weights, dtype=float)
+    nr, nt, nz = vector_to_cylindrical(n_vec, cp[:, 0], cp[:, 1], center)
+    comp = {"r": nr, "t": nt, "z": nz}
+    wsum = ring_sum(ring, w, rings.n)
+    F = {k: safe_div(ring_sum(ring, w * comp[k[0]] * comp[k[1]], rings.n), wsum) for k in COMPONENTS}
+    return F, ring_count(ring, rings.n)
+
+
+def fabric_deviator(F: dict):
+    """(a_rt, a_norm, a_angle) of the deviator a = F - I tr(F)/3.
+
+    a_norm = sqrt(a : a); a_angle is the direction of the major principal axis of the r-theta block,
+    measured from e_r towards e_theta, in (-pi/2, pi/2].
+    """
+    tr = F["rr"] + F["tt"] + F["zz"]
+    a = {k: F[k] - (tr / 3 if k in ("rr", "tt", "zz") else 0.0) for k in COMPONENTS}
+    a_norm = np.sqrt(a["rr"] ** 2 + a["tt"] ** 2 + a["zz"] ** 2
+                     + 2 * (a["rt"] ** 2 + a["rz"] ** 2 + a["tz"] ** 2))
+    a_angle = 0.5 * np.arctan2(2 * F["rt"], F["rr"] - F["tt"])
+    return a["rt"], a_norm, a_angle
+
+
+def coordination_number(n_contacts, n_grains):
+    """Z = 2 N_contacts / N_grains per ring (NaN for a ring without grains)."""
+    return safe_div(2.0 * np.asarray(n_contacts, dtype=float), n_grains)
