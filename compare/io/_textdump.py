@@ -334,7 +334,11 @@ def _diagnose(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
                                   step=info.step, line=line,
                                   hint="the simulation blew up before this frame; use frames before it")
         rows.append(vals)
-    if len(rows) != info.n:
+    if len(rows) > info.n:
+        raise DumpFormatError(path, f"more rows ({len(rows)}) than the {info.n} the header declares",
+                              frame=info.index, step=info.step, line=info.data_line + info.n,
+                              hint="the header's row count is wrong or frames were concatenated badly")
+    if len(rows) < info.n:
         raise DumpFormatError(path, f"header declares {info.n} rows, the frame holds {len(rows)}",
                               frame=info.index, step=info.step, line=info.data_line + len(rows),
                               hint="the frame is truncated or its header is wrong")
