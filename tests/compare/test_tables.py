@@ -1,0 +1,177 @@
+"""Run directory -> tables with known truth; the cache; open_run's refusals."""
+import json
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from compare import tables
+from compare.geometry import cylindrical_basis
+from compare.run import RunError, open_run
+from synth import make_run, ring_grains, write_dump_custom, write_dump_local, write_fix_print
+
+COLS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
+KW = ["pos", "id", "force", "contactPoint"]
+GEOM = {"center": [0.001, -0.002], "r_in": 0.01, "r_out": 0.02, "r_mobile_lo": 0.011, "r_mobile_hi": 0.019,
+        "z_bottom": 0.0, "fill_height": 0.006, "z_top": 0.01}
+C = GEOM["center"]
+OMEGA = np.array([40.0, 20.0, 10.0, 5.0])      # rad/s per ring (4 rings); large so angles cross +-pi
+DT, EVERY = 1e-4, 100
+
+
+@pytest.fixture(scope="module")
+def synthetic_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("run")
+    rng = np.random.default_rng(3)
+    edges = np.linspace(0.011, 0.019, 5)
+    x0, y0, z0, ring = ring_grains(rng, edges, 25, center=C)
+    # glued inner-wall grains (type 2) inside the rings' range must be ignored by type
+    xw, yw, zw, _ = ring_grains(rng, edges[:2], 10, center=C)
+    n_mob = len(x0)
+    om = np.concatenate([OMEGA[ring], np.zeros(len(xw))])
+    X0, Y0 = np.concatenate([x0, xw]) - C[0], np.concatenate([y0, yw]) - C[1]
+    ids = np.arange(1, len(X0) + 1)
+    types = np.r_[np.ones(n_mob), np.full(len(xw), 2)]
+    frames = []
+    for k in range(6):
+        t = k * EVERY * DT
+        th = om * t
+        x = C[0] + X0 * np.cos(th) - Y0 * np.sin(th)
+        y = C[1] + X0 * np.sin(th) + Y0 * np.cos(th)
+        vx, vy = -om * (y - C[1]), om * (x - C[0])
+        d = np.column_stack([ids, types, x, y, np.concatenate([z0, zw]), vx, vy, np.zeros_like(x),
+                             np.full_like(x, 5e-4)])
+        frames.append((k * EVERY, COLS, d[rng.permutation(len(d))]))     # shuffled ids
+    (root / "dump").mkdir()
+    write_dump_custom(root / "dump" / "particles.txt", frames[:3], fmt="%.17g")
+    write_dump_custom(root / "dump" / "particles2.txt", frames[3:], fmt="%.17g")
+    # contacts: in ring i all branch vectors along e_r (i even) or e_theta (i odd), force P along l
+    cx, cy, cz, cring = ring_grains(rng, edges, 20, center=C)
+    cp = np.column_stack([cx, cy, cz])
+    er, et = cylindrical_basis(cx, cy, C)
+    nvec = np.where((cring % 2 == 0)[:, None], er, et)
+    L, P = 1e-3, 0.5
+    x1, x2 = cp + 0.5 * L * nvec, cp - 0.5 * L * nvec
+    cid = np.column_stack([np.arange(len(cp)) + 1, np.arange(len(cp)) + 2, np.zeros(len(cp))])
+    cdata = np.column_stack([x1, x2, cid, P * nvec, cp])
+    write_dump_local(root / "dump" / "contacts.txt", [(s, cdata) for s in (0, 100, 200)], fmt="%.17g")
+    write_fix_print(root / "torque.txt", [(s, s * DT, 0.001 * s, 2.0 + s / 1000) for s in (0, 100, 200, 300)])
+    phases = [{"name": "settle", "kind": "settle", "drive": 0, "step_start": 0, "step_end": 200,
+               "theta_start": 0.0, "theta_end": 0.0},
+              {"name": "shear", "kind": "shear", "drive": 1, "step_start": 200, "step_end": 1200,
+               "theta_start": 0.0, "theta_end": 1.0}]
+    make_run(root, particles=["dump/particles.txt", "dump/particles2.txt"], particle_columns=COLS,
+             contacts=["dump/contacts.txt"], keywords=KW, torque=["torque.txt"], geometry=GEOM, phases=phases,
+             timestep=DT, types={"mobile": [1], "inner_wall": 2, "outer_wall": 3})
+    return root, {"L": L, "P": P, "n_per_ring": 20}
+
+
+def test_open_run_reads_meta(synthetic_run):
+    root, _ = synthetic_run
+    run = open_run(root)
+    assert run.cell.r_in == 0.01 and run.cell.center == (0.001, -0.002)
+    assert run.timestep == DT and [p.name for p in run.phases] == ["settle", "shear"]
+    assert run.theta_wall(100) == 0.0 and run.theta_wall(700) == pytest.approx(0.5)
+    np.testing.assert_allclose(run.theta_wall([0, 1200, 5000]), [0, 1, 1])
+    assert run.particles().steps.tolist() == [0, 100, 200, 300, 400, 500]
+
+
+def test_rings_table_is_exact_and_ignores_wall_grains(synthetic_run):
+    root, _ = synthetic_run
+    df = tables.rings(open_run(root), n_rings=4)
+    assert list(df.columns) == tables.RINGS_COLUMNS
+    assert len(df) == 6 * 4
+    np.testing.assert_allclose(df["omega"].to_numpy().reshape(6, 4), np.tile(OMEGA, (6, 1)), rtol=1e-12)
+    assert (df["n"] == 25).all()
+    np.testing.assert_allclose(df["time"], df["step"] * DT)
+
+
+def test_displacement_tracks_ids_through_wraps(synthetic_run):
+    root, _ = synthetic_run
+    df = tables.displacement(open_run(root), start_step=100, n_rings=4)
+    assert list(df.columns) == tables.DISPLACEMENT_COLUMNS
+    assert df["step"].unique().tolist() == [100, 200, 300, 400, 500]
+    last = df[df["step"] == 500]
+    t = 400 * DT
+    np.testing.assert_allclose(last["phi"], OMEGA * t, rtol=1e-10)   # 40 rad/s * 0.04 s = 1.6 rad, crossing pi
+    assert (last["u"] > 0).all()
+    # theta_wall relative to the start frame: 0 until step 200, then 1 rad per 1000 steps
+    np.testing.assert_allclose(df.groupby("step")["theta_wall"].first(), [0, 0, 0.1, 0.2, 0.3])
+
+
+def test_fabric_and_stress_tables_are_exact(synthetic_run):
+    root, k = synthetic_run
+    run = open_run(root)
+    fab = tables.fabric(run, n_rings=4)
+    for c in ("step", "time", "ring", "r_lo", "r_hi", "r_mid", "n_contacts", "F_rr", "F_rt", "F_tt", "F_zz",
+              "F_rz", "F_tz", "a_rt", "a_norm", "a_angle", "z_coord"):
+        assert c in fab.columns
+    f0 = fab[fab["step"] == 0]
+    np.testing.assert_allclose(f0["F_rr"], [1, 0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(f0["F_tt"], [0, 1, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(f0["fn_F_rr"], [1, 0, 1, 0], atol=1e-12)
+    assert (f0["n_contacts"] == 20).all()
+    np.testing.assert_allclose(f0["z_coord"], 2 * 20 / 25)          # grains from the particle dump
+    st = tables.stress(run, n_rings=4)
+    assert list(st.columns) == tables.STRESS_COLUMNS
+    s0 = st[st["step"] == 0]
+    V = run.cell.rings(4).area() * GEOM["fill_height"]
+    np.testing.assert_allclose(s0["sigma_rr"], np.array([1, 0, 1, 0]) * 20 * k["P"] * k["L"] / V, atol=1e-9)
+    np.testing.assert_allclose(s0["sigma_tt"], np.array([0, 1, 0, 1]) * 20 * k["P"] * k["L"] / V, atol=1e-9)
+    np.testing.assert_allclose(s0["pressure"], 20 * k["P"] * k["L"] / V / 3)
+
+
+def test_torque_table(synthetic_run):
+    root, _ = synthetic_run
+    df = tables.torque(open_run(root))
+    assert list(df.columns) == tables.TORQUE_COLUMNS
+    assert df["torque"].tolist() == [2.0, 2.1, 2.2, 2.3]
+
+
+def test_cache_is_reused_and_invalidated(synthetic_run, monkeypatch, tmp_path):
+    root, _ = synthetic_run
+    run = open_run(root)
+    first = tables.rings(run, n_rings=4)
+    cache = list((root / "analysis" / "tables").glob("rings-*.npz"))
+    assert len(cache) == 1 and cache[0].with_suffix(".csv").is_file()
+    monkeypatch.setattr(tables, "rings_table", lambda *a, **k: (_ for _ in ()).throw(AssertionError("reparsed")))
+    again = tables.rings(run, n_rings=4)
+    pd.testing.assert_frame_equal(first, again)
+    assert again["step"].dtype == np.int64
+    with pytest.raises(AssertionError, match="reparsed"):
+        tables.rings(run, n_rings=3)               # other options: other key
+    p = root / "dump" / "particles2.txt"
+    st = p.stat()
+    os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    with pytest.raises(AssertionError, match="reparsed"):
+        tables.rings(run, n_rings=4)               # a dump changed: rebuilt
+    csv = pd.read_csv(cache[0].with_suffix(".csv"))
+    np.testing.assert_allclose(csv["omega"], first["omega"], rtol=1e-15)
+
+
+def test_unfinished_and_broken_runs_are_refused(synthetic_run, tmp_path):
+    root, _ = synthetic_run
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    with pytest.raises(RunError, match="no meta.json"):
+        open_run(bad)
+    meta = json.loads((root / "meta.json").read_text())
+    (bad / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(RunError, match="unfinished run"):
+        open_run(bad)
+    (bad / "DONE").write_text("x")
+    with pytest.raises(RunError, match="dumps.particles lists files that do not exist"):
+        open_run(bad)
+    r = open_run(root)
+    with pytest.raises(RunError, match="no 'vtk' dump"):
+        r.dump("vtk")
+
+
+def test_empty_ring_gives_nan_and_a_warning(synthetic_run):
+    root, _ = synthetic_run
+    run = open_run(root)
+    rg = run.cell.rings(2, 0.019, 0.05)    # outer ring beyond every grain
+    with pytest.warns(UserWarning, match="no grains, their values are NaN"):
+        df = tables.rings_table(run.particles(), run.cell, rg, DT, [1])
+    assert len(df) == 12 and df[df["ring"] == 1]["omega"].isna().all()
