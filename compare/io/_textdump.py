@@ -19,6 +19,7 @@ or ``np.loadtxt`` on these files); any failure falls back to a line-by-line pass
 """
 from __future__ import annotations
 
+import csv
 import io
 import math
 import mmap
@@ -207,7 +208,9 @@ class TextDump:
         columns = tuple(hdr[-1].split()[len(self.rows_item.split()):])
         data_offset = p
         data_line = start_line + len(hdr)
-        nxt = mm.find(b"\n" + _TIMESTEP, data_offset - 1)
+        # n rows take at least 2 ncol bytes each (a character and a separator per value), so the next
+        # frame cannot start before that: skip it unscanned
+        nxt = mm.find(b"\n" + _TIMESTEP, data_offset - 1 + max(0, 2 * len(columns) * n - 1))
         data_end = size if nxt < 0 else nxt + 1
         info = FrameInfo(k, step, n, box, boundary, columns, start, data_offset, data_end, start_line,
                          data_line)
@@ -289,19 +292,21 @@ def parse_block(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
         if block.strip():
             return _diagnose(path, block, info, ncol)
         return np.empty((0, ncol))
-    # LIGGGHTS' own layout: single spaces, one trailing space per row -> exact space/newline counts,
-    # which (with the parser's own errors on short rows) rule out long, short or missing rows cheaply
-    nl = block.count(b"\n")
-    sp = block.count(b" ")
-    if nl == n and block.endswith(b"\n") and sp in (n * ncol, n * (ncol - 1)) and b"\t" not in block:
-        try:
-            df = pd.read_csv(io.BytesIO(block), sep=" ", header=None, usecols=range(ncol), dtype=np.float64,
-                             engine="c", na_filter=False)
-            data = df.to_numpy()
-            if data.shape == (n, ncol) and np.isfinite(data).all():
-                return data
-        except (ValueError, pd.errors.ParserError):
-            pass
+    # Fast path, LIGGGHTS' own layout (single spaces, a trailing space on every row): parse ncol + 1 fields
+    # per row, so the trailing one must be empty (NaN). The C parser raises on a row with too many fields;
+    # a short row leaves a NaN in a data column; a non-numeric field raises; blank lines shorten the table.
+    # Any of these (and rows without the trailing space, or NaN/inf in the file) drops to the exact pass.
+    try:
+        # only '' is NA and quoting is off: measured ~15 % faster than the defaults on these files
+        df = pd.read_csv(io.BytesIO(block), sep=" ", header=None, names=list(range(ncol + 1)),
+                         dtype=np.float64, engine="c", keep_default_na=False, na_values=[""],
+                         quoting=csv.QUOTE_NONE, doublequote=False)
+        full = df.to_numpy()
+        data = full[:, :ncol]
+        if full.shape[0] == n and np.isfinite(data).all() and np.isnan(full[:, ncol]).all():
+            return data
+    except (ValueError, pd.errors.ParserError):
+        pass
     return _diagnose(path, block, info, ncol)
 
 

@@ -86,13 +86,7 @@ class DumpLocal(TextDump):
         self.declared = tuple(columns) if columns else None
         self._names = None
         super().__init__(path, allow_truncated=allow_truncated)
-        ids = [c for c in ("id1", "id2") if c in self._names]
-        if ids and len(self) and len(self.frames[-1].columns):
-            # %g keeps 6 significant digits: ids above 999999 collide
-            last = self[-1]
-            if len(last) and np.max(np.abs(last.data[:, self._names.index("id1")])) >= 1e6:
-                warnings.warn(f"{self.path}: ids of 1e6 and above are written by %g with 6 digits and are "
-                              "rounded; pair identities are ambiguous", stacklevel=2)
+        self._warned_ids = False
 
     def _check_header(self, info: FrameInfo):
         super()._check_header(info)
@@ -130,6 +124,16 @@ class DumpLocal(TextDump):
 
     def names(self, info: FrameInfo) -> tuple[str, ...]:
         return self._names
+
+    def _read(self, fh, info: FrameInfo) -> Frame:
+        frame = super()._read(fh, info)
+        if not self._warned_ids and "id1" in frame and len(frame):
+            # %g keeps 6 significant digits: ids of 1e6 and above collide
+            if max(np.abs(frame["id1"]).max(), np.abs(frame["id2"]).max()) >= 1e6:
+                warnings.warn(f"{self.path}: ids of 1e6 and above are written by %g with 6 digits and are "
+                              "rounded; pair identities are ambiguous", stacklevel=3)
+                self._warned_ids = True
+        return frame
 
     @property
     def columns(self) -> tuple[str, ...]:

@@ -160,3 +160,14 @@ def test_series_orders_files_by_timestep_and_globs(tmp_path):
     np.testing.assert_allclose(s.at_step(200).data, fr[2][2], rtol=1e-5)
     with pytest.raises(FileNotFoundError, match="no file matches"):
         open_particles(str(tmp_path / "nothing*.txt"))
+
+
+@pytest.mark.parametrize("keep", [9, 1])
+def test_fewer_rows_than_declared_in_a_middle_frame(tmp_path, keep):
+    fr = _frames(3, n=10)
+    text = frame_text(*fr[0]) + frame_text(*fr[1]).rsplit("\n", 11 - keep)[0] + "\n" + frame_text(*fr[2])
+    dump = None
+    with pytest.raises(DumpFormatError, match=r"timestep 100|frame 1") as e:
+        dump = DumpCustomText(_write(tmp_path, text))
+        dump[1]
+    assert "bad.txt" in str(e.value)

@@ -57,8 +57,9 @@ def test_large_ids_warn_about_g_rounding(tmp_path):
     ids = np.column_stack([np.full(3, 1234567.0), np.full(3, 7.0)])
     p = write_dump_local(tmp_path / "c.txt", [(0, _contacts(3, ids=ids))])
     assert "1.23457e+06" in p.read_text()
+    d = DumpLocal(p, keywords=KW)
     with pytest.warns(UserWarning, match="ids of 1e6 and above"):
-        DumpLocal(p, keywords=KW)
+        d[0]
 
 
 def test_truncated_contacts(tmp_path):
