@@ -98,7 +98,7 @@ def worker(method: str, fmt: str, path: str) -> dict:
     """One measurement in this process: seconds, frames, peak memory above the post-import RSS."""
     sys.path.insert(0, str(ROOT))
     if method.startswith("ovito"):
-        from ovito.io import import_file  # noqa: F401
+        from ovito.io import import_file
     else:
         import compare.io  # noqa: F401
     base = _rss("VmRSS")

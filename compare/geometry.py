@@ -10,8 +10,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Cell", "Rings", "polar", "cylindrical_basis", "vector_to_cylindrical", "tensor_to_cylindrical",
-           "COMPONENTS"]
+__all__ = [
+    "COMPONENTS",
+    "Cell",
+    "Rings",
+    "cylindrical_basis",
+    "polar",
+    "tensor_to_cylindrical",
+    "vector_to_cylindrical",
+]
 
 # the six independent components of a symmetric tensor, in the order the tables use
 COMPONENTS = ("rr", "rt", "tt", "zz", "rz", "tz")
@@ -29,7 +36,7 @@ class Rings:
         object.__setattr__(self, "edges", e)
 
     @classmethod
-    def equal_width(cls, r_lo: float, r_hi: float, n: int = 6) -> "Rings":
+    def equal_width(cls, r_lo: float, r_hi: float, n: int = 6) -> Rings:
         if n < 1:
             raise ValueError(f"need at least one ring, got n={n}")
         if not r_hi > r_lo >= 0:
@@ -88,7 +95,7 @@ class Cell:
         object.__setattr__(self, "r_mobile_hi", float(hi))
 
     @classmethod
-    def from_meta(cls, geometry: dict) -> "Cell":
+    def from_meta(cls, geometry: dict) -> Cell:
         """From meta.json's "geometry" block (docs/contracts.md)."""
         g = geometry
         return cls(center=tuple(g.get("center", (0.0, 0.0))), r_in=g["r_in"], r_out=g["r_out"],

@@ -17,7 +17,7 @@ from compare.geometry import Cell
 from compare.io.fix_print import read_fix_print
 from compare.io.series import FrameSeries, open_dump
 
-__all__ = ["open_run", "Run", "Phase", "DumpSpec", "RunError"]
+__all__ = ["DumpSpec", "Phase", "Run", "RunError", "open_run"]
 
 
 class RunError(ValueError):

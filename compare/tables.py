@@ -22,14 +22,38 @@ import pandas as pd
 
 from compare.geometry import COMPONENTS, Cell, Rings
 from compare.observables.displacement import align_by_id, angle_increment, ring_displacement
-from compare.observables.fabric import (branch_vectors, contact_points, coordination_number, fabric_deviator,
-                                        normal_force, ring_fabric, strong_mask)
+from compare.observables.fabric import (
+    branch_vectors,
+    contact_points,
+    coordination_number,
+    fabric_deviator,
+    normal_force,
+    ring_fabric,
+    strong_mask,
+)
 from compare.observables.rings import ring_omega
 from compare.observables.stress import ring_stress
 
-__all__ = ["RINGS_COLUMNS", "DISPLACEMENT_COLUMNS", "TORQUE_COLUMNS", "STRESS_COLUMNS", "fabric_columns",
-           "rings_table", "displacement_table", "torque_table", "fabric_table", "stress_table",
-           "rings", "displacement", "torque", "fabric", "stress", "write_table", "read_cached", "CACHE_VERSION"]
+__all__ = [
+    "CACHE_VERSION",
+    "DISPLACEMENT_COLUMNS",
+    "RINGS_COLUMNS",
+    "STRESS_COLUMNS",
+    "TORQUE_COLUMNS",
+    "displacement",
+    "displacement_table",
+    "fabric",
+    "fabric_columns",
+    "fabric_table",
+    "read_cached",
+    "rings",
+    "rings_table",
+    "stress",
+    "stress_table",
+    "torque",
+    "torque_table",
+    "write_table",
+]
 
 CACHE_VERSION = 1
 RINGS_COLUMNS = ["step", "time", "ring", "r_lo", "r_hi", "r_mid", "n", "omega", "omega_sem"]
@@ -189,18 +213,17 @@ def torque_table(series: pd.DataFrame, dt: float | None = None) -> pd.DataFrame:
 
 def _contact_geometry(fr):
     _need(fr, ["x1", "y1", "z1", "x2", "y2", "z2"], "contact analysis (keyword pos)")
-    x1 = fr.data[:, [fr._pos[c] for c in ("x1", "y1", "z1")]]
-    x2 = fr.data[:, [fr._pos[c] for c in ("x2", "y2", "z2")]]
+    x1, x2 = fr.vectors("x1", "y1", "z1"), fr.vectors("x2", "y2", "z2")
     periodic = tuple(b.startswith("p") for b in fr.boundary) if fr.boundary else (False,) * 3
     l = branch_vectors(x1, x2, fr.box[:, :2], periodic)
-    cp = (fr.data[:, [fr._pos[c] for c in ("cpx", "cpy", "cpz")]] if "cpx" in fr else None)
+    cp = fr.vectors("cpx", "cpy", "cpz") if "cpx" in fr else None
     return x1, x2, l, contact_points(x1, x2, cp, l)
 
 
 def _force(fr):
     if "fx" not in fr:
         return None
-    return fr.data[:, [fr._pos[c] for c in ("fx", "fy", "fz")]]
+    return fr.vectors("fx", "fy", "fz")
 
 
 def _grains_per_ring(fr, rings, cell, particles_frame=None, types=None):
@@ -235,7 +258,7 @@ def fabric_table(contacts, cell: Cell, rings: Rings, dt: float | None = None, we
     cols = fabric_columns()
     blocks, warned = [], False
     for fr in contacts:
-        x1, x2, l, cp = _contact_geometry(fr)
+        _, _, l, cp = _contact_geometry(fr)
         f = _force(fr)
         if f is not None and len(f):
             fn = normal_force(f, l)
@@ -277,7 +300,7 @@ def stress_table(contacts, cell: Cell, rings: Rings, height: float, dt: float | 
     """Love-Weber stress per (frame, ring), compression-positive, V = ring area x height."""
     blocks = []
     for fr in contacts:
-        x1, x2, l, cp = _contact_geometry(fr)
+        _, _, l, cp = _contact_geometry(fr)
         f = _force(fr)
         if f is None:
             raise ValueError(f"{fr.path}: the stress table needs the force columns (keyword force)")

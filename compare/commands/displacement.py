@@ -5,8 +5,16 @@
 """
 from __future__ import annotations
 
-from compare.commands.rings import (_names, add_common_arguments, add_geometry_arguments, cell_and_rings, emit,
-                                    guarded, need_inputs, open_run_arg)
+from compare.commands.rings import (
+    _names,
+    add_common_arguments,
+    add_geometry_arguments,
+    cell_and_rings,
+    emit,
+    guarded,
+    need_inputs,
+    open_run_arg,
+)
 
 HELP = ("ring angular displacement phi and u = r0 phi tracked by id from a start step, against the inner "
         "wall's rotation (columns step,time,theta_wall,ring,r_lo,r_hi,r_mid,n,phi,u)")
@@ -46,5 +54,5 @@ def run(args) -> int:
     if args.wall_omega is not None:
         if not args.dt:
             raise SystemExit("error: --wall-omega needs --dt")
-        theta = lambda step: args.wall_omega * args.dt * step  # noqa: E731
+        theta = lambda step: args.wall_omega * args.dt * step
     return emit(tables.displacement_table(frames, cell, rg, start, args.dt, theta, args.types), args.out)

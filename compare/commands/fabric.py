@@ -8,8 +8,16 @@
 """
 from __future__ import annotations
 
-from compare.commands.rings import (_names, add_common_arguments, add_geometry_arguments, cell_and_rings, emit,
-                                    guarded, need_inputs, open_run_arg)
+from compare.commands.rings import (
+    _names,
+    add_common_arguments,
+    add_geometry_arguments,
+    cell_and_rings,
+    emit,
+    guarded,
+    need_inputs,
+    open_run_arg,
+)
 
 HELP = ("contact fabric F = <n n> per ring in cylindrical components (number-, force-weighted, strong "
         "network), deviator and coordination (columns step,time,ring,...,n_contacts,F_rr,F_rt,F_tt,F_zz,F_rz,F_tz,...)")

@@ -5,8 +5,16 @@
 """
 from __future__ import annotations
 
-from compare.commands.rings import (_names, add_common_arguments, add_geometry_arguments, cell_and_rings, emit,
-                                    guarded, need_inputs, open_run_arg)
+from compare.commands.rings import (
+    _names,
+    add_common_arguments,
+    add_geometry_arguments,
+    cell_and_rings,
+    emit,
+    guarded,
+    need_inputs,
+    open_run_arg,
+)
 
 HELP = ("Love-Weber contact stress per ring, sigma = (1/V) sum f l, in cylindrical components, and the "
         "pressure (columns step,time,ring,r_lo,r_hi,r_mid,volume,n_contacts,sigma_rr,...,sigma_tz,pressure)")

@@ -6,7 +6,15 @@
 """
 from __future__ import annotations
 
-from compare.commands.rings import _floats, _names, add_common_arguments, emit, guarded, need_inputs, open_run_arg
+from compare.commands.rings import (
+    _floats,
+    _names,
+    add_common_arguments,
+    emit,
+    guarded,
+    need_inputs,
+    open_run_arg,
+)
 
 HELP = ("wall torque series (columns step,time,theta,torque; with --steady also wall_travel = omega r_in t "
         "and torque_norm = torque / steady torque, the axes of the paper's Fig. 3)")

@@ -12,13 +12,24 @@ an index of frame offsets) and iteration (streaming, one frame in memory), each 
 ``frame["x"]``, ``frame.step``, ``frame.box``. Every bad input raises ``DumpFormatError`` naming file,
 frame (timestep) and line.
 """
-from compare.io.errors import DumpFormatError
-from compare.io.dump_custom import DumpCustomText, Frame
 from compare.io.dump_binary import DumpCustomBinary
+from compare.io.dump_custom import DumpCustomText, Frame
 from compare.io.dump_local import DumpLocal, pair_gran_local_columns
+from compare.io.errors import DumpFormatError
 from compare.io.fix_print import read_fix_print
 from compare.io.series import FrameSeries, expand_paths, open_contacts, open_dump, open_particles
 
-__all__ = ["DumpFormatError", "DumpCustomText", "DumpCustomBinary", "DumpLocal", "Frame",
-           "pair_gran_local_columns", "read_fix_print", "FrameSeries", "expand_paths", "open_dump",
-           "open_particles", "open_contacts"]
+__all__ = [
+           "DumpCustomBinary",
+           "DumpCustomText",
+           "DumpFormatError",
+           "DumpLocal",
+           "Frame",
+           "FrameSeries",
+           "expand_paths",
+           "open_contacts",
+           "open_dump",
+           "open_particles",
+           "pair_gran_local_columns",
+           "read_fix_print",
+]

@@ -79,10 +79,18 @@ class Frame:
             raise KeyError(f"{self.path}: frame {self.index} (timestep {self.step}) has no column {name!r}; "
                            f"columns are {list(self.columns)}") from None
 
+    def vectors(self, *names: str) -> np.ndarray:
+        """Columns stacked as an (n, len(names)) array, e.g. ``frame.vectors("x1", "y1", "z1")``."""
+        missing = [c for c in names if c not in self._pos]
+        if missing:
+            raise KeyError(f"{self.path}: frame {self.index} (timestep {self.step}) has no column(s) {missing}; "
+                           f"columns are {list(self.columns)}")
+        return self.data[:, [self._pos[c] for c in names]]
+
     def get(self, name: str, default=None):
         return self[name] if name in self._pos else default
 
-    def sorted_by(self, name: str = "id") -> "Frame":
+    def sorted_by(self, name: str = "id") -> Frame:
         """The same frame with rows ordered by a column (dumps come in any atom order)."""
         order = np.argsort(self[name], kind="stable")
         return Frame(self.step, self.columns, self.data[order], self.box, self.boundary, self.path, self.index)

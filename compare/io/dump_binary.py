@@ -24,7 +24,7 @@ import numpy as np
 from compare.io._textdump import Frame
 from compare.io.errors import DumpFormatError
 
-__all__ = ["DumpCustomBinary", "BinaryFrameInfo", "write_dump_binary"]
+__all__ = ["BinaryFrameInfo", "DumpCustomBinary", "write_dump_binary"]
 
 _HEAD = struct.Struct("<qqi6i6d")          # 100 - 8 bytes: up to the box (without size_one, nchunks)
 _TRI = struct.Struct("<3d")

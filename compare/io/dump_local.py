@@ -19,7 +19,7 @@ import numpy as np
 
 from compare.io._textdump import Frame, FrameInfo, TextDump
 
-__all__ = ["DumpLocal", "pair_gran_local_columns", "KEYWORD_ORDER", "DEFAULT_KEYWORDS", "Frame"]
+__all__ = ["DEFAULT_KEYWORDS", "KEYWORD_ORDER", "DumpLocal", "Frame", "pair_gran_local_columns"]
 
 # keyword -> column names, in the order the source writes them
 _KEYWORD_COLUMNS = {

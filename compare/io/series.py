@@ -11,7 +11,7 @@ from compare.io.dump_binary import DumpCustomBinary
 from compare.io.dump_custom import DumpCustomText
 from compare.io.dump_local import DumpLocal
 
-__all__ = ["expand_paths", "open_dump", "FrameSeries", "open_particles", "open_contacts"]
+__all__ = ["FrameSeries", "expand_paths", "open_contacts", "open_dump", "open_particles"]
 
 
 def expand_paths(patterns) -> list[str]:

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from compare.geometry import Rings
 from compare.observables._rings import ring_count, ring_sum, safe_div
 
-__all__ = ["wrap_angle", "align_by_id", "angle_increment", "ring_displacement"]
+__all__ = ["align_by_id", "angle_increment", "ring_displacement", "wrap_angle"]
 
 
 def wrap_angle(a):

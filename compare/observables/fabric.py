@@ -13,8 +13,15 @@ import numpy as np
 from compare.geometry import COMPONENTS, Rings, vector_to_cylindrical
 from compare.observables._rings import ring_count, ring_sum, safe_div
 
-__all__ = ["branch_vectors", "contact_points", "normal_force", "strong_mask", "ring_fabric",
-           "fabric_deviator", "coordination_number"]
+__all__ = [
+    "branch_vectors",
+    "contact_points",
+    "coordination_number",
+    "fabric_deviator",
+    "normal_force",
+    "ring_fabric",
+    "strong_mask",
+]
 
 
 def branch_vectors(x1, x2, box=None, periodic_axes=(False, False, False)) -> np.ndarray:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["wall_travel", "normalised_torque", "steady_torque", "drive_torque_from_contacts"]
+__all__ = ["drive_torque_from_contacts", "normalised_torque", "steady_torque", "wall_travel"]
 
 
 def wall_travel(time, omega: float, r_in: float):

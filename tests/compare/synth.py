@@ -40,8 +40,7 @@ def frame_text(step, columns, data, box=((-1, 1), (-1, 1), (0, 1)), boundary="ff
 def write_dump_custom(path, frames, **kw):
     """frames: iterable of (step, columns, data)."""
     with open(path, "w") as fh:
-        for step, columns, data in frames:
-            fh.write(frame_text(step, columns, data, **kw))
+        fh.writelines(frame_text(step, columns, data, **kw) for step, columns, data in frames)
     return Path(path)
 
 
@@ -67,8 +66,7 @@ def write_fix_print(path, rows, title="# step time theta torque"):
     with open(path, "w") as fh:
         if title:
             fh.write(title + "\n")
-        for r in rows:
-            fh.write(" ".join(repr(float(v)) if not float(v).is_integer() else str(int(v)) for v in r) + "\n")
+        fh.writelines(" ".join(repr(float(v)) if not float(v).is_integer() else str(int(v)) for v in r) + "\n" for r in rows)
     return Path(path)
 
 

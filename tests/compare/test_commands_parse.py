@@ -2,9 +2,9 @@
 import numpy as np
 import pandas as pd
 import pytest
+from synth import make_run, ring_grains, write_binary, write_dump_custom, write_dump_local, write_fix_print
 
 from compare.__main__ import main
-from synth import make_run, ring_grains, write_binary, write_dump_custom, write_dump_local, write_fix_print
 
 COLS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
 

@@ -2,7 +2,14 @@
 import numpy as np
 import pytest
 
-from compare.geometry import Cell, Rings, cylindrical_basis, polar, tensor_to_cylindrical, vector_to_cylindrical
+from compare.geometry import (
+    Cell,
+    Rings,
+    cylindrical_basis,
+    polar,
+    tensor_to_cylindrical,
+    vector_to_cylindrical,
+)
 
 
 def test_rings_default_to_the_mobile_region():

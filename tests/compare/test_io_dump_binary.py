@@ -3,9 +3,9 @@ import struct
 
 import numpy as np
 import pytest
+from synth import write_binary, write_dump_custom
 
 from compare.io import DumpCustomBinary, DumpCustomText, DumpFormatError, open_dump
-from synth import write_binary, write_dump_custom
 
 COLS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
 

@@ -1,9 +1,9 @@
 """dump custom text reader: layout, index, random access, and every kind of bad input."""
 import numpy as np
 import pytest
+from synth import frame_text, write_dump_custom
 
 from compare.io import DumpCustomText, DumpFormatError, open_particles
-from synth import frame_text, write_dump_custom
 
 COLS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
 

@@ -1,9 +1,9 @@
 """dump local of compute pair/gran/local: keyword order, column count, %g ids, empty frames."""
 import numpy as np
 import pytest
+from synth import write_dump_local
 
 from compare.io import DumpFormatError, DumpLocal, pair_gran_local_columns
-from synth import write_dump_local
 
 
 def test_columns_follow_the_source_order_not_the_typed_order():

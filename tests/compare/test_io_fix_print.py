@@ -1,8 +1,8 @@
 """fix print series: titles, declared columns, truncation, bad values."""
 import pytest
+from synth import write_fix_print
 
 from compare.io import DumpFormatError, read_fix_print
-from synth import write_fix_print
 
 
 def test_title_names_columns(tmp_path):

@@ -12,7 +12,14 @@ import pytest
 
 from compare import tables
 from compare.geometry import Cell
-from compare.io import DumpCustomBinary, DumpCustomText, DumpLocal, open_contacts, open_particles, read_fix_print
+from compare.io import (
+    DumpCustomBinary,
+    DumpCustomText,
+    DumpLocal,
+    open_contacts,
+    open_particles,
+    read_fix_print,
+)
 
 COLS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
 KW_TYPED = ["contactPoint", "pos", "delta", "force", "id"]     # typed out of order on purpose

@@ -1,13 +1,25 @@
 """Fabric from contacts with prescribed orientations; stress and torque from known forces."""
 import numpy as np
 import pytest
+from synth import ring_grains
 
 from compare.geometry import Rings, cylindrical_basis
-from compare.observables.fabric import (branch_vectors, contact_points, coordination_number, fabric_deviator,
-                                        normal_force, ring_fabric, strong_mask)
+from compare.observables.fabric import (
+    branch_vectors,
+    contact_points,
+    coordination_number,
+    fabric_deviator,
+    normal_force,
+    ring_fabric,
+    strong_mask,
+)
 from compare.observables.stress import ring_stress, torque_balance_sigma_rt
-from compare.observables.torque import drive_torque_from_contacts, normalised_torque, steady_torque, wall_travel
-from synth import ring_grains
+from compare.observables.torque import (
+    drive_torque_from_contacts,
+    normalised_torque,
+    steady_torque,
+    wall_travel,
+)
 
 C = (0.01, 0.02)
 RG = Rings.equal_width(0.01, 0.02, 2)

@@ -1,11 +1,10 @@
 """Ring omega and displacement from known motions."""
 import numpy as np
-import pytest
+from synth import ring_grains
 
 from compare.geometry import Rings
 from compare.observables.displacement import align_by_id, angle_increment, ring_displacement, wrap_angle
 from compare.observables.rings import grain_omega, ring_omega
-from synth import ring_grains
 
 C = (0.3, -0.1)
 
