@@ -12,8 +12,8 @@ Both write, per frame (LIGGGHTS-PUBLIC src/dump_custom.cpp header_item, src/dump
     ITEM: ATOMS <names> | ITEM: ENTRIES <names>
     n rows, each value followed by one space (so every row ends in a trailing space)
 
-The index is built by one scan of the file through ``mmap`` (finding ``ITEM: TIMESTEP``), which costs
-about a raw read; a frame is then parsed from its own byte block only, so memory is one frame.
+The index is built by one scan of the file through a bounded buffer (finding ``ITEM: TIMESTEP``), which
+costs about a raw read; a frame is then parsed from its own byte range only, so memory is one frame.
 Text to numbers goes through pandas' C parser (measured several times faster than ``np.fromstring``
 or ``np.loadtxt`` on these files); any failure falls back to a line-by-line pass that names the bad line.
 """
@@ -22,7 +22,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import mmap
 import os
 import warnings
 from dataclasses import dataclass, field
@@ -99,6 +98,51 @@ class Frame:
         return pd.DataFrame(self.data, columns=list(self.columns))
 
 
+class _Scanner:
+    """Byte slices and forward search over a file through one bounded buffer.
+
+    (An mmap would do the same, but every page it touches counts in the process' resident memory,
+    up to the file size; this keeps the index scan at a few MB whatever the file.)
+    """
+    CHUNK = 4 << 20
+
+    def __init__(self, fh, size):
+        self.fh, self.size = fh, size
+        self.buf = bytearray(self.CHUNK)
+
+    def __getitem__(self, sl: slice) -> bytes:
+        start, stop = sl.start, min(sl.stop, self.size)
+        if stop <= start:
+            return b""
+        self.fh.seek(start)
+        return self.fh.read(stop - start)
+
+    def find(self, needle: bytes, start: int) -> int:
+        """Offset of the first needle at or after start, -1 if none."""
+        pos, keep = start, len(needle) - 1
+        view = memoryview(self.buf)
+        while pos < self.size:
+            self.fh.seek(pos)
+            got = self.fh.readinto(view)
+            if not got:
+                break
+            i = self.buf.find(needle, 0, got)
+            if i >= 0:
+                return pos + i
+            if pos + got >= self.size:
+                break
+            pos += got - keep
+        return -1
+
+    def blank_from(self, pos: int) -> bool:
+        while pos < self.size:
+            chunk = self[pos:pos + self.CHUNK]
+            if chunk.strip():
+                return False
+            pos += len(chunk)
+        return True
+
+
 def _parse_box(path, lines, line0, step, k, triclinic):
     box = []
     for j, raw in enumerate(lines):
@@ -144,13 +188,13 @@ class TextDump:
         if size == 0:
             raise self._err(f"empty file, no {self.kind} frame in it",
                             hint="check the dump command wrote to this file (run finished?)")
-        with open(self.path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        with open(self.path, "rb", buffering=0) as fh:
+            mm = _Scanner(fh, size)
             pos, line, k = 0, 1, 0
             while pos < size:
                 # tolerate trailing blank lines at the end of the file
-                if not mm[pos:min(size, pos + 64)].strip():
-                    if not mm[pos:].strip():
-                        break
+                if not mm[pos:min(size, pos + 64)].strip() and mm.blank_from(pos):
+                    break
                 if mm[pos:pos + len(_TIMESTEP)] != _TIMESTEP:
                     snippet = mm[pos:pos + 60].split(b"\n")[0].decode("latin-1")
                     raise self._err(f"expected 'ITEM: TIMESTEP', found {snippet!r}", frame=k, line=line,
@@ -244,12 +288,21 @@ class TextDump:
         with open(self.path, "rb") as fh:
             fh.seek(last.data_offset)
             block = fh.read(last.data_end - last.data_offset)
-        body = block.rstrip(b" \t\r\n")
-        rows = body.count(b"\n") + 1 if body else 0
-        complete = rows == last.n and (last.n == 0 or block.endswith(b"\n"))
+        # rows = lines up to the last non-blank byte (found from the tail, without copying the block)
+        end = len(block)
+        while end > 0:
+            tail = block[max(0, end - 4096):end].rstrip(b" \t\r\n")
+            if tail:
+                end = end - 4096 + len(tail) if end > 4096 else len(tail)
+                break
+            end -= 4096
+        end = max(end, 0)
+        rows = block.count(b"\n", 0, end) + 1 if end else 0
+        ends_nl = block.find(b"\n", end) >= 0
+        complete = rows == last.n and (last.n == 0 or ends_nl)
         if complete:
             return
-        cut = "" if block.endswith(b"\n") or not body else " (last row cut mid-line)"
+        cut = "" if ends_nl or not end else " (last row cut mid-line)"
         what = f"truncated last frame: header declares {last.n} rows, the file holds {rows}{cut}"
         if self.allow_truncated and len(self.frames) > 1:
             warnings.warn(str(self._err(what + "; frame dropped", frame=last.index, step=last.step,
@@ -287,10 +340,52 @@ class TextDump:
         return info.columns
 
     def _read(self, fh, info: FrameInfo) -> Frame:
-        fh.seek(info.data_offset)
-        block = fh.read(info.data_end - info.data_offset)
-        data = parse_block(self.path, block, info, len(info.columns))
+        data = parse_rows(self.path, fh, info, len(info.columns))
         return Frame(info.step, self.names(info), data, info.box, info.boundary, self.path, info.index)
+
+
+class _Window:
+    """File-like view of [start, end) of an open file: the C parser pulls it in its own small chunks, so
+    the frame's text is never held whole (less memory, fewer page faults; measured ~10 % faster)."""
+
+    def __init__(self, fh, start, end):
+        fh.seek(start)
+        self.fh, self.left = fh, end - start
+
+    def read(self, n=-1):
+        n = self.left if n is None or n < 0 or n > self.left else n
+        self.left -= n
+        return self.fh.read(n)
+
+
+def parse_rows(path, fh, info: FrameInfo, ncol: int) -> np.ndarray:
+    """(n, ncol) float64 from the rows of one frame in an open file; DumpFormatError names the bad line."""
+    if info.n:
+        data = _fast(_Window(fh, info.data_offset, info.data_end), info.n, ncol)
+        if data is not None:
+            return data
+    fh.seek(info.data_offset)
+    block = fh.read(info.data_end - info.data_offset)
+    return _diagnose(path, block, info, ncol) if info.n else parse_block(path, block, info, ncol)
+
+
+def _fast(source, n, ncol):
+    # Fast path, LIGGGHTS' own layout (single spaces, a trailing space on every row): parse ncol + 1 fields
+    # per row, so the trailing one must be empty (NaN). The C parser raises on a row with too many fields;
+    # a short row leaves a NaN in a data column; a non-numeric field raises; blank lines shorten the table.
+    # Any of these (and rows without the trailing space, or NaN/inf in the file) drops to the exact pass.
+    try:
+        # only '' is NA and quoting is off: measured ~15 % faster than the defaults on these files
+        df = pd.read_csv(source, sep=" ", header=None, names=list(range(ncol + 1)),
+                         dtype=np.float64, engine="c", keep_default_na=False, na_values=[""],
+                         quoting=csv.QUOTE_NONE, doublequote=False)
+        full = df.to_numpy()
+        data = full[:, :ncol]
+        if full.shape[0] == n and np.isfinite(data).all() and np.isnan(full[:, ncol]).all():
+            return data
+    except (ValueError, pd.errors.ParserError):
+        pass
+    return None
 
 
 def parse_block(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
@@ -300,21 +395,9 @@ def parse_block(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
         if block.strip():
             return _diagnose(path, block, info, ncol)
         return np.empty((0, ncol))
-    # Fast path, LIGGGHTS' own layout (single spaces, a trailing space on every row): parse ncol + 1 fields
-    # per row, so the trailing one must be empty (NaN). The C parser raises on a row with too many fields;
-    # a short row leaves a NaN in a data column; a non-numeric field raises; blank lines shorten the table.
-    # Any of these (and rows without the trailing space, or NaN/inf in the file) drops to the exact pass.
-    try:
-        # only '' is NA and quoting is off: measured ~15 % faster than the defaults on these files
-        df = pd.read_csv(io.BytesIO(block), sep=" ", header=None, names=list(range(ncol + 1)),
-                         dtype=np.float64, engine="c", keep_default_na=False, na_values=[""],
-                         quoting=csv.QUOTE_NONE, doublequote=False)
-        full = df.to_numpy()
-        data = full[:, :ncol]
-        if full.shape[0] == n and np.isfinite(data).all() and np.isnan(full[:, ncol]).all():
-            return data
-    except (ValueError, pd.errors.ParserError):
-        pass
+    data = _fast(io.BytesIO(block), n, ncol)
+    if data is not None:
+        return data
     return _diagnose(path, block, info, ncol)
 
 
