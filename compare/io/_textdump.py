@@ -210,14 +210,19 @@ class TextDump:
     def _read_header(self, mm, pos, line, k, size):
         start, start_line = pos, line
         hdr = []
-        # the header is at most ~10 short lines; read until the rows item
+        # the header is at most ~10 short lines; read them from one small slice (grown if a line is long)
         p = pos
+        head, head_at = mm[pos:pos + 8192], pos
         while True:
-            e = mm.find(b"\n", p)
+            e = head.find(b"\n", p - head_at)
+            while e < 0 and head_at + len(head) < size:
+                head = head + mm[head_at + len(head):head_at + len(head) + 65536]
+                e = head.find(b"\n", p - head_at)
+            e = e + head_at if e >= 0 else -1
             if e < 0:
                 raise self._err("header ends before its rows item", frame=k, line=line + len(hdr),
                                 hint="the file is truncated inside a frame header")
-            text = mm[p:e].decode("latin-1").rstrip("\r")
+            text = head[p - head_at:e - head_at].decode("latin-1").rstrip("\r")
             hdr.append(text)
             p = e + 1
             if text.startswith(self.rows_item.decode()):
