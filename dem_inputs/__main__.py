@@ -1,0 +1,62 @@
+"""Command line: ``python -m dem_inputs {run,deck,list} ...``.
+
+    python -m dem_inputs run NAME [--runs DIR] [--ranks N] [--launcher TEMPLATE] [--jobs J] [--binary B]
+    python -m dem_inputs deck NAME [-o FILE]
+    python -m dem_inputs list
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m dem_inputs", description="LIGGGHTS Couette scenes")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a scene or a scene set (reuses finished runs)")
+    r.add_argument("name", help="scene set (sets.toml) or scene name or path to a .toml")
+    r.add_argument("--runs", default="runs", help="runs root (default: runs)")
+    r.add_argument("--ranks", type=int, default=None, help="MPI ranks per scene (default: the scene's)")
+    r.add_argument("--launcher", default=None,
+                   help='launcher template, e.g. "mpirun -np {ranks}" (default) or "srun -n {ranks}"; "" = none')
+    r.add_argument("--jobs", type=int, default=None, help="scenes run at once (default: min(scenes, cores))")
+    r.add_argument("--binary", default=None, help="LIGGGHTS executable (default: $DEM_LIGGGHTS or liggghts)")
+    d = sub.add_parser("deck", help="print (or write) the LIGGGHTS deck of a scene")
+    d.add_argument("name")
+    d.add_argument("-o", "--output", default=None, help="file to write (default: stdout)")
+    sub.add_parser("list", help="list scenes and scene sets")
+    args = ap.parse_args(argv)
+
+    from .runner import RunError
+    from .scene import SceneError
+    try:
+        if args.cmd == "run":
+            from .runner import ensure_runs
+            for p in ensure_runs(args.name, args.runs, ranks=args.ranks, launcher=args.launcher, jobs=args.jobs,
+                                 binary=args.binary):
+                print(p)
+        elif args.cmd == "deck":
+            from . import write_deck
+            text = write_deck(args.name)
+            if args.output:
+                Path(args.output).write_text(text)
+            else:
+                sys.stdout.write(text)
+        else:
+            from .deck import plan
+            from .scene import list_scenes, load_scene, load_sets
+            for name, scenes in load_sets().items():
+                print(f"set {name}: {' '.join(scenes)}")
+            for s in list_scenes():
+                p = plan(load_scene(s))
+                print(f"scene {s}: d={p['d_mean'] * 1e3:g} mm, ~{p['n_mobile_target']} grains, "
+                      f"{p['total_steps']} steps, dt={p['dt']:.3g} s")
+    except (RunError, SceneError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,323 @@
+"""Run directories and the LIGGGHTS runner (docs/contracts.md: run directory, meta.json, DONE).
+
+``ensure_run(scene)`` returns ``<runs>/<scene>/<scene>-<hash12>/`` with a finished run in it: a finished
+run (DONE present and matching meta.json) is reused; an unfinished one (no DONE) is moved aside to
+``<run>.unfinished-<n>`` and redone; nothing finished is ever written over. While LIGGGHTS runs, its
+output is parsed live (``compare.io.log``) for progress (phase, steps, ETA) and failures (non-zero exit,
+ERROR lines, lost atoms, too many timestep warnings); a failure raises :class:`RunError` with the log
+tail and the run directory.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import hashlib
+import json
+import os
+import platform
+import shlex
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from compare.io.log import LogState, read_log
+
+from . import checks as _checks
+from .deck import plan as make_plan
+from .deck import render
+from .scene import load_scene, resolve, scene_hash, scene_path
+
+DEFAULT_LAUNCHER = "mpirun -np {ranks}"
+DEFAULT_BINARY = "liggghts"
+DECK_NAME = "in.couette"
+SCHEMA = 1
+_version_cache: dict[str, str] = {}
+
+
+class RunError(RuntimeError):
+    """A LIGGGHTS run that failed or cannot start; the message says why, where, and shows the log tail."""
+
+    def __init__(self, message: str, run_dir: Path | None = None, tail: str = ""):
+        self.run_dir, self.tail = run_dir, tail
+        text = message
+        if run_dir is not None:
+            text += f"\n  run directory: {run_dir}"
+        if tail:
+            text += "\n  last lines of the output:\n" + "\n".join("    | " + ln for ln in tail.splitlines())
+        super().__init__(text)
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    # OpenMPI refuses to run as root without these; harmless otherwise.
+    env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
+    env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    env.setdefault("OMP_NUM_THREADS", "1")
+    return env
+
+
+def find_binary(binary: str = DEFAULT_BINARY) -> str:
+    path = shutil.which(binary)
+    if path is None:
+        raise RunError(f"LIGGGHTS binary {binary!r} not found on PATH. Install it with `make setup` (as root: "
+                       "apt-get install -y --no-install-recommends liggghts) or pass the binary's name/path "
+                       "(DEM_LIGGGHTS=/path/to/liggghts).")
+    return path
+
+
+def liggghts_version(binary: str = DEFAULT_BINARY) -> str:
+    """Version string from the banner of ``liggghts`` (run once on an empty input)."""
+    path = find_binary(binary)
+    if path in _version_cache:
+        return _version_cache[path]
+    try:
+        out = subprocess.run([path, "-echo", "none", "-log", "none"], input="", capture_output=True, text=True,
+                             timeout=60, env=_env(), cwd="/tmp").stdout
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise RunError(f"cannot run {path} to read its version: {e}") from None
+    st = LogState(source=path)
+    st.feed(out)
+    if st.version is None:
+        raise RunError(f"{path} printed no LIGGGHTS version banner; is it LIGGGHTS?", tail=out[-2000:])
+    _version_cache[path] = st.version
+    return st.version
+
+
+def run_dir_for(scene: dict, runs_root: Path, ranks: int, version: str) -> tuple[Path, str]:
+    h = scene_hash(scene, ranks, version)
+    return Path(runs_root) / scene["name"] / f"{scene['name']}-{h[:12]}", h
+
+
+def _meta_hash(meta: dict) -> str:
+    return hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()
+
+
+def is_finished(run_dir: Path) -> bool:
+    """DONE present and naming the hash of meta.json as it is now (contracts: DONE is written last)."""
+    done, meta = run_dir / "DONE", run_dir / "meta.json"
+    if not (done.exists() and meta.exists()):
+        return False
+    try:
+        m = json.loads(meta.read_text())
+    except json.JSONDecodeError:
+        return False
+    return done.read_text().strip() == _meta_hash(m) and m.get("status") == "done"
+
+
+def _move_aside(run_dir: Path) -> Path:
+    k = 1
+    while (aside := run_dir.with_name(f"{run_dir.name}.unfinished-{k}")).exists():
+        k += 1
+    run_dir.rename(aside)
+    return aside
+
+
+def _tail(path: Path, n: int = 25) -> str:
+    if not path.exists():
+        return ""
+    lines = path.read_text(errors="replace").splitlines()
+    return "\n".join(lines[-n:])
+
+
+def _meta(scene: dict, p: dict, h: str, set_name: str | None, version: str, binary: str, command: list[str],
+          ranks: int) -> dict:
+    inner, outer = p["inner_layer"], p["outer_layer"]
+    gr = scene["grains"]
+    phases = [{"name": ph["name"], "kind": ph["kind"], "drive": ph["drive"], "step_start": ph["step_start"],
+               "step_end": ph["step_end"], "theta_start": ph["theta_start"], "theta_end": ph["theta_end"],
+               "wall_travel_d": ph["wall_travel_d"], "wall_time_s": None, "dump_every": ph["every"]}
+              for ph in p["phases"]]
+    return {
+        "schema": SCHEMA, "status": "running",
+        "scene": {"name": scene["name"], "hash": h, "set": set_name},
+        "liggghts": {"version": version, "binary": binary},
+        "launch": {"command": command, "ranks": ranks, "processors": p["processors"] or [0, 0, 1]},
+        "timestep": p["dt"], "rayleigh_time": p["rayleigh_time"], "hertz_time": p["hertz_time"],
+        "geometry": p["geometry"],
+        "grains": {"d_mean": p["d_mean"], "d_min": p["d_min"], "d_max": p["d_max"], "density": gr["density"],
+                   "youngs_modulus": gr["youngs_modulus"], "poisson": gr["poisson"],
+                   "restitution": gr["restitution"], "friction": gr["friction"], "n_mobile": None,
+                   "n_inner_wall": inner["n"], "n_outer_wall": outer["n"], "sizes": p["sizes"],
+                   "wall_grain_d": inner["d"]},
+        "types": {"mobile": [1], "inner_wall": 2, "outer_wall": 3},
+        "drive": p["drive"],
+        "phases": phases,
+        "dumps": p["dumps"],
+        "total_steps": p["total_steps"],
+        "performance": {"wall_time_s": None, "grain_steps_per_s": None},
+        "checks": {},
+        "host": platform.node(),
+    }
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    tmp.replace(path)
+
+
+def _format_progress(scene: str, prog: dict, total: int, t0: float) -> str:
+    done = prog["total_done"]
+    el = time.monotonic() - t0
+    eta = (total - done) * el / done if done > 0 else float("nan")
+    eta_s = f"{eta:5.0f}s" if eta == eta else "   ?s"
+    return (f"[{scene}] phase {prog['index']}/{prog['of']} {prog['phase'] or '-':<10} "
+            f"step {done}/{total} ({100 * done / max(total, 1):5.1f} %) ETA {eta_s}")
+
+
+def ensure_run(scene: str | dict, runs_root: str | Path = "runs", ranks: int | None = None,
+               launcher: str | None = None, binary: str | None = None, set_name: str | None = None,
+               progress=None, max_timestep_warnings: int | None = None) -> Path:
+    """A finished run directory of ``scene`` (name, path or validated dict), running LIGGGHTS if needed.
+
+    ranks: MPI ranks (default: the scene's run.ranks); launcher: template such as "mpirun -np {ranks}" or
+    "srun -n {ranks}" (default $DEM_LAUNCHER or mpirun; "" runs liggghts directly); binary: the LIGGGHTS
+    executable (default $DEM_LIGGGHTS or "liggghts"); progress: callable(str) for progress lines
+    (default: print to stderr).
+    """
+    sc = load_scene(scene) if not isinstance(scene, dict) else scene
+    binary = binary or os.environ.get("DEM_LIGGGHTS", DEFAULT_BINARY)
+    launcher = launcher if launcher is not None else os.environ.get("DEM_LAUNCHER", DEFAULT_LAUNCHER)
+    ranks = int(ranks or sc["run"]["ranks"])
+    if ranks != sc["run"]["ranks"]:
+        sc = json.loads(json.dumps(sc))
+        sc["run"]["ranks"] = ranks
+        if sc["run"]["processors"] and sc["run"]["processors"][0] * sc["run"]["processors"][1] != ranks:
+            sc["run"]["processors"] = []
+    say = progress or (lambda s: print(s, file=sys.stderr, flush=True))
+    exe = find_binary(binary)
+    version = liggghts_version(binary)
+    run_dir, h = run_dir_for(sc, Path(runs_root), ranks, version)
+    if is_finished(run_dir):
+        say(f"[{sc['name']}] reusing finished run {run_dir}")
+        return run_dir
+    if run_dir.exists():
+        aside = _move_aside(run_dir)
+        say(f"[{sc['name']}] unfinished run found (no valid DONE); moved aside to {aside}, running again")
+    run_dir.mkdir(parents=True)
+    p = make_plan(sc)
+    if isinstance(scene, dict):
+        scene_text = "# scene given as a dict; its canonical form (defaults filled in):\n# " + json.dumps(sc) + "\n"
+    else:
+        scene_text = scene_path(scene).read_text()
+    (run_dir / "scene.toml").write_text(scene_text)
+    (run_dir / "scene.json").write_text(json.dumps(sc, indent=2, sort_keys=True) + "\n")
+    (run_dir / DECK_NAME).write_text(render(sc, p))
+    prefix = shlex.split(launcher.format(ranks=ranks)) if launcher.strip() else []
+    stdbuf = shutil.which("stdbuf")
+    # stdbuf: without it LIGGGHTS' error messages can be lost when its output goes to a pipe (notes).
+    command = ([stdbuf, "-o0", "-e0"] if stdbuf else []) + prefix + [exe, "-in", DECK_NAME]
+    meta = _meta(sc, p, h, set_name, version, exe, command, ranks)
+    _write_json(run_dir / "meta.json", meta)
+
+    limit = sc["numerics"]["max_timestep_warnings"] if max_timestep_warnings is None else max_timestep_warnings
+    st = LogState(source=str(run_dir / "screen.txt"))
+    t0 = time.monotonic()
+    phase_t: dict[str, list[float]] = {}
+    failure: str | None = None
+    with open(run_dir / "screen.txt", "w") as screen:
+        try:
+            proc = subprocess.Popen(command, cwd=run_dir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    text=True, bufsize=1, env=_env())
+        except OSError as e:
+            raise RunError(f"cannot start {command[0]!r}: {e}. Check the launcher template {launcher!r}.",
+                           run_dir) from None
+        last_say = 0.0
+        try:
+            for line in proc.stdout:
+                screen.write(line)
+                before = st.current.name if st.current else None
+                st.feed_line(line.rstrip("\n"))
+                now = time.monotonic()
+                cur = st.current
+                if cur is not None and cur.name != before:
+                    phase_t[cur.name] = [now, now]
+                    if before in phase_t:
+                        phase_t[before][1] = now
+                if cur is not None and cur.ended and cur.name in phase_t:
+                    phase_t[cur.name][1] = now
+                if st.errors and failure is None:
+                    failure = f"LIGGGHTS reported an error: {st.errors[0][1]}"
+                if st.lost_atoms and failure is None:
+                    failure = f"atoms were lost (original {st.lost_atoms[0]}, now {st.lost_atoms[1]})"
+                if len(st.timestep_warnings) > limit and failure is None:
+                    failure = (f"{len(st.timestep_warnings)} timestep warnings (more than "
+                               f"numerics.max_timestep_warnings = {limit}): {st.timestep_warnings[-1][1]}")
+                if failure:
+                    proc.terminate()
+                    break
+                if now - last_say > 5:
+                    say(_format_progress(sc["name"], st.progress(), p["total_steps"], t0))
+                    last_say = now
+        except KeyboardInterrupt:
+            proc.terminate()
+            proc.wait()
+            raise RunError("interrupted; the run stays unfinished (no DONE) and will be redone", run_dir) from None
+        rc = proc.wait()
+    tail = _tail(run_dir / "screen.txt")
+    if failure:
+        raise RunError(f"[{sc['name']}] run failed: {failure}", run_dir, tail)
+    if rc != 0:
+        raise RunError(f"[{sc['name']}] LIGGGHTS exited with status {rc}", run_dir, tail)
+    if not st.protocol_done:
+        raise RunError(f"[{sc['name']}] LIGGGHTS stopped before the end of the protocol "
+                       f"(last phase {st.current.name if st.current else None})", run_dir, tail)
+    wall = time.monotonic() - t0
+    say(f"[{sc['name']}] finished in {wall:.1f} s")
+    return _finish(run_dir, meta, p, st, phase_t, wall)
+
+
+def _finish(run_dir: Path, meta: dict, p: dict, st: LogState, phase_t: dict, wall: float) -> Path:
+    log = read_log(run_dir / "log.liggghts") if (run_dir / "log.liggghts").exists() else st
+    by_name = {ph.name: ph for ph in st.phases}
+    n_mobile = None
+    for ph_meta in meta["phases"]:
+        ph = by_name.get(ph_meta["name"])
+        if ph is None or not ph.ended:
+            raise RunError(f"phase {ph_meta['name']} missing from the output", run_dir, _tail(run_dir / "screen.txt"))
+        t = phase_t.get(ph.name)
+        ph_meta["wall_time_s"] = ph.loop_time_s if ph.loop_time_s is not None else (t[1] - t[0] if t else None)
+        if ph.atoms is not None:
+            n_mobile = ph.atoms - meta["grains"]["n_inner_wall"] - meta["grains"]["n_outer_wall"]
+    loop = sum(ph["wall_time_s"] or 0 for ph in meta["phases"])
+    meta["grains"]["n_mobile"] = n_mobile
+    meta["performance"] = {"wall_time_s": wall, "loop_time_s": loop,
+                           "grain_steps_per_s": (n_mobile or 0) * p["total_steps"] / loop if loop else None,
+                           "grain_steps_counts": "mobile grains x steps / sum of LIGGGHTS loop times"}
+    meta["checks"] = _checks.run_checks(run_dir, p, log.thermo_column("c_overlap_max"))
+    meta["checks"]["timestep_warnings"] = len(log.timestep_warnings)
+    meta["checks"]["warnings"] = len(log.warnings)
+    meta["status"] = "done"
+    _write_json(run_dir / "meta.json", meta)
+    (run_dir / "DONE").write_text(_meta_hash(meta) + "\n")
+    return run_dir
+
+
+def ensure_runs(name_or_set: str, runs_root: str | Path = "runs", ranks: int | None = None,
+                launcher: str | None = None, jobs: int | None = None, binary: str | None = None,
+                progress=None) -> list[Path]:
+    """Finished run directories of every scene of a set (or of one scene), in the set's order.
+
+    Scenes run concurrently, one rank each by default: on 2 cores two 1-rank runs beat one 2-rank run
+    after the other (notes: -np 2 was slower than -np 1 under load). jobs defaults to min(#scenes, cores).
+    """
+    set_name, names = resolve(name_or_set)
+    if jobs is None:
+        jobs = max(1, min(len(names), (os.cpu_count() or 1) // max(ranks or 1, 1)))
+    lock = threading.Lock()
+    say = progress or (lambda s: print(s, file=sys.stderr, flush=True))
+
+    def one(name: str) -> Path:
+        def locked(s):
+            with lock:
+                say(s)
+        return ensure_run(name, runs_root, ranks=ranks, launcher=launcher, binary=binary, set_name=set_name,
+                          progress=locked)
+
+    if jobs <= 1 or len(names) == 1:
+        return [one(n) for n in names]
+    with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as ex:
+        futures = [ex.submit(one, n) for n in names]
+        return [f.result() for f in futures]

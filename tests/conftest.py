@@ -1,0 +1,27 @@
+"""Shared fixtures. ``smoke_run``: the finished run directory of the smoke scene (real LIGGGHTS).
+
+The run lives under ``runs/test/`` in the repository and is reused by later sessions (the runner reuses a
+finished run with the same scene hash), so only the first session pays for LIGGGHTS (a few seconds).
+"""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+TEST_RUNS = REPO / "runs" / "test"
+
+
+def liggghts_available() -> bool:
+    return shutil.which("liggghts") is not None and shutil.which("mpirun") is not None
+
+
+@pytest.fixture(scope="session")
+def smoke_run() -> Path:
+    """Path of the finished smoke run (runs it once if needed; fails if LIGGGHTS is missing)."""
+    if not liggghts_available():
+        pytest.fail("LIGGGHTS is not installed: run `make setup` (the smoke_run fixture needs `liggghts`)")
+    from dem_inputs import ensure_run
+    return ensure_run("smoke", TEST_RUNS, ranks=1, progress=lambda s: None)
