@@ -220,7 +220,7 @@ def ensure_run(scene: str | dict, runs_root: str | Path = "runs", ranks: int | N
     with open(run_dir / "screen.txt", "w") as screen:
         try:
             proc = subprocess.Popen(command, cwd=run_dir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    text=True, bufsize=1, env=_env())
+                                    text=True, errors="replace", bufsize=1, env=_env())
         except OSError as e:
             raise RunError(f"cannot start {command[0]!r}: {e}. Check the launcher template {launcher!r}.",
                            run_dir) from None

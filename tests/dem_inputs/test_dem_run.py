@@ -1,0 +1,183 @@
+"""Real LIGGGHTS on the smoke scene: the deck runs, the protocol is what the scene says, failures are clear.
+
+The finished smoke run comes from the session fixture ``smoke_run`` (tests/conftest.py, cached under
+runs/test/). The failure tests run short variants of the smoke scene in tmp directories.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import os
+import tomllib
+
+import numpy as np
+import pytest
+
+from compare.io.log import read_log
+from dem_inputs import RunError, ensure_run, is_finished, load_scene
+from dem_inputs.checks import read_particles_bin
+from dem_inputs.runner import _meta_hash
+from dem_inputs.scene import SCENES_DIR, validate
+
+QUIET = {"progress": lambda s: None}
+
+
+def _meta(run):
+    return json.loads((run / "meta.json").read_text())
+
+
+def _short_smoke(**numerics):
+    """The smoke scene with a protocol of a few hundred steps per phase (failure tests)."""
+    raw = tomllib.loads((SCENES_DIR / "smoke.toml").read_text())
+    for ph in raw["phases"]:
+        ph["travel_d"] = 0.1
+    raw["numerics"].update(numerics)
+    return validate(raw, "smoke_short", "smoke.toml (shortened in the test)")
+
+
+def _wall_angle(a, cols):
+    """Mean polar angle of the inner glued grains (type 2), sorted by id."""
+    ci = {c: i for i, c in enumerate(cols)}
+    w = a[a[:, ci["type"]] == 2]
+    w = w[np.argsort(w[:, ci["id"]])]
+    return np.arctan2(w[:, ci["y"]], w[:, ci["x"]])
+
+
+def test_smoke_run_finished_with_contract_files(smoke_run):
+    m = _meta(smoke_run)
+    assert m["status"] == "done" and is_finished(smoke_run)
+    assert (smoke_run / "DONE").read_text().strip() == _meta_hash(m)
+    for name in ("scene.toml", "in.couette", "log.liggghts", "screen.txt", "torque.txt"):
+        assert (smoke_run / name).is_file(), name
+    for d in m["dumps"].values():
+        for f in d["files"]:
+            if "*" not in f:
+                assert (smoke_run / f).stat().st_size > 0, f
+    assert m["grains"]["n_mobile"] > 0 and m["performance"]["grain_steps_per_s"] > 0
+    assert all(ph["wall_time_s"] is not None and ph["wall_time_s"] > 0 for ph in m["phases"])
+    assert m["liggghts"]["version"].startswith("LIGGGHTS")
+
+
+def test_phases_come_in_order(smoke_run):
+    m = _meta(smoke_run)
+    log = read_log(smoke_run / "log.liggghts")
+    assert [p.name for p in log.phases] == [p["name"] for p in m["phases"]]
+    assert all(p.ended for p in log.phases) and log.protocol_done
+    assert [p.step_start for p in log.phases] == [p["step_start"] for p in m["phases"]]
+    assert log.errors == [] and log.lost_atoms is None
+
+
+def test_inner_wall_turns_by_the_prescribed_angle_and_stands_still_in_stops(smoke_run):
+    m = _meta(smoke_run)
+    cols = m["dumps"]["particles"]["columns"]
+    frames = list(read_particles_bin(smoke_run / m["dumps"]["particles"]["files"][0], cols))
+    assert len(frames) > 20
+    steps = np.array([s for s, _ in frames])
+    ang = np.array([_wall_angle(a, cols) for _, a in frames])
+    # Cumulative rotation of every glued grain, unwrapped frame to frame.
+    theta = np.concatenate([[0.0], np.cumsum(np.angle(np.exp(1j * np.diff(ang, axis=0))).mean(axis=1))])
+    assert np.diff(ang, axis=0).std(axis=1).max() < 1e-9 + np.pi  # (sanity: one rigid body)
+    om, dt = m["drive"]["omega"], m["timestep"]
+    expect = np.zeros(len(steps))
+    for ph in m["phases"]:
+        sel = (steps >= ph["step_start"]) & (steps <= ph["step_end"])
+        expect[sel] = ph["theta_start"] + ph["drive"] * om * (steps[sel] - ph["step_start"]) * dt
+    assert np.abs(theta - expect).max() < 1e-6
+    rev = next(p for p in m["phases"] if p["name"] == "reverse")
+    assert rev["theta_end"] - rev["theta_start"] > 0.05          # turned counter-clockwise by a real angle
+    for ph in m["phases"]:
+        if ph["kind"] == "stop":
+            sel = (steps >= ph["step_start"]) & (steps <= ph["step_end"])
+            assert sel.sum() >= 2 and np.ptp(theta[sel]) < 1e-9   # at rest: not a stale velocity drift
+
+
+def test_glued_grains_are_rigid_with_the_wall(smoke_run):
+    m = _meta(smoke_run)
+    cols = m["dumps"]["particles"]["columns"]
+    ci = {c: i for i, c in enumerate(cols)}
+    first, last = None, None
+    for _, a in read_particles_bin(smoke_run / m["dumps"]["particles"]["files"][0], cols):
+        w = a[a[:, ci["type"]] == 2]
+        w = w[np.argsort(w[:, ci["id"]])]
+        first = w if first is None else first
+        last = w
+    r0 = np.hypot(first[:, ci["x"]], first[:, ci["y"]])
+    r1 = np.hypot(last[:, ci["x"]], last[:, ci["y"]])
+    assert np.abs(r1 - r0).max() < 1e-9 and np.abs(last[:, ci["z"]] - first[:, ci["z"]]).max() < 1e-9
+
+
+def test_torque_changes_sign_at_reversal(smoke_run):
+    m = _meta(smoke_run)
+    t = np.loadtxt(smoke_run / "torque.txt", comments="#")
+    assert list(m["dumps"]["torque"]["columns"]) == ["step", "time", "theta", "torque"]
+
+    def late_mean(name):
+        ph = next(p for p in m["phases"] if p["name"] == name)
+        mid = (ph["step_start"] + ph["step_end"]) / 2
+        sel = (t[:, 0] > mid) & (t[:, 0] <= ph["step_end"])
+        return t[sel, 3].mean()
+
+    assert late_mean("prepare") < 0 < late_mean("reverse")    # the drive's torque has the drive's sign
+    assert late_mean("forward") > 0 and late_mean("restart") < 0
+
+
+def test_finished_run_is_reused(smoke_run):
+    stamp = (smoke_run / "DONE").stat().st_mtime_ns
+    again = ensure_run("smoke", smoke_run.parents[1], ranks=1, **QUIET)
+    assert again == smoke_run and (smoke_run / "DONE").stat().st_mtime_ns == stamp
+
+
+def test_tampered_meta_is_not_finished(tmp_path, smoke_run):
+    fake = tmp_path / "run"
+    fake.mkdir()
+    m = _meta(smoke_run)
+    (fake / "meta.json").write_text(json.dumps(m))
+    (fake / "DONE").write_text(_meta_hash(m))
+    assert is_finished(fake)
+    m["status"] = "running"
+    (fake / "meta.json").write_text(json.dumps(m))
+    assert not is_finished(fake)
+
+
+def test_broken_deck_gives_error_with_log_tail(tmp_path, monkeypatch):
+    import dem_inputs.runner as runner
+    real = runner.render
+    monkeypatch.setattr(runner, "render", lambda s, p=None: real(s, p).replace(
+        "create_box      4 box", "create_box      4 box\nfix             broken all no_such_fix_style", 1))
+    with pytest.raises(RunError) as e:
+        ensure_run(_short_smoke(), tmp_path, **QUIET)
+    msg = str(e.value)
+    assert "ERROR" in msg and "Invalid fix style" in msg and str(tmp_path) in msg and "| " in msg
+    run = e.value.run_dir
+    assert run is not None and not (run / "DONE").exists()
+
+
+def test_missing_binary_on_path(tmp_path, monkeypatch):
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(RunError, match=r"LIGGGHTS binary 'liggghts' not found on PATH.*make setup"):
+        ensure_run(_short_smoke(), tmp_path, **QUIET)
+
+
+def test_missing_binary_by_name(tmp_path):
+    with pytest.raises(RunError, match=r"'liggghts-nowhere' not found"):
+        ensure_run(_short_smoke(), tmp_path, binary="liggghts-nowhere", **QUIET)
+
+
+def test_timestep_warnings_beyond_threshold_fail(tmp_path):
+    scene = _short_smoke(timestep_rayleigh_fraction=0.3, timestep_warn_fraction=0.2)
+    with pytest.raises(RunError, match=r"timestep warnings .*rayleigh time") as e:
+        ensure_run(scene, tmp_path, **QUIET)
+    assert not (e.value.run_dir / "DONE").exists()
+
+
+def test_interrupted_run_is_reported_then_redone(tmp_path):
+    scene = load_scene("smoke")
+    # LIGGGHTS killed one second in: a non-zero exit and a run directory without DONE.
+    with pytest.raises(RunError, match=r"exited with status") as e:
+        ensure_run(scene, tmp_path, launcher="timeout -s TERM 1", **QUIET)
+    run = e.value.run_dir
+    assert not (run / "DONE").exists() and _meta(run)["status"] == "running"
+    done = ensure_run(scene, tmp_path, **QUIET)
+    assert done == run and is_finished(done)
+    aside = run.with_name(run.name + ".unfinished-1")
+    assert aside.is_dir() and not (aside / "DONE").exists()
