@@ -275,7 +275,7 @@ def render(scene: dict, p: dict | None = None) -> str:
         a(f"compute         overlap_max all reduce max c_contacts[{CONTACT_COLUMNS.index('delta') + 1}]")
     else:
         a("compute         contact_delta all pair/gran/local delta   # only for the overlap check (thermo)")
-        a("compute         overlap_max all reduce max c_contact_delta")
+        a("compute         overlap_max all reduce max c_contact_delta[1]")
     if "torque" in dumps:
         a("# Torque the drive must supply: minus the z-torque of the grains on the inner glued layer")
         a("# (lever arm x*fy - y*fx about the axis plus each grain's own torque).")
@@ -289,7 +289,7 @@ def render(scene: dict, p: dict | None = None) -> str:
     a("thermo_style    custom step atoms ke c_overlap_max")
     a("thermo_modify   lost error norm no flush yes")
     a(f"thermo          {p['thermo_every']}")
-    if dumps:
+    if set(dumps) & {"particles", "contacts", "vtk"}:
         a("shell           mkdir dump")
     if "particles" in dumps:
         dp = dumps["particles"]

@@ -181,3 +181,12 @@ def test_interrupted_run_is_reported_then_redone(tmp_path):
     assert done == run and is_finished(done)
     aside = run.with_name(run.name + ".unfinished-1")
     assert aside.is_dir() and not (aside / "DONE").exists()
+
+
+def test_torque_only_scene_runs_and_writes_no_dumps(tmp_path):
+    scene = _short_smoke()
+    scene["outputs"].update(particles=False, contacts=False, vtk=False, torque=True)
+    run = ensure_run(scene, tmp_path, **QUIET)
+    assert not (run / "dump").exists() and (run / "torque.txt").stat().st_size > 0
+    m = _meta(run)
+    assert set(m["dumps"]) == {"torque"} and m["checks"]["max_overlap_over_d"] > 0
