@@ -10,6 +10,7 @@ tail and the run directory.
 from __future__ import annotations
 
 import concurrent.futures
+import fcntl
 import hashlib
 import json
 import os
@@ -85,8 +86,10 @@ def liggghts_version(binary: str = DEFAULT_BINARY) -> str:
     return st.version
 
 
-def run_dir_for(scene: dict, runs_root: Path, ranks: int, version: str) -> tuple[Path, str]:
-    h = scene_hash(scene, ranks, version)
+def run_dir_for(scene: dict, runs_root: Path, ranks: int, version: str, deck: str = "") -> tuple[Path, str]:
+    # The deck text joins the hash (beyond docs/contracts.md): a change of the deck writer changes the
+    # numbers, so it must not reuse runs made with the old deck.
+    h = scene_hash(scene, ranks, version + "\n" + deck)
     return Path(runs_root) / scene["name"] / f"{scene['name']}-{h[:12]}", h
 
 
@@ -189,7 +192,24 @@ def ensure_run(scene: str | dict, runs_root: str | Path = "runs", ranks: int | N
     say = progress or (lambda s: print(s, file=sys.stderr, flush=True))
     exe = find_binary(binary)
     version = liggghts_version(binary)
-    run_dir, h = run_dir_for(sc, Path(runs_root), ranks, version)
+    p = make_plan(sc)
+    deck = render(sc, p)
+    run_dir, h = run_dir_for(sc, Path(runs_root), ranks, version, deck)
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    # One process per run directory: a second one (another pytest session, a second `make dem`) waits
+    # here instead of mistaking a run in progress for an interrupted one.
+    with open(run_dir.parent / f".{run_dir.name}.lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            say(f"[{sc['name']}] another process is running {run_dir}; waiting for it")
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        return _ensure_locked(sc, scene, run_dir, h, p, deck, set_name, version, exe, launcher, ranks, say,
+                              max_timestep_warnings)
+
+
+def _ensure_locked(sc, scene, run_dir, h, p, deck, set_name, version, exe, launcher, ranks, say,
+                   max_timestep_warnings) -> Path:
     if is_finished(run_dir):
         say(f"[{sc['name']}] reusing finished run {run_dir}")
         return run_dir
@@ -197,14 +217,13 @@ def ensure_run(scene: str | dict, runs_root: str | Path = "runs", ranks: int | N
         aside = _move_aside(run_dir)
         say(f"[{sc['name']}] unfinished run found (no valid DONE); moved aside to {aside}, running again")
     run_dir.mkdir(parents=True)
-    p = make_plan(sc)
     if isinstance(scene, dict):
         scene_text = "# scene given as a dict; its canonical form (defaults filled in):\n# " + json.dumps(sc) + "\n"
     else:
         scene_text = scene_path(scene).read_text()
     (run_dir / "scene.toml").write_text(scene_text)
     (run_dir / "scene.json").write_text(json.dumps(sc, indent=2, sort_keys=True) + "\n")
-    (run_dir / DECK_NAME).write_text(render(sc, p))
+    (run_dir / DECK_NAME).write_text(deck)
     prefix = shlex.split(launcher.format(ranks=ranks)) if launcher.strip() else []
     stdbuf = shutil.which("stdbuf")
     # stdbuf: without it LIGGGHTS' error messages can be lost when its output goes to a pipe (notes).

@@ -190,3 +190,12 @@ def test_torque_only_scene_runs_and_writes_no_dumps(tmp_path):
     assert not (run / "dump").exists() and (run / "torque.txt").stat().st_size > 0
     m = _meta(run)
     assert set(m["dumps"]) == {"torque"} and m["checks"]["max_overlap_over_d"] > 0
+
+
+def test_concurrent_callers_share_one_run(tmp_path):
+    import concurrent.futures
+    scene = _short_smoke()
+    with concurrent.futures.ThreadPoolExecutor(2) as ex:
+        runs = list(ex.map(lambda _: ensure_run(copy.deepcopy(scene), tmp_path, **QUIET), range(2)))
+    assert runs[0] == runs[1] and is_finished(runs[0])
+    assert not list(runs[0].parent.glob("*.unfinished-*"))      # the waiting caller did not redo it
