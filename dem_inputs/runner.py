@@ -34,6 +34,8 @@ DEFAULT_LAUNCHER = "mpirun -np {ranks}"
 DEFAULT_BINARY = "liggghts"
 DECK_NAME = "in.couette"
 SCHEMA = 1
+# Bump when what the runner writes into a run directory changes: it joins the hash, so old runs are not reused.
+RUN_FORMAT = 2
 _version_cache: dict[str, str] = {}
 
 
@@ -89,7 +91,7 @@ def liggghts_version(binary: str = DEFAULT_BINARY) -> str:
 def run_dir_for(scene: dict, runs_root: Path, ranks: int, version: str, deck: str = "") -> tuple[Path, str]:
     # The deck text joins the hash (beyond docs/contracts.md): a change of the deck writer changes the
     # numbers, so it must not reuse runs made with the old deck.
-    h = scene_hash(scene, ranks, version + "\n" + deck)
+    h = scene_hash(scene, ranks, f"{version}\nrun format {RUN_FORMAT}\n{deck}")
     return Path(runs_root) / scene["name"] / f"{scene['name']}-{h[:12]}", h
 
 
@@ -302,6 +304,12 @@ def _finish(run_dir: Path, meta: dict, p: dict, st: LogState, phase_t: dict, wal
             n_mobile = ph.atoms - meta["grains"]["n_inner_wall"] - meta["grains"]["n_outer_wall"]
     loop = sum(ph["wall_time_s"] or 0 for ph in meta["phases"])
     meta["grains"]["n_mobile"] = n_mobile
+    if log.processor_grid:
+        meta["launch"]["processors"] = list(log.processor_grid)
+    if "vtk" in meta["dumps"]:
+        pattern = meta["dumps"]["vtk"]["files"][0]
+        meta["dumps"]["vtk"]["pattern"] = pattern
+        meta["dumps"]["vtk"]["files"] = sorted(str(f.relative_to(run_dir)) for f in run_dir.glob(pattern))
     meta["performance"] = {"wall_time_s": wall, "loop_time_s": loop,
                            "grain_steps_per_s": (n_mobile or 0) * p["total_steps"] / loop if loop else None,
                            "grain_steps_counts": "mobile grains x steps / sum of LIGGGHTS loop times"}

@@ -26,6 +26,7 @@ _KV = re.compile(r"(\w+)=(\S+)")
 _LOOP = re.compile(r"^Loop time of (?P<t>\S+) on (?P<p>\d+) procs for (?P<n>\d+) steps with (?P<a>\d+) atoms")
 _LOST = re.compile(r"Lost atoms: original (?P<orig>\d+) current (?P<cur>\d+)")
 _TIMESTEP_WARNING = re.compile(r"time-step is .* of (rayleigh|hertz) time|time step too large|time step way too large")
+_GRID = re.compile(r"^(?P<px>\d+) by (?P<py>\d+) by (?P<pz>\d+) MPI processor grid")
 _ERROR = re.compile(r"^(ERROR|ERROR on proc \d+)\b|^\[.*\] \*\*\* An error|MPI_ABORT was invoked")
 
 
@@ -61,6 +62,7 @@ class LogState:
     timestep_warnings: list[tuple[int, str]] = field(default_factory=list)
     errors: list[tuple[int, str]] = field(default_factory=list)
     lost_atoms: tuple[int, int] | None = None
+    processor_grid: tuple[int, int, int] | None = None
     protocol_done: bool = False
     last_step: int | None = None
     lineno: int = 0
@@ -78,6 +80,9 @@ class LogState:
             return
         if self.version is None and (m := _VERSION.match(s)):
             self.version = m.group("v").strip()
+            return
+        if self.processor_grid is None and (m := _GRID.match(s)):
+            self.processor_grid = (int(m.group("px")), int(m.group("py")), int(m.group("pz")))
             return
         if m := _PHASE_BEGIN.match(s):
             kv = dict(_KV.findall(m.group("rest")))

@@ -6,6 +6,7 @@ import pytest
 from compare.io.log import LogError, parse_log
 
 LOG = """LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0, compiled 2022-01-26)
+  2 by 1 by 1 MPI processor grid
 PHASE_BEGIN fill kind=fill drive=0 steps=100 step_start=0 step_end=100 index=1 of=2
     Step    Atoms         KinEng       overlap_
        0      655              0         -1e+20
@@ -23,7 +24,7 @@ WARNING: something else
 
 def test_phases_thermo_and_warnings():
     st = parse_log(LOG)
-    assert st.version == "LIGGGHTS-PUBLIC 3.8.0"
+    assert st.version == "LIGGGHTS-PUBLIC 3.8.0" and st.processor_grid == (2, 1, 1)
     assert [p.name for p in st.phases] == ["fill", "shear"]
     assert st.phases[0].ended and st.phases[0].loop_time_s == pytest.approx(0.23535)
     assert st.phases[0].atoms == 1180 and not st.phases[1].ended

@@ -56,6 +56,8 @@ def test_smoke_run_finished_with_contract_files(smoke_run):
     assert m["grains"]["n_mobile"] > 0 and m["performance"]["grain_steps_per_s"] > 0
     assert all(ph["wall_time_s"] is not None and ph["wall_time_s"] > 0 for ph in m["phases"])
     assert m["liggghts"]["version"].startswith("LIGGGHTS")
+    assert m["launch"]["processors"] == [1, 1, 1] and m["launch"]["ranks"] == 1
+    assert m["dumps"]["vtk"]["files"] and all((smoke_run / f).is_file() for f in m["dumps"]["vtk"]["files"])
 
 
 def test_phases_come_in_order(smoke_run):
