@@ -17,6 +17,7 @@ import os
 import platform
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -37,6 +38,25 @@ SCHEMA = 1
 # Bump when what the runner writes into a run directory changes: it joins the hash, so old runs are not reused.
 RUN_FORMAT = 2
 _version_cache: dict[str, str] = {}
+_live: set[subprocess.Popen] = set()       # LIGGGHTS launches in flight (stopped on SIGTERM / Ctrl-C)
+
+
+def _stop_live() -> None:
+    for proc in list(_live):
+        if proc.poll() is None:
+            proc.terminate()
+
+
+def _on_sigterm(signum, frame):
+    # A killed runner must not leave LIGGGHTS running (mpirun does not always pass SIGTERM on in time).
+    _stop_live()
+    raise KeyboardInterrupt
+
+
+def _install_sigterm() -> None:
+    if threading.current_thread() is threading.main_thread():
+        if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+            signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 class RunError(RuntimeError):
@@ -183,6 +203,7 @@ def ensure_run(scene: str | dict, runs_root: str | Path = "runs", ranks: int | N
     (default: print to stderr).
     """
     sc = load_scene(scene) if not isinstance(scene, dict) else scene
+    _install_sigterm()
     binary = binary or os.environ.get("DEM_LIGGGHTS", DEFAULT_BINARY)
     launcher = launcher if launcher is not None else os.environ.get("DEM_LAUNCHER", DEFAULT_LAUNCHER)
     ranks = int(ranks or sc["run"]["ranks"])
@@ -245,6 +266,7 @@ def _ensure_locked(sc, scene, run_dir, h, p, deck, set_name, version, exe, launc
         except OSError as e:
             raise RunError(f"cannot start {command[0]!r}: {e}. Check the launcher template {launcher!r}.",
                            run_dir) from None
+        _live.add(proc)
         last_say = 0.0
         try:
             for line in proc.stdout:
@@ -276,6 +298,8 @@ def _ensure_locked(sc, scene, run_dir, h, p, deck, set_name, version, exe, launc
             proc.terminate()
             proc.wait()
             raise RunError("interrupted; the run stays unfinished (no DONE) and will be redone", run_dir) from None
+        finally:
+            _live.discard(proc)
         rc = proc.wait()
     tail = _tail(run_dir / "screen.txt")
     if failure:
@@ -345,6 +369,13 @@ def ensure_runs(name_or_set: str, runs_root: str | Path = "runs", ranks: int | N
 
     if jobs <= 1 or len(names) == 1:
         return [one(n) for n in names]
-    with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as ex:
+    _install_sigterm()
+    ex = concurrent.futures.ThreadPoolExecutor(max_workers=jobs)
+    try:
         futures = [ex.submit(one, n) for n in names]
         return [f.result() for f in futures]
+    except BaseException:
+        _stop_live()          # Ctrl-C / SIGTERM reach the main thread only: stop the other scenes' runs
+        raise
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)

@@ -201,3 +201,25 @@ def test_concurrent_callers_share_one_run(tmp_path):
         runs = list(ex.map(lambda _: ensure_run(copy.deepcopy(scene), tmp_path, **QUIET), range(2)))
     assert runs[0] == runs[1] and is_finished(runs[0])
     assert not list(runs[0].parent.glob("*.unfinished-*"))      # the waiting caller did not redo it
+
+
+def test_sigterm_to_the_runner_stops_liggghts(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+    code = ("import sys; from dem_inputs import ensure_run, load_scene; "
+            f"ensure_run(load_scene('smoke'), {str(tmp_path)!r}, progress=lambda s: None)")
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=os.getcwd(), stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while not list(tmp_path.glob("smoke/*/screen.txt")) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    err = proc.communicate(timeout=30)[1]
+    assert proc.returncode != 0 and "interrupted; the run stays unfinished" in err
+    run = next(tmp_path.glob("smoke/smoke-*"))
+    assert not (run / "DONE").exists()
+    size = (run / "log.liggghts").stat().st_size          # written by LIGGGHTS itself
+    time.sleep(1.5)
+    assert (run / "log.liggghts").stat().st_size == size  # LIGGGHTS is gone, not running on unseen
