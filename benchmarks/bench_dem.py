@@ -22,8 +22,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dem_inputs import ensure_run  # noqa: E402
-from dem_inputs.scene import SCENES_DIR, validate  # noqa: E402
+from dem_inputs import ensure_run
+from dem_inputs.scene import SCENES_DIR, validate
 
 SHORT = [("fill", "fill", 0, 0.4), ("settle", "settle", 0, 0.2), ("prepare", "shear", -1, 0.3),
          ("reverse", "shear", 1, 0.3)]
@@ -86,8 +86,8 @@ def main() -> int:
                   flush=True)
     results["load_average_end"] = os.getloadavg()
     (out / "dem.json").write_text(json.dumps(results, indent=2) + "\n")
-    lines = ["| scene | grains | grain-steps/s, 1 rank | 2 ranks | 2/1 speed-up | no outputs, 1 rank | "
-             "output overhead | dump bytes |",
+    lines = [("| scene | grains | grain-steps/s, 1 rank | 2 ranks | 2/1 speed-up | no outputs, 1 rank | "
+              "output overhead | dump bytes |"),
              "|---|---|---|---|---|---|---|---|"]
     for name, r in results["scenes"].items():
         a, b, c = r["outputs_1rank"], r["outputs_2ranks"], r["no_outputs_1rank"]

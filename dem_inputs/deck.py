@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import math
 
-from .scene import INSERT_FRACTION
-
 TYPE_MOBILE, TYPE_INNER, TYPE_OUTER, TYPE_BOTTOM = 1, 2, 3, 4  # 4: material of the bottom plate only
 N_TYPES = 4
 PARTICLE_COLUMNS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
@@ -57,10 +55,10 @@ def glued_layer(r_centre: float, d: float, z_top: float, z0: float) -> dict:
     level or upward, never wedged down into the corner and ground (a row resting on the plate, z0 = d/2,
     doubled the largest overlap there). Neighbours in a row are a chord >= d apart.
     """
-    n_phi = int(math.floor(math.pi / math.asin(min(1.0, d / (2 * r_centre)))))
+    n_phi = math.floor(math.pi / math.asin(min(1.0, d / (2 * r_centre))))
     chord = 2 * r_centre * math.sin(math.pi / n_phi)
     dz = math.sqrt(max(d**2 - (chord / 2) ** 2, (0.5 * d) ** 2))
-    n_rows = int(math.floor((z_top - z0) / dz)) + 1
+    n_rows = math.floor((z_top - z0) / dz) + 1
     return {"r": r_centre, "d": d, "n_phi": n_phi, "n_rows": n_rows, "dz": dz, "z0": z0,
             "n": n_phi * n_rows}
 
@@ -95,11 +93,11 @@ def plan(scene: dict) -> dict:
     r_drive = inner["r"]
     omega = nu["wall_speed"] / r_drive
     v_mean = sum(math.pi * s**3 / 6 for s in sizes) / len(sizes)
-    n_mobile = int(round(gr["packing_fraction"] * math.pi * (r_hi**2 - r_lo**2) * g["fill_height"] / v_mean))
+    n_mobile = round(gr["packing_fraction"] * math.pi * (r_hi**2 - r_lo**2) * g["fill_height"] / v_mean)
     steps_per_d = d / (nu["wall_speed"] * dt)
 
     def every(travel_d: float) -> int:
-        return max(1, int(round(travel_d * steps_per_d)))
+        return max(1, round(travel_d * steps_per_d))
 
     phases, step, theta = [], 0, 0.0
     for p in scene["phases"]:
@@ -158,7 +156,7 @@ def _f(x: float) -> str:
 def render(scene: dict, p: dict | None = None) -> str:
     """The LIGGGHTS deck for a validated scene (pure). Run it with ``liggghts -in in.couette``."""
     p = p or plan(scene)
-    g, gr, nu, out = p["geometry"], scene["grains"], scene["numerics"], scene["outputs"]
+    g, gr, nu = p["geometry"], scene["grains"], scene["numerics"]
     d, dt = p["d_mean"], p["dt"]
     L = []
     a = L.append
@@ -203,8 +201,8 @@ def render(scene: dict, p: dict | None = None) -> str:
     E, nu_p, e, mu = gr["youngs_modulus"], gr["poisson"], gr["restitution"], gr["friction"]
     mu_b = scene["walls"]["bottom_friction"]
     n_t = N_TYPES
-    a(f"fix             m1 all property/global youngsModulus peratomtype " + " ".join([_f(E)] * n_t))
-    a(f"fix             m2 all property/global poissonsRatio peratomtype " + " ".join([_f(nu_p)] * n_t))
+    a("fix             m1 all property/global youngsModulus peratomtype " + " ".join([_f(E)] * n_t))
+    a("fix             m2 all property/global poissonsRatio peratomtype " + " ".join([_f(nu_p)] * n_t))
     a(f"fix             m3 all property/global coefficientRestitution peratomtypepair {n_t} "
       + " ".join([_f(e)] * n_t * n_t))
     # Friction matrix: grains and glued grains mu; the bottom plate (type 4) mu_bottom against everything.

@@ -13,6 +13,7 @@ import concurrent.futures
 import fcntl
 import hashlib
 import json
+import math
 import os
 import platform
 import shlex
@@ -54,9 +55,9 @@ def _on_sigterm(signum, frame):
 
 
 def _install_sigterm() -> None:
-    if threading.current_thread() is threading.main_thread():
-        if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
-            signal.signal(signal.SIGTERM, _on_sigterm)
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+        signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 class RunError(RuntimeError):
@@ -97,7 +98,7 @@ def liggghts_version(binary: str = DEFAULT_BINARY) -> str:
         return _version_cache[path]
     try:
         out = subprocess.run([path, "-echo", "none", "-log", "none"], input="", capture_output=True, text=True,
-                             timeout=60, env=_env(), cwd="/tmp").stdout
+                             timeout=60, env=_env(), cwd="/tmp", check=False).stdout
     except (OSError, subprocess.TimeoutExpired) as e:
         raise RunError(f"cannot run {path} to read its version: {e}") from None
     st = LogState(source=path)
@@ -187,7 +188,7 @@ def _format_progress(scene: str, prog: dict, total: int, t0: float) -> str:
     done = prog["total_done"]
     el = time.monotonic() - t0
     eta = (total - done) * el / done if done > 0 else float("nan")
-    eta_s = f"{eta:5.0f}s" if eta == eta else "   ?s"
+    eta_s = "   ?s" if math.isnan(eta) else f"{eta:5.0f}s"
     return (f"[{scene}] phase {prog['index']}/{prog['of']} {prog['phase'] or '-':<10} "
             f"step {done}/{total} ({100 * done / max(total, 1):5.1f} %) ETA {eta_s}")
 

@@ -36,7 +36,7 @@ def _frac(v):
 
 
 def _prime(v):
-    return v > 10000 and all(v % p for p in range(2, int(math.isqrt(v)) + 1))
+    return v > 10000 and all(v % p for p in range(2, math.isqrt(v) + 1))
 
 
 # section -> key -> (types, default, check, what the check means)
@@ -121,7 +121,7 @@ PHASE_SCHEMA: dict[str, tuple] = {
 
 
 def _check(value, spec, where: str, src: str):
-    types, default, check, meaning = spec
+    types, _default, check, meaning = spec
     if isinstance(value, bool) and bool not in types:
         raise SceneError(f"{src}: {where} = {value!r}: expected {types[0].__name__}")
     if not isinstance(value, types):

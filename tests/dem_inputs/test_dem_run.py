@@ -142,7 +142,7 @@ def test_tampered_meta_is_not_finished(tmp_path, smoke_run):
 
 
 def test_broken_deck_gives_error_with_log_tail(tmp_path, monkeypatch):
-    import dem_inputs.runner as runner
+    from dem_inputs import runner
     real = runner.render
     monkeypatch.setattr(runner, "render", lambda s, p=None: real(s, p).replace(
         "create_box      4 box", "create_box      4 box\nfix             broken all no_such_fix_style", 1))

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+import itertools
 import tomllib
 
 import pytest
@@ -139,7 +140,7 @@ def test_contacts_carry_only_the_needed_columns():
 def test_phase_plan_is_contiguous_and_theta_follows_drive():
     p = plan(load_scene("smoke"))
     ph = p["phases"]
-    for a, b in zip(ph, ph[1:]):
+    for a, b in itertools.pairwise(ph):
         assert a["step_end"] == b["step_start"] and a["theta_end"] == b["theta_start"]
     for x in ph:
         expect = x["drive"] * p["drive"]["omega"] * x["steps"] * p["dt"]
