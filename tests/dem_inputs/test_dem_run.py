@@ -93,6 +93,23 @@ def test_inner_wall_turns_by_the_prescribed_angle_and_stands_still_in_stops(smok
             assert sel.sum() >= 2 and np.ptp(theta[sel]) < 1e-9   # at rest: not a stale velocity drift
 
 
+def test_wall_grains_have_no_velocity_during_stops(smoke_run):
+    m = _meta(smoke_run)
+    cols = m["dumps"]["particles"]["columns"]
+    ci = {c: i for i, c in enumerate(cols)}
+    stops = [(p["step_start"], p["step_end"]) for p in m["phases"] if p["kind"] == "stop"]
+    stopped, moving = 0, 0
+    for step, a in read_particles_bin(smoke_run / m["dumps"]["particles"]["files"][0], cols):
+        w = a[a[:, ci["type"]] == 2]
+        v = np.abs(w[:, [ci["vx"], ci["vy"], ci["vz"]]]).max()
+        if any(lo < step <= hi for lo, hi in stops):
+            assert v == 0.0, f"inner wall grains move at step {step} during a stop"
+            stopped += 1
+        elif v > 0:
+            moving += 1                                      # and they do move while shearing
+    assert stopped >= 3 and moving > 10
+
+
 def test_glued_grains_are_rigid_with_the_wall(smoke_run):
     m = _meta(smoke_run)
     cols = m["dumps"]["particles"]["columns"]
