@@ -172,7 +172,6 @@ def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, p
             "torque_steady": float(t_ss),
             "torque_restart_same_over_steady": float(np.mean(same)),
             "torque_after_reversal_over_steady": float(np.mean(-rv_early)),
-            "torque_min_after_reversal_over_steady": float(np.min(-rv_early)),
             "travel_to_recover_90pct_d": float(rv_travel[rec[0]] - rv_travel[0]) if rec.size else float("nan"),
             "window_d": window_d,
         })
@@ -238,7 +237,7 @@ class RunAnalysis:
     steady: pd.DataFrame
     disp: pd.DataFrame
     torque: pd.DataFrame | None
-    fabric: dict | None            # weighting name -> fabric table
+    fabric: pd.DataFrame | None    # fabric table (all weightings, see compare.tables)
     stress: pd.DataFrame | None
     data: FitData | None = None
     fit: object = None             # FitResult

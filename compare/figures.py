@@ -39,6 +39,9 @@ def _shade_phases(ax, ra: RunAnalysis, x0_step: float, x_per_step: float):
             ax.axvspan(x0, x1, color="0.88", lw=0)
         elif ra.proto.phases.index(p) == ra.proto.i_rev:
             ax.axvspan(x0, x1, color="#fde0dd", lw=0)
+        lo, hi = ax.get_xlim()
+        if (x0 + x1) / 2 < lo or (x0 + x1) / 2 > hi:
+            continue
         ax.text((x0 + x1) / 2, 1.0, {"stop": "stop", "shear": "+" if p["drive"] > 0 else "−"}[p["kind"]],
                 transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=7)
 
@@ -54,11 +57,12 @@ def fig_ring_omega(runs: list[RunAnalysis]):
         for c, (ring, g) in zip(_ring_colors(n), rings.groupby("ring")):
             ax.plot(g["time"] - t_first, g["omega"] / ra.proto.omega, ".-", ms=2, lw=0.6, color=c,
                     label=f"ring {ring + 1}, r = {1e3 * g['r_mid'].iloc[0]:.1f} mm")
+        ax.set_xlim(0, rings["time"].max() - t_first)
         _shade_phases(ax, ra, t_first / dt, dt)
         ax.set_yscale("symlog", linthresh=1e-3)
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel(r"$\omega_{ring}/\omega_{wall}$")
-        ax.set_title(ra.label, loc="left")
+        ax.set_title(ra.label, loc="left", pad=12)
         ax.legend(ncol=3, loc="lower left")
     axes[-1, 0].set_xlabel("time since the first shear (s)")
     return fig
@@ -113,13 +117,13 @@ def fig_torque(runs: list[RunAnalysis]):
             s_ref = abs(np.interp(ra.data.t_rev, cv["tau"], cv["s_in"]))
             ok = np.isfinite(t) & (t >= t0)
             ax.plot((t[ok] - t0) * scale, cv["s_in"][ok] / s_ref, "-", color="tab:red", lw=1.2, label="STZ")
+        ax.set_xlim(0, (tq["time"].max() - t0) * scale)
         _shade_phases(ax, ra, t0 / dt, dt * scale)
-        ax.set_xlim(left=0)
         ax.axhline(0, color="k", lw=0.5)
         ax.set_xlabel(r"$\omega r_{in} t$ ($d$)")
         if k == 0:
             ax.set_ylabel("torque / steady torque")
-        ax.set_title(f"({chr(97 + k)}) {ra.label}", loc="left")
+        ax.set_title(f"({chr(97 + k)}) {ra.label}", loc="left", pad=12)
         ax.legend(loc="lower right")
     return fig
 
@@ -144,7 +148,8 @@ def fig_m_fabric(runs: list[RunAnalysis]):
         ax.set_ylabel(r"$m$ (lines STZ, points $a_{r\theta}/a^*$)")
         ax.set_title(f"{ra.label}: {mt['weighting']} fabric, a* = {mt['a_star']:.3g}", loc="left")
         ax.legend(ncol=2, loc="lower right")
-        lim = [-1.2, 1.2]
+        big = max(1.2, float(np.nanmax(np.abs(mt["m_dem"]))) * 1.05)
+        lim = [-big, big]
         axs.plot(lim, lim, "k--", lw=0.6)
         axs.set_xlim(lim)
         axs.set_ylim(lim)

@@ -21,9 +21,8 @@ from . import analysis, fabric_to_m, figures, report, tracking
 from .analysis import RunAnalysis
 from .fit import FitError, FitResult, fit, initial_estimates
 
-FABRIC_VARIANTS = {"number": {"weighting": "number", "strong": False},
-                   "force": {"weighting": "force", "strong": False},
-                   "strong": {"weighting": "number", "strong": True}}
+# fabric variants: the column of the fabric table holding each one's r-theta component
+FABRIC_VARIANTS = {"number": "F_rt", "force": "fn_F_rt", "strong": "strong_F_rt"}
 FIT_VERSION = 1
 
 
@@ -60,7 +59,7 @@ def load_tables(run, n_rings: int, proto: analysis.Protocol) -> dict:
            "torque": tables.torque(run) if "torque" in dumps else None,
            "fabric": None, "stress": None}
     if "contacts" in dumps:
-        out["fabric"] = {k: tables.fabric(run, n_rings=n_rings, **v) for k, v in FABRIC_VARIANTS.items()}
+        out["fabric"] = tables.fabric(run, n_rings=n_rings)
         out["stress"] = tables.stress(run, n_rings=n_rings)
     return out
 
@@ -100,7 +99,7 @@ def cached_fit(ra: RunAnalysis, cache_dir: Path, options: dict) -> FitResult:
 
 def m_tracking(ra: RunAnalysis) -> dict | None:
     """m_STZ against m_DEM = a_rt / a* per ring after reversal, for each fabric variant; the best is kept."""
-    if not ra.fabric or ra.fit is None:
+    if ra.fabric is None or ra.fit is None:
         return None
     proto, meta = ra.proto, ra.meta
     d = meta["grains"]["d_mean"]
@@ -109,8 +108,9 @@ def m_tracking(ra: RunAnalysis) -> dict | None:
     ph = proto.phase_before
     rev = proto.phases[proto.i_rev]
     variants = {}
-    for name, fab in ra.fabric.items():
-        piv = fab.pivot_table(index="step", columns="ring", values="F_rt") * proto.sign
+    fab = ra.fabric
+    for name, column in FABRIC_VARIANTS.items():
+        piv = fab.pivot_table(index="step", columns="ring", values=column, dropna=False) * proto.sign
         r = fab.groupby("ring")["r_mid"].first().reindex(piv.columns).to_numpy()
         steps = piv.index.to_numpy()
         steady = analysis.in_phase(steps, ph, second_half=True)
@@ -208,10 +208,8 @@ def dem_error_cost(ra: RunAnalysis) -> pd.DataFrame:
     inner = ra.rings[(ra.rings["ring"] == 0) & analysis.in_phase(ra.rings["step"], ph, second_half=True)]
     series["omega ring 1"] = (inner["step"].to_numpy(), inner["omega"].to_numpy())
     for obs, (steps, x) in series.items():
-        for frac in (0.125, 0.25, 0.5, 1.0):
-            k = max(int(len(x) * frac), 4)
-            if k > len(x):
-                continue
+        sizes = sorted({int(len(x) * f) for f in (0.125, 0.25, 0.5, 1.0)} - {0, 1, 2, 3})
+        for k in sizes:
             xs = x[-k:]
             span = steps[-1] - steps[-k]
             cost = span * n / gsps if gsps else float(span)

@@ -141,9 +141,8 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
         rows.append([ra.label, f"{o['rings_jammed']} of {len(o['steady_omega_norm'])} below {o['jam_threshold']:g} "
                      f"(omega/omega_wall: {prof})",
                      _f(o.get("torque_restart_same_over_steady")),
-                     f"{_f(o.get('torque_after_reversal_over_steady'))} "
-                     f"(min {_f(o.get('torque_min_after_reversal_over_steady'))}), "
-                     f"90 % after {_f(o.get('travel_to_recover_90pct_d'))} d",
+                     f"{_f(o.get('torque_after_reversal_over_steady'))}; "
+                     f"90 % of steady after {_f(o.get('travel_to_recover_90pct_d'))} d",
                      ", ".join(_f(x, ".2g") for x in o.get("jammed_rings_transient_over_steady", [])) or "–"])
     doc.table(["run", "1. localisation: jammed rings in steady shear",
                "2. restart same direction: torque/steady over the first d",
