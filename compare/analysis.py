@@ -81,6 +81,18 @@ def tau_of_theta(theta: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.abs(np.diff(theta)))]) if theta.size else theta
 
 
+def tau_of_steps(proto: Protocol, steps) -> np.ndarray:
+    """Accumulated |Theta| (rad since the first shear) at the given steps; linear within a phase."""
+    steps = np.asarray(steps, float)
+    out = np.zeros(steps.shape)
+    for i, p in enumerate(proto.phases):
+        lo, hi = p["step_start"], p["step_end"]
+        L = abs(p["theta_end"] - p["theta_start"])
+        sel = steps >= lo
+        out[sel] = proto.tau_start[i] + L * np.clip((steps[sel] - lo) / max(hi - lo, 1), 0.0, 1.0)
+    return out
+
+
 def in_phase(steps, phase, second_half=False) -> np.ndarray:
     steps = np.asarray(steps)
     lo, hi = phase["step_start"], phase["step_end"]
@@ -182,14 +194,14 @@ def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, p
     if not sub.empty:
         t0 = sub["time"].min()
         early_sub = sub[(sub["time"] - t0) * proto.omega * r_drive / d <= 2.0 * window_d]
-        ratios = []
+        jammed = []
         for _, row in steady.iterrows():
             if abs(row["omega_norm"]) >= jam_threshold:
                 continue
             w = early_sub[early_sub["ring"] == row["ring"]]["omega"].to_numpy() * rev["drive"] / proto.omega
-            ss = max(abs(row["omega_norm"]), 1e-12)
-            ratios.append(float(np.mean(w) / ss))
-        out["jammed_rings_transient_over_steady"] = ratios
+            jammed.append({"ring": int(row["ring"]), "steady": float(row["omega_norm"]),
+                           "transient": float(np.mean(w))})
+        out["jammed_rings_after_reversal"] = jammed
         out["transient_window_d"] = 2.0 * window_d
     return out
 

@@ -18,11 +18,15 @@ def m_steady(r, r_f, drive: int, stress_law: str = "1/r") -> np.ndarray:
     return drive * np.where(s > 1.0, 1.0 / s, 1.0)
 
 
-def a_star_from_steady(a_rt_steady, r, r_f, drive: int, stress_law: str = "1/r") -> float:
-    """Scale a* such that a_rt ~ a* m_steady(r) in steady shear (least squares over rings)."""
+def a_star_from_steady(a_rt_steady, m_ref) -> float:
+    """Scale a* such that a_rt ~ a* m in steady shear (least squares over rings).
+
+    m_ref is the reference m per ring: the ideal steady profile `m_steady`, or the fitted model's m at the
+    same frames (in a jammed region the model's m stays where the preparation left it, not at sign(s)).
+    """
     a = np.asarray(a_rt_steady, float)
-    m = m_steady(r, r_f, drive, stress_law)
-    ok = np.isfinite(a)
+    m = np.asarray(m_ref, float)
+    ok = np.isfinite(a) & np.isfinite(m)
     if not ok.any():
         raise ValueError("no ring with a finite fabric in steady state")
     return float(a[ok] @ m[ok] / (m[ok] @ m[ok]))

@@ -4,6 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -47,30 +48,34 @@ def _shade_phases(ax, ra: RunAnalysis, x0_step: float, x_per_step: float):
 
 
 def fig_ring_omega(runs: list[RunAnalysis]):
-    """Fig. 1: ring angular velocities through stop, restart and reverse."""
-    fig, axes = plt.subplots(len(runs), 1, figsize=(6.5, 2.6 * len(runs)), squeeze=False)
-    for ax, ra in zip(axes[:, 0], runs):
+    """Fig. 1: ring angular velocities through stop, restart and reverse (linear, and |omega| on a log scale)."""
+    fig, axes = plt.subplots(len(runs), 2, figsize=(9.0, 2.7 * len(runs)), squeeze=False, layout="constrained")
+    for (ax, axl), ra in zip(axes, runs):
         dt = ra.meta["timestep"]
         t_first = ra.proto.phases[0]["step_start"] * dt
         rings = ra.rings[ra.rings["step"] * dt >= t_first]
         n = rings["ring"].nunique()
         for c, (ring, g) in zip(_ring_colors(n), rings.groupby("ring")):
-            ax.plot(g["time"] - t_first, g["omega"] / ra.proto.omega, ".-", ms=2, lw=0.6, color=c,
-                    label=f"ring {ring + 1}, r = {1e3 * g['r_mid'].iloc[0]:.1f} mm")
-        ax.set_xlim(0, rings["time"].max() - t_first)
-        _shade_phases(ax, ra, t_first / dt, dt)
-        ax.set_yscale("symlog", linthresh=1e-3)
+            t = g["time"] - t_first
+            w = g["omega"] / ra.proto.omega
+            ax.plot(t, w, ".-", ms=2, lw=0.6, color=c, label=f"ring {ring + 1}, r = {1e3 * g['r_mid'].iloc[0]:.1f} mm")
+            axl.semilogy(t, np.abs(w), "-", lw=0.7, color=c)
+        for a in (ax, axl):
+            a.set_xlim(0, rings["time"].max() - t_first)
+            _shade_phases(a, ra, t_first / dt, dt)
+            a.set_xlabel("time since the first shear (s)")
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel(r"$\omega_{ring}/\omega_{wall}$")
+        axl.set_ylabel(r"$|\omega_{ring}|/\omega_{wall}$")
+        axl.set_ylim(1e-5, 2)
         ax.set_title(ra.label, loc="left", pad=12)
-        ax.legend(ncol=3, loc="lower left")
-    axes[-1, 0].set_xlabel("time since the first shear (s)")
+        ax.legend(ncol=3, loc="upper left", fontsize=6, framealpha=0.9)
     return fig
 
 
 def fig_displacement(runs: list[RunAnalysis]):
     """Fig. 2: ring displacement after reversal against the inner wall's displacement."""
-    fig, axes = plt.subplots(1, len(runs), figsize=(3.4 * len(runs), 3.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(runs), figsize=(3.6 * len(runs), 3.3), squeeze=False, layout="constrained")
     for k, (ax, ra) in enumerate(zip(axes[0], runs)):
         d = ra.meta["grains"]["d_mean"]
         r_w = ra.cell.r_in
@@ -86,7 +91,7 @@ def fig_displacement(runs: list[RunAnalysis]):
             i0 = np.argmin(np.abs(cv["tau"] - data.t_rev))
             for j, c in enumerate(cols):
                 ax.plot(th * r_w / d, (cv["u"][after, j] - cv["u"][i0, j]) / d, "-", lw=1, color=c)
-        ax.set_xlabel(r"inner wall displacement $r_{in}\Theta$ after reversal ($d$)")
+        ax.set_xlabel(r"wall travel $r_{in}\Theta$ after reversal ($d$)")
         if k == 0:
             ax.set_ylabel(r"ring displacement $u$ after reversal ($d$)")
         ax.set_title(f"({chr(97 + k)}) {ra.label}", loc="left")
@@ -97,7 +102,7 @@ def fig_displacement(runs: list[RunAnalysis]):
 
 def fig_torque(runs: list[RunAnalysis]):
     """Fig. 3: normalised torque against omega r_in t through restart, stop, reverse, stop, restart."""
-    fig, axes = plt.subplots(1, len(runs), figsize=(3.6 * len(runs), 3.0), squeeze=False)
+    fig, axes = plt.subplots(1, len(runs), figsize=(3.8 * len(runs), 3.1), squeeze=False, layout="constrained")
     for k, (ax, ra) in enumerate(zip(axes[0], runs)):
         if ra.torque is None:
             ax.set_axis_off()
@@ -133,7 +138,7 @@ def fig_m_fabric(runs: list[RunAnalysis]):
     runs = [ra for ra in runs if ra.m_track is not None]
     if not runs:
         return None
-    fig, axes = plt.subplots(len(runs), 2, figsize=(7.0, 2.9 * len(runs)), squeeze=False,
+    fig, axes = plt.subplots(len(runs), 2, figsize=(7.5, 3.0 * len(runs)), squeeze=False, layout="constrained",
                              gridspec_kw={"width_ratios": [2, 1]})
     for (ax, axs), ra in zip(axes, runs):
         mt = ra.m_track
@@ -162,16 +167,18 @@ def fig_m_fabric(runs: list[RunAnalysis]):
 
 def fig_error_cost(solver_table, dem_points):
     """Fig. 5: error against run time, (a) the STZ solver, (b) DEM observables' standard error."""
-    fig, (a, b) = plt.subplots(1, 2, figsize=(7.0, 3.0))
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8.0, 3.2), layout="constrained")
     for method, g in solver_table.groupby("method"):
         g = g.sort_values("time_s")
         a.loglog(g["time_s"], g["error"], "o-", ms=3, label=method)
+    a.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     a.set_xlabel("CPU time per solve (s)")
     a.set_ylabel("max relative error")
     a.set_title("(a) STZ solve, paper 1 mm case", loc="left")
     a.legend()
     for (label, obs), g in dem_points.groupby(["run", "observable"]):
         b.loglog(g["cost_s"], g["sem_rel"], "o-", ms=3, label=f"{label}: {obs}")
+    b.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     b.set_xlabel("DEM cost of the averaging window (CPU s)")
     b.set_ylabel("relative standard error")
     b.set_title("(b) DEM steady observables", loc="left")
@@ -184,7 +191,7 @@ def fig_stress(runs: list[RunAnalysis]):
     runs = [ra for ra in runs if ra.stress_law is not None]
     if not runs:
         return None
-    fig, axes = plt.subplots(1, len(runs), figsize=(3.4 * len(runs), 3.0), squeeze=False)
+    fig, axes = plt.subplots(1, len(runs), figsize=(3.8 * len(runs), 3.2), squeeze=False, layout="constrained")
     for k, (ax, ra) in enumerate(zip(axes[0], runs)):
         sl = ra.stress_law
         r = np.asarray(sl["r"])
@@ -200,7 +207,7 @@ def fig_stress(runs: list[RunAnalysis]):
         ax.set_xlabel("r (mm)")
         if k == 0:
             ax.set_ylabel(r"$\sigma_{r\theta}$ (Pa), steady")
-        ax.set_title(f"({chr(97 + k)}) {ra.label}: exponent {sl['k']:.2f} ± {sl['k_se']:.2f}", loc="left")
+        ax.set_title(f"({chr(97 + k)}) {ra.label}\nfitted exponent {sl['k']:.2f} ± {sl['k_se']:.2f}", loc="left")
         ax.legend()
     return fig
 

@@ -107,48 +107,45 @@ def m_tracking(ra: RunAnalysis) -> dict | None:
     params = stz.Params(**values, stress_law=ra.data.stress_law)
     ph = proto.phase_before
     rev = proto.phases[proto.i_rev]
-    variants = {}
     fab = ra.fabric
+    steps_all = np.array(sorted(fab["step"].unique()))
+    steady = analysis.in_phase(steps_all, ph, second_half=True)
+    after = steps_all >= rev["step_start"]
+    if not steady.any():
+        warnings.warn(f"{ra.name}: no contact frame in the steady window of {ph['name']}; m tracking skipped",
+                      stacklevel=2)
+        return None
+    use = steady | after
+    tau = analysis.tau_of_steps(proto, steps_all[use])
+    r = fab.groupby("ring")["r_mid"].first().sort_index().to_numpy()
+    sol = stz.solve(params, ra.data.cell, m0=ra.data.m0, segments=ra.data.segments, tau=tau, radii=r)
+    m_ss = sol.m[steady[use]].mean(axis=0)      # the model's m in the steady window (prepared negative)
+    m_model = sol.m[after[use]]
+    travel = (tau[after[use]] - proto.t_rev) * ra.cell.r_in / d
+    variants = {}
     for name, column in FABRIC_VARIANTS.items():
-        piv = fab.pivot_table(index="step", columns="ring", values=column, dropna=False) * proto.sign
-        r = fab.groupby("ring")["r_mid"].first().reindex(piv.columns).to_numpy()
-        steps = piv.index.to_numpy()
-        steady = analysis.in_phase(steps, ph, second_half=True)
-        if not steady.any():
-            warnings.warn(f"{ra.name}: no contact frame in the steady window of {ph['name']}; m tracking skipped",
-                          stacklevel=2)
-            return None
-        a_ss = np.nanmean(piv.to_numpy()[steady], axis=0)
-        a_star = fabric_to_m.a_star_from_steady(a_ss, r, ra.fit.r_f, drive=-1, stress_law=ra.data.stress_law)
-        after = steps >= rev["step_start"]
-        theta = proto.sign * (np.atleast_1d(ra.run.theta_wall(steps[after])) - rev["theta_start"])
-        # accumulated |Theta| since the protocol's start (robust to any later direction change)
-        tau = proto.t_rev + analysis.tau_of_theta(np.concatenate([[0.0], theta]))[1:]
-        order = np.argsort(tau)
-        sol = stz.solve(params, ra.data.cell, m0=ra.data.m0, segments=ra.data.segments, tau=tau[order], radii=r)
-        m_model = np.empty_like(sol.m)
-        m_model[order] = sol.m
-        m_dem = fabric_to_m.m_dem(piv.to_numpy()[after], a_star)
+        piv = fab.pivot_table(index="step", columns="ring", values=column, dropna=False).reindex(steps_all)
+        a = piv.to_numpy() * proto.sign
+        a_ss = np.nanmean(a[steady], axis=0)
+        a_star = fabric_to_m.a_star_from_steady(a_ss, m_ss)
+        a_star_ideal = fabric_to_m.a_star_from_steady(a_ss, fabric_to_m.m_steady(r, ra.fit.r_f, -1,
+                                                                                  ra.data.stress_law))
+        m_dem = fabric_to_m.m_dem(a[after], a_star)
         ag = tracking.agreement(m_model, m_dem)
-        travel = (tau - proto.t_rev) * ra.cell.r_in / d
         sc_dem = [tracking.sign_change_travel(travel, m_dem[:, j]) for j in range(r.size)]
         sc_model = [tracking.sign_change_travel(travel, m_model[:, j]) for j in range(r.size)]
-        variants[name] = {"weighting": name, "a_star": a_star, "r": r, "travel_d": travel, "m_dem": m_dem,
-                          "m_model": m_model, "agreement": ag, "sign_change_dem_d": sc_dem,
-                          "sign_change_model_d": sc_model, "tau": tau}
+        variants[name] = {"weighting": name, "a_star": a_star, "a_star_ideal": a_star_ideal, "r": r,
+                          "travel_d": travel, "m_dem": m_dem, "m_model": m_model, "agreement": ag,
+                          "sign_change_dem_d": sc_dem, "sign_change_model_d": sc_model, "tau": tau[after[use]]}
     best = min(variants.values(), key=lambda v: v["agreement"]["rms"])
     # lambda from the fabric alone (other parameters at the kinematic fit; a* does not depend on lambda)
     from scipy.optimize import minimize_scalar
 
     def cost(loglam):
         p = stz.Params(**{**values, "lam": float(np.exp(loglam))}, stress_law=ra.data.stress_law)
-        order = np.argsort(best["tau"])
-        s = stz.solve(p, ra.data.cell, m0=ra.data.m0, segments=ra.data.segments, tau=best["tau"][order],
+        s = stz.solve(p, ra.data.cell, m0=ra.data.m0, segments=ra.data.segments, tau=best["tau"],
                       radii=best["r"], rtol=1e-4)
-        mm = np.empty_like(s.m)
-        mm[order] = s.m
-        e = mm - best["m_dem"]
-        return float(np.nanmean(e ** 2))
+        return float(np.nanmean((s.m - best["m_dem"]) ** 2))
 
     res = minimize_scalar(cost, bounds=(np.log(1e-4), np.log(0.5)), method="bounded", options={"xatol": 1e-3})
     best["lam_fabric"] = float(np.exp(res.x))
@@ -157,7 +154,7 @@ def m_tracking(ra: RunAnalysis) -> dict | None:
     sd = stz.solve(params, ra.data.cell, m0=ra.data.m0, segments=ra.data.segments, tau=tau_dense, radii=best["r"])
     best["m_model_dense"] = sd.m
     best["travel_model_d"] = (tau_dense - proto.t_rev) * ra.cell.r_in / d
-    best["variants"] = {k: {"a_star": v["a_star"], **v["agreement"],
+    best["variants"] = {k: {"a_star": v["a_star"], "a_star_ideal": v["a_star_ideal"], **v["agreement"],
                             "sign_change_dem_d": v["sign_change_dem_d"],
                             "sign_change_model_d": v["sign_change_model_d"]} for k, v in variants.items()}
     return best

@@ -143,11 +143,12 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
                      _f(o.get("torque_restart_same_over_steady")),
                      f"{_f(o.get('torque_after_reversal_over_steady'))}; "
                      f"90 % of steady after {_f(o.get('travel_to_recover_90pct_d'))} d",
-                     ", ".join(_f(x, ".2g") for x in o.get("jammed_rings_transient_over_steady", [])) or "–"])
+                     "; ".join(f"ring {j['ring'] + 1}: {_f(j['transient'], '.2g')} vs {_f(j['steady'], '.1g')}"
+                               for j in o.get("jammed_rings_after_reversal", [])) or "–"])
     doc.table(["run", "1. localisation: jammed rings in steady shear",
                "2. restart same direction: torque/steady over the first d",
                "3. after reversal: torque/steady over the first d; recovery",
-               "4. previously jammed rings: omega after reversal / steady (first 2 d)"], rows)
+               "4. previously jammed rings: omega/omega_wall in the first 2 d after reversal vs steady"], rows)
     for k in ("fig1", "fig2", "fig3"):
         if _png(figs.get(k)):
             doc.img(_png(figs[k]), {"fig1": "Fig. 1: ring angular velocities (DEM), phases marked; reversal shaded.",
@@ -162,11 +163,15 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
             rows.append([ra.label, "no contact dumps in this run", "", "", "", "", ""])
             continue
         for wname, v in mt["variants"].items():
-            rows.append([ra.label, wname + (" (best)" if wname == mt["weighting"] else ""), _f(v["a_star"]),
+            rows.append([ra.label, wname + (" (best)" if wname == mt["weighting"] else ""),
+                         f"{_f(v['a_star'])} ({_f(v['a_star_ideal'])})",
                          _f(v["pearson_r"], ".3f"), _f(v["rms"], ".3f"),
                          ", ".join(_f(x, ".2g") for x in v["sign_change_dem_d"]),
                          ", ".join(_f(x, ".2g") for x in v["sign_change_model_d"])])
-    doc.table(["run", "fabric", "a*", "Pearson r (m_STZ, m_DEM)", "rms difference",
+    doc.p("m_DEM = a_rt / a*, with a* the least-squares scale between the steady fabric (before the reversal) and "
+          "the fitted model's m at the same frames; in brackets the a* against the ideal steady profile (m = 1/s "
+          "where flowing, sign(s) where jammed), which the model never reaches in rings that stayed jammed.")
+    doc.table(["run", "fabric", "a* (ideal)", "Pearson r (m_STZ, m_DEM)", "rms difference",
                "sign change, DEM (d of travel, per ring)", "sign change, STZ"], rows)
     rows = [[ra.label, _f(ra.fit.values["lam"]), _f(ra.m_track["lam_fabric"])] for ra in runs if ra.m_track]
     if rows:

@@ -54,7 +54,7 @@ def test_fabric_scale_and_tracking_numbers():
     r = np.linspace(0.105, 0.143, 6)
     m = m_steady(r, 0.12, drive=-1)
     assert np.all(m[r > 0.12] == -1.0) and np.allclose(m[r < 0.12], -r[r < 0.12] / 0.12)
-    assert a_star_from_steady(0.07 * m, r, 0.12, drive=-1) == pytest.approx(0.07)
+    assert a_star_from_steady(0.07 * m, m) == pytest.approx(0.07)
     assert a_star_from_transient(0.05 * m, m) == pytest.approx(0.05)
     assert sign_change_travel([0, 1, 2, 3], [-1, -0.5, 0.5, 1]) == pytest.approx(1.5)
     assert np.isnan(sign_change_travel([0, 1, 2], [1, 2, 3]))
