@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -102,6 +103,7 @@ def worker(method: str, fmt: str, path: str) -> dict:
     else:
         import compare.io  # noqa: F401
     base = _rss("VmRSS")
+    ru0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     frames, checksum, extra = 0, 0.0, {}
     if method == "raw":
@@ -152,20 +154,38 @@ def worker(method: str, fmt: str, path: str) -> dict:
     else:
         raise SystemExit(f"unknown method {method}")
     secs = time.perf_counter() - t0
-    return {"seconds": secs, "frames": frames, "checksum": checksum,
+    ru1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)    # all threads of the process
+    return {"seconds": secs, "cpu_s": cpu, "frames": frames, "checksum": checksum,
             "peak_mb": _rss("VmHWM") - base, **extra}
 
 
-def run_worker(python, method, fmt, path, repeat):
-    best = None
+def run_once(python, method, fmt, path):
+    res = subprocess.run([python, __file__, "--worker", method, fmt, str(path)], capture_output=True, text=True,
+                         env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"), check=False)
+    if res.returncode:
+        return {"error": (res.stderr or res.stdout).strip().splitlines()[-1][:200]}
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def run_round_robin(jobs, repeat):
+    """jobs: {name: (python, method, fmt, path)}; runs them in turn, repeat rounds, so load changes on a
+    shared machine hit every reader alike; keeps the best wall time and the best CPU time of each."""
+    best = {}
     for _ in range(repeat):
-        res = subprocess.run([python, __file__, "--worker", method, fmt, str(path)], capture_output=True, text=True,
-                             env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"))
-        if res.returncode:
-            return {"error": (res.stderr or res.stdout).strip().splitlines()[-1][:200]}
-        r = json.loads(res.stdout.strip().splitlines()[-1])
-        if best is None or r["seconds"] < best["seconds"]:
-            best = r
+        for name, job in jobs.items():
+            r = run_once(*job)
+            b = best.get(name)
+            if "error" in r or b is None:
+                best[name] = b if (b and "error" not in b) else r
+                continue
+            if "error" in b:
+                continue
+            cpu = min(b["cpu_s"], r["cpu_s"])
+            if r["seconds"] < b["seconds"]:
+                b = r
+            b["cpu_s"] = cpu
+            best[name] = b
     return best
 
 
@@ -234,19 +254,21 @@ def main():
             size_mb = path.stat().st_size / 1e6
             frame_mb = rows * (9 if fmt != "local" else 16) * 8 / 1e6
             entry = {"file_mb": size_mb, "frames": n_frames, "rows_per_frame": rows, "frame_array_mb": frame_mb}
-            for method in ("raw", "ours", "index", "last"):
-                entry[method] = run_worker(sys.executable, method, fmt, path, args.repeat)
+            jobs = {m: (sys.executable, m, fmt, path) for m in ("raw", "ours", "index", "last")}
             if ovito_py:
-                entry["ovito"] = run_worker(ovito_py, "ovito", fmt, path, args.repeat)
+                jobs["ovito"] = (ovito_py, "ovito", fmt, path)
+            entry.update(run_round_robin(jobs, args.repeat))
             for method in ("raw", "ours", "ovito"):
                 r = entry.get(method)
                 if r and "seconds" in r:
                     r["mb_per_s"] = size_mb / r["seconds"]
                     r["frames_per_s"] = n_frames / r["seconds"]
+                    r["mb_per_cpu_s"] = size_mb / r["cpu_s"]
             o, raw, ov = entry["ours"], entry["raw"], entry.get("ovito")
             entry["ours_over_raw"] = o["mb_per_s"] / raw["mb_per_s"]
             if ov and "mb_per_s" in ov:
                 entry["ours_over_ovito"] = o["mb_per_s"] / ov["mb_per_s"]
+                entry["ours_over_ovito_cpu"] = o["mb_per_cpu_s"] / ov["mb_per_cpu_s"]
             results["formats"][fmt] = entry
             print(f"{fmt}: {size_mb:.0f} MB, ours {o['mb_per_s']:.0f} MB/s, raw {raw['mb_per_s']:.0f} MB/s"
                   + (f", ovito {ov['mb_per_s']:.0f} MB/s" if ov and "mb_per_s" in ov else ""), flush=True)
@@ -260,8 +282,9 @@ def main():
 
 
 def markdown(res) -> str:
-    lines = ["| format | file MB | frames | reader | MB/s | frames/s | peak MB (frame array MB) | vs raw read | vs OVITO |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| format | file MB | frames | reader | MB/s | frames/s | MB per CPU s | peak MB (frame array MB) "
+             "| vs raw read | vs OVITO (wall) | vs OVITO (CPU) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for fmt, e in res["formats"].items():
         raw, ov = e["raw"], e.get("ovito") or {}
         for name, key in (("raw read", "raw"), ("compare.io", "ours"), ("OVITO import_file", "ovito")):
@@ -269,13 +292,15 @@ def markdown(res) -> str:
             if not r:
                 continue
             if "error" in r:
-                lines.append(f"| {fmt} | {e['file_mb']:.0f} | {e['frames']} | {name} | failed: {r['error']} | | | | |")
+                lines.append(f"| {fmt} | {e['file_mb']:.0f} | {e['frames']} | {name} | failed: {r['error']} "
+                             "| | | | | | |")
                 continue
             vs_raw = r["mb_per_s"] / raw["mb_per_s"]
             vs_ov = (r["mb_per_s"] / ov["mb_per_s"]) if "mb_per_s" in ov else float("nan")
+            vs_ov_cpu = (r["mb_per_cpu_s"] / ov["mb_per_cpu_s"]) if "mb_per_cpu_s" in ov else float("nan")
             lines.append(f"| {fmt} | {e['file_mb']:.0f} | {e['frames']} | {name} | {r['mb_per_s']:.0f} | "
-                         f"{r['frames_per_s']:.1f} | {r['peak_mb']:.0f} ({e['frame_array_mb']:.0f}) | {vs_raw:.2f} | "
-                         f"{vs_ov:.2f} |")
+                         f"{r['frames_per_s']:.1f} | {r['mb_per_cpu_s']:.0f} | {r['peak_mb']:.0f} "
+                         f"({e['frame_array_mb']:.0f}) | {vs_raw:.2f} | {vs_ov:.2f} | {vs_ov_cpu:.2f} |")
     lines.append("")
     lines.append("| format | index build s | last frame by index s |")
     lines.append("|---|---|---|")
@@ -288,8 +313,10 @@ def markdown(res) -> str:
                   f"{c['csv_read_s'] * 1e3:.1f} ms."]
     if not res.get("ovito_python"):
         lines += ["", "OVITO was not importable: no OVITO column (pip install ovito, or --ovito-python)."]
-    lines += ["", f"Best of {res['repeat']} runs each, one process per run, OMP/BLAS 1 thread; files from the page "
-              "cache (just written), so the raw read is memory speed. Peak MB: VmHWM above the RSS after imports."]
+    lines += ["", f"Best of {res['repeat']} rounds, readers taking turns, one process per run, OMP/BLAS 1 thread; "
+              "files from the page cache (just written), so the raw read is memory speed. MB per CPU s uses the "
+              "process' user+system time (all its threads): steadier than wall time on a shared machine. "
+              "Peak MB: VmHWM above the RSS after imports."]
     return "\n".join(lines) + "\n"
 
 

@@ -384,9 +384,15 @@ def _fast(source, n, ncol):
         df = pd.read_csv(source, sep=" ", header=None, names=list(range(ncol + 1)),
                          dtype=np.float64, engine="c", keep_default_na=False, na_values=[""],
                          quoting=csv.QUOTE_NONE, doublequote=False)
-        full = df.to_numpy()
-        data = full[:, :ncol]
-        if full.shape[0] == n and np.isfinite(data).all() and np.isnan(full[:, ncol]).all():
+        if len(df) != n or not np.isnan(df[ncol].to_numpy()).all():
+            return None
+        # columns copied one by one into a column-major block: DataFrame.to_numpy() interleaves them
+        # row-major, measured ~5x slower than the parse's own conversion of a column
+        out = np.empty((ncol, n))
+        for i in range(ncol):
+            out[i] = df[i].to_numpy()
+        data = out.T
+        if np.isfinite(out).all():
             return data
     except (ValueError, pd.errors.ParserError):
         pass

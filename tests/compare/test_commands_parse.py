@@ -89,3 +89,29 @@ def test_run_dir_takes_geometry_from_meta(files, tmp_path):
     assert list((root / "analysis" / "tables").glob("rings-*.npz"))
     (root / "DONE").unlink()
     assert main(["rings", "--run", str(root), "--out", str(out)]) == 1
+
+
+def test_run_dir_for_every_command(files, tmp_path):
+    root = tmp_path / "run2"
+    (root / "dump").mkdir(parents=True)
+    for name in ("p.0.txt", "p.1.txt", "c.txt"):
+        (root / "dump" / name).write_bytes((files / name).read_bytes())
+    (root / "torque.txt").write_bytes((files / "t.txt").read_bytes())
+    geom = {"center": [0.5, 0.5], "r_in": 0.9, "r_out": 2.1, "r_mobile_lo": 1.0, "r_mobile_hi": 2.0,
+            "z_bottom": 0.0, "fill_height": 0.1, "z_top": 1.0}
+    phases = [{"name": "reverse", "kind": "shear", "drive": 1, "step_start": 0, "step_end": 100,
+               "theta_start": -1.0, "theta_end": 0.0}]
+    make_run(root, particles=["dump/p.0.txt", "dump/p.1.txt"], particle_columns=COLS, contacts=["dump/c.txt"],
+             keywords=["pos", "id", "force"], torque=["torque.txt"], geometry=geom, phases=phases, omega=2.0)
+    for cmd, extra in (("fabric", ["--n-rings", "3"]), ("stress", ["--n-rings", "3"]),
+                       ("torque", ["--steady", "10,20"]), ("displacement", ["--n-rings", "3", "--phase", "reverse"])):
+        out = tmp_path / f"{cmd}.csv"
+        assert main([cmd, "--run", str(root), "--out", str(out), *extra]) == 0, cmd
+        assert len(pd.read_csv(out)) > 0
+    np.testing.assert_allclose(pd.read_csv(tmp_path / "fabric.csv")["F_rr"], 1, rtol=1e-12)
+    d = pd.read_csv(tmp_path / "displacement.csv")
+    np.testing.assert_allclose(d[d["step"] == 10]["theta_wall"], 0.1)     # 1 rad over 100 steps, from step 0
+    t = pd.read_csv(tmp_path / "torque.csv")
+    np.testing.assert_allclose(t["wall_travel"], 2.0 * 0.9 * t["time"])    # omega and r_in from meta.json
+    s = pd.read_csv(tmp_path / "stress.csv")
+    np.testing.assert_allclose(s["volume"], np.tile(np.pi * np.diff(np.linspace(1, 2, 4) ** 2) * 0.1, 2))
