@@ -172,7 +172,8 @@ class DumpCustomBinary:
                 raise self._err("file shrank while reading", frame=info.index, step=info.step)
             at += 8 * nval
         data = data.reshape(info.n, info.size_one)
-        if not np.isfinite(data).all():
+        # one cheap reduction first (NaN and inf propagate through a sum); the exact scan only if it trips
+        if not np.isfinite(np.add.reduce(data, axis=None)) and not np.isfinite(data).all():
             row, col = np.argwhere(~np.isfinite(data))[0]
             raise self._err(f"NaN or infinite value in column {self._columns[col]!r} of atom row {row}",
                             frame=info.index, step=info.step,

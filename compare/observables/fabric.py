@@ -46,7 +46,8 @@ def contact_points(x1, x2, cp=None, l=None) -> np.ndarray:
 
 
 def normal_force(f, l) -> np.ndarray:
-    """Normal force magnitude f . n (positive when repulsive), n = l / |l|."""
+    """Normal force f . n (positive when repulsive), n = l / |l|. The Hertz model's viscous damping makes
+    it negative on some separating contacts; force-weighted fabric clips those to zero weight."""
     l = np.asarray(l, dtype=float)
     return np.einsum("ij,ij->i", np.asarray(f, dtype=float), l) / np.linalg.norm(l, axis=1)
 
@@ -61,7 +62,8 @@ def ring_fabric(l, cp, rings: Rings, center=(0.0, 0.0), weights=None, mask=None)
     """Fabric per ring: {rr, rt, tt, zz, rz, tz} -> (n_rings,) arrays and the contact count per ring.
 
     F_ab = sum_c w_c n_a n_b / sum_c w_c over the contacts c whose point is in the ring; w = 1 (number-
-    weighted) or e.g. the normal force (force-weighted). NaN where a ring has no contacts.
+    weighted) or e.g. the normal force (force-weighted; negative weights count as zero, so F stays a
+    fabric with trace 1). NaN where a ring has no contacts (or zero total weight).
     """
     l = np.asarray(l, dtype=float)
     cp = np.asarray(cp, dtype=float)
@@ -72,7 +74,7 @@ def ring_fabric(l, cp, rings: Rings, center=(0.0, 0.0), weights=None, mask=None)
     ring = rings.assign(np.hypot(cp[:, 0] - center[0], cp[:, 1] - center[1]))
     if mask is not None:
         ring = np.where(np.asarray(mask), ring, -1)
-    w = np.ones(len(l)) if weights is None else np.asarray(weights, dtype=float)
+    w = np.ones(len(l)) if weights is None else np.clip(np.asarray(weights, dtype=float), 0.0, None)
     nr, nt, nz = vector_to_cylindrical(n_vec, cp[:, 0], cp[:, 1], center)
     comp = {"r": nr, "t": nt, "z": nz}
     wsum = ring_sum(ring, w, rings.n)

@@ -136,3 +136,21 @@ def test_torque_normalisation_fig3():
     np.testing.assert_allclose(wall_travel(2.0, 3.0, 0.5), 3.0)
     with pytest.raises(ValueError):
         normalised_torque(t, t, 1, 1, 0.0)
+
+
+def test_positive_drive_gives_positive_sigma_rt_and_negative_weights_are_clipped():
+    # inner-wall grain (atom 1) at r = 0.010 drives a mobile grain (atom 2) at r = 0.012 counter-clockwise:
+    # the mobile grain pushes back on the wall grain radially inward (repulsive) and along -theta
+    th = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    er = np.column_stack([np.cos(th), np.sin(th), np.zeros(8)])
+    et = np.column_stack([-np.sin(th), np.cos(th), np.zeros(8)])
+    x1 = np.array(C + (0.0,)) + 0.010 * er
+    x2 = np.array(C + (0.0,)) + 0.012 * er
+    l = x1 - x2
+    f = -1.0 * er - 0.3 * et                 # force on 1 from 2
+    sig, p, _, _ = ring_stress(f, l, 0.5 * (x1 + x2), Rings.equal_width(0.0105, 0.0115, 1), 0.01, C)
+    assert sig["rt"][0] > 0 and p[0] > 0 and sig["rr"][0] > 0
+    F, _ = ring_fabric(l, 0.5 * (x1 + x2), Rings.equal_width(0.0105, 0.0115, 1), C,
+                       weights=np.r_[np.ones(7), -5.0])
+    np.testing.assert_allclose(F["rr"] + F["tt"] + F["zz"], 1.0)
+    np.testing.assert_allclose(F["rr"], 1.0)
