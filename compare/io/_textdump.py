@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from compare.io import _cparse
 from compare.io.errors import DumpFormatError
 
 _TIMESTEP = b"ITEM: TIMESTEP"
@@ -364,7 +365,15 @@ class _Window:
 
 
 def parse_rows(path, fh, info: FrameInfo, ncol: int) -> np.ndarray:
-    """(n, ncol) float64 from the rows of one frame in an open file; DumpFormatError names the bad line."""
+    """(n, ncol) float64 from the rows of one frame in an open file; DumpFormatError names the bad line.
+
+    The compiled kernel when it is available (compare.io._cparse), else pandas' C parser; either way a
+    frame that is not n well-formed rows goes to the exact pass that names the bad line."""
+    if info.n and _cparse.available():
+        fh.seek(info.data_offset)
+        block = fh.read(info.data_end - info.data_offset)
+        data = _cparse.parse_rows(block, info.n, ncol)
+        return data if data is not None else _diagnose(path, block, info, ncol)
     if info.n:
         data = _fast(_Window(fh, info.data_offset, info.data_end), info.n, ncol)
         if data is not None:
@@ -406,7 +415,7 @@ def parse_block(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
         if block.strip():
             return _diagnose(path, block, info, ncol)
         return np.empty((0, ncol))
-    data = _fast(io.BytesIO(block), n, ncol)
+    data = _cparse.parse_rows(block, n, ncol) if _cparse.available() else _fast(io.BytesIO(block), n, ncol)
     if data is not None:
         return data
     return _diagnose(path, block, info, ncol)

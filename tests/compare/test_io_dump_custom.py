@@ -1,6 +1,7 @@
 """dump custom text reader: layout, index, random access, and every kind of bad input."""
 import numpy as np
 import pytest
+from parse_paths import parse_path  # noqa: F401  (both text paths)
 from synth import frame_text, write_dump_custom
 
 from compare.io import DumpCustomText, DumpFormatError, open_particles

@@ -1,6 +1,7 @@
 """dump local of compute pair/gran/local: keyword order, column count, %g ids, empty frames."""
 import numpy as np
 import pytest
+from parse_paths import parse_path  # noqa: F401  (both text paths)
 from synth import write_dump_local
 
 from compare.io import DumpFormatError, DumpLocal, pair_gran_local_columns

@@ -49,7 +49,7 @@ def test_radial_and_tilted_contacts_give_exact_fabric():
 
 
 def test_isotropic_set_and_force_weighting_and_strong_network():
-    cp, ring, _ = _points(30)
+    cp, _, _ = _points(30)
     er, et = cylindrical_basis(cp[:, 0], cp[:, 1], C)
     ez = np.zeros_like(er)
     ez[:, 2] = 1
@@ -90,13 +90,14 @@ def test_branch_vectors_midpoints_and_minimum_image():
 
 
 def test_known_forces_give_exact_stress():
-    cp, ring, _ = _points(50)
+    cp, _, _ = _points(50)
     er, et = cylindrical_basis(cp[:, 0], cp[:, 1], C)
     L, P, T = 2e-3, 0.7, 0.2
     l = L * er
     f = P * er + T * et          # repulsive normal part plus a shear part along +theta
     h = 0.01
     sig, p, vol, cnt = ring_stress(f, l, cp, RG, h, C)
+    assert cnt.tolist() == [50, 50]
     V = RG.area() * h
     np.testing.assert_allclose(vol, V)
     np.testing.assert_allclose(sig["rr"], 50 * P * L / V)
