@@ -161,8 +161,12 @@ def worker(method: str, fmt: str, path: str) -> dict:
 
 
 def run_once(python, method, fmt, path):
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    if method == "pandas":          # the readers' fallback path, without the compiled kernel
+        env["STZ_DEM_PURE_PYTHON"] = "1"
+        method = "ours"
     res = subprocess.run([python, __file__, "--worker", method, fmt, str(path)], capture_output=True, text=True,
-                         env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"), check=False)
+                         env=env, check=False)
     if res.returncode:
         return {"error": (res.stderr or res.stdout).strip().splitlines()[-1][:200]}
     return json.loads(res.stdout.strip().splitlines()[-1])
@@ -254,11 +258,12 @@ def main():
             size_mb = path.stat().st_size / 1e6
             frame_mb = rows * (9 if fmt != "local" else 16) * 8 / 1e6
             entry = {"file_mb": size_mb, "frames": n_frames, "rows_per_frame": rows, "frame_array_mb": frame_mb}
-            jobs = {m: (sys.executable, m, fmt, path) for m in ("raw", "ours", "index", "last")}
+            methods = ("raw", "ours", "pandas", "index", "last") if fmt != "custom_bin" else ("raw", "ours", "index", "last")
+            jobs = {m: (sys.executable, m, fmt, path) for m in methods}
             if ovito_py:
                 jobs["ovito"] = (ovito_py, "ovito", fmt, path)
             entry.update(run_round_robin(jobs, args.repeat))
-            for method in ("raw", "ours", "ovito"):
+            for method in ("raw", "ours", "pandas", "ovito"):
                 r = entry.get(method)
                 if r and "seconds" in r:
                     r["mb_per_s"] = size_mb / r["seconds"]
@@ -287,7 +292,8 @@ def markdown(res) -> str:
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for fmt, e in res["formats"].items():
         raw, ov = e["raw"], e.get("ovito") or {}
-        for name, key in (("raw read", "raw"), ("compare.io", "ours"), ("OVITO import_file", "ovito")):
+        for name, key in (("raw read", "raw"), ("compare.io", "ours"), ("compare.io, pandas path", "pandas"),
+                          ("OVITO import_file", "ovito")):
             r = e.get(key)
             if not r:
                 continue
@@ -314,7 +320,9 @@ def markdown(res) -> str:
     if not res.get("ovito_python"):
         lines += ["", "OVITO was not importable: no OVITO column (pip install ovito, or --ovito-python)."]
     lines += ["", f"Best of {res['repeat']} rounds, readers taking turns, one process per run, OMP/BLAS 1 thread; "
-              "files from the page cache (just written), so the raw read is memory speed. MB per CPU s uses the "
+              "files from the page cache (just written), so the raw read is memory speed. 'compare.io' uses the "
+              "compiled row kernel (compare/io/_cparse.py), 'pandas path' is its fallback without a C compiler. "
+              "MB per CPU s uses the "
               "process' user+system time (all its threads): steadier than wall time on a shared machine. "
               "Peak MB: VmHWM above the RSS after imports."]
     return "\n".join(lines) + "\n"

@@ -370,10 +370,11 @@ def parse_rows(path, fh, info: FrameInfo, ncol: int) -> np.ndarray:
     The compiled kernel when it is available (compare.io._cparse), else pandas' C parser; either way a
     frame that is not n well-formed rows goes to the exact pass that names the bad line."""
     if info.n and _cparse.available():
+        data = _cparse.parse_file_range(fh, info.data_offset, info.data_end, info.n, ncol)
+        if data is not None:
+            return data
         fh.seek(info.data_offset)
-        block = fh.read(info.data_end - info.data_offset)
-        data = _cparse.parse_rows(block, info.n, ncol)
-        return data if data is not None else _diagnose(path, block, info, ncol)
+        return _diagnose(path, fh.read(info.data_end - info.data_offset), info, ncol)
     if info.n:
         data = _fast(_Window(fh, info.data_offset, info.data_end), info.n, ncol)
         if data is not None:
