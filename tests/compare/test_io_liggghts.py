@@ -162,3 +162,39 @@ def test_tables_on_engine_output(engine_run):
     st = tables.stress_table(con, cell, rg, 0.006, 5e-5)
     s0 = st[(st["step"] == 0) & (st["n_contacts"] > 0)]
     assert (s0["sigma_rr"] >= 0).all() and (s0["pressure"] > 0).all()    # step 0: purely repulsive contacts
+
+
+def test_command_line_on_a_run_directory_around_engine_output(engine_run, tmp_path):
+    import json
+
+    import pandas as pd
+
+    from compare.__main__ import main
+    from synth import make_run
+    d, _ = engine_run
+    root = tmp_path / "run"
+    (root / "dump").mkdir(parents=True)
+    for name in ("dump.txt", "dump.bin", "contacts.txt"):
+        shutil.copy(d / name, root / "dump" / name)
+    # the fix print of this deck has no torque: rename its columns to the contract's (ke plays torque)
+    shutil.copy(d / "print.txt", root / "torque.txt")
+    geom = {"center": [0.0, 0.0], "r_in": 0.008, "r_out": 0.016, "r_mobile_lo": 0.009, "r_mobile_hi": 0.015,
+            "z_bottom": 0.0, "fill_height": 0.006, "z_top": 0.01}
+    cols = ["x1", "y1", "z1", "x2", "y2", "z2", "id1", "id2", "periodic", "fx", "fy", "fz", "delta", "cpx", "cpy",
+            "cpz"]
+    make_run(root, particles=["dump/dump.bin"], particle_format="custom_bin", particle_columns=COLS,
+             contacts=["dump/contacts.txt"], keywords=KW_TYPED, contact_columns=cols, torque=["torque.txt"],
+             geometry=geom, timestep=5e-5, omega=2.0,
+             phases=[{"name": "spin", "kind": "shear", "drive": 1, "step_start": 0, "step_end": 300,
+                      "theta_start": 0.0, "theta_end": 0.03}])
+    meta = json.loads((root / "meta.json").read_text())
+    meta["dumps"]["torque"]["columns"] = ["step", "time", "torque", "n"]
+    (root / "meta.json").write_text(json.dumps(meta))
+    for cmd in ("rings", "displacement", "fabric", "stress", "torque"):
+        out = tmp_path / f"{cmd}.csv"
+        assert main([cmd, "--run", str(root), "--out", str(out)]) == 0, cmd
+        assert len(pd.read_csv(out)) > 0
+    rings = pd.read_csv(tmp_path / "rings.csv")
+    np.testing.assert_allclose(rings[rings["step"] == 0]["omega"], 2.0, rtol=1e-12)   # binary: exact
+    fab = pd.read_csv(tmp_path / "fabric.csv")
+    assert (fab["n_grains"] > 0).all() and np.isfinite(fab["z_coord"]).any()
