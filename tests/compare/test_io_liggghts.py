@@ -168,9 +168,9 @@ def test_command_line_on_a_run_directory_around_engine_output(engine_run, tmp_pa
     import json
 
     import pandas as pd
+    from synth import make_run
 
     from compare.__main__ import main
-    from synth import make_run
     d, _ = engine_run
     root = tmp_path / "run"
     (root / "dump").mkdir(parents=True)
