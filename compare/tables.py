@@ -343,7 +343,7 @@ def _file_key(p: Path):
 
 def _cached(run, name: str, options: dict, inputs, build) -> pd.DataFrame:
     key = {"table": name, "version": CACHE_VERSION, "options": options,
-           "geometry": run.meta.get("geometry"), "timestep": run.timestep,
+           "geometry": run.meta.get("geometry"), "types": run.meta.get("types"), "timestep": run.timestep,
            "inputs": [_file_key(Path(p)) for p in inputs]}
     h = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
     tdir = run.analysis_dir / "tables"
@@ -351,8 +351,11 @@ def _cached(run, name: str, options: dict, inputs, build) -> pd.DataFrame:
     if npz.is_file() and csv.is_file():
         return read_cached(npz)
     df = build()
-    write_table(df, csv, npz)
-    (tdir / f"{name}-{h}.json").write_text(json.dumps(key, indent=1, sort_keys=True, default=str))
+    try:
+        write_table(df, csv, npz)
+        (tdir / f"{name}-{h}.json").write_text(json.dumps(key, indent=1, sort_keys=True, default=str))
+    except OSError as e:      # e.g. someone else's read-only run: the table is still right, just not cached
+        warnings.warn(f"{tdir}: cannot write the table cache ({e}); the next call parses again", stacklevel=3)
     return df
 
 

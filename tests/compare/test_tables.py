@@ -175,3 +175,15 @@ def test_empty_ring_gives_nan_and_a_warning(synthetic_run):
     with pytest.warns(UserWarning, match="no grains, their values are NaN"):
         df = tables.rings_table(run.particles(), run.cell, rg, DT, [1])
     assert len(df) == 12 and df[df["ring"] == 1]["omega"].isna().all()
+
+
+def test_read_only_run_still_gives_the_table(synthetic_run, monkeypatch):
+    root, _ = synthetic_run
+    run = open_run(root)
+
+    def refuse(*a, **k):
+        raise PermissionError("read-only file system")
+    monkeypatch.setattr(tables, "write_table", refuse)
+    with pytest.warns(UserWarning, match="cannot write the table cache"):
+        df = tables.stress(run, n_rings=2)
+    assert len(df) == 3 * 2
