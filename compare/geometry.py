@@ -16,6 +16,7 @@ __all__ = [
     "Rings",
     "cylindrical_basis",
     "polar",
+    "radial_cos_sin",
     "tensor_to_cylindrical",
     "vector_to_cylindrical",
 ]
@@ -118,10 +119,23 @@ def polar(x, y, center=(0.0, 0.0)):
     return np.hypot(dx, dy), np.arctan2(dy, dx)
 
 
+def radial_cos_sin(x, y, center=(0.0, 0.0)):
+    """(r, cos theta, sin theta) at the points, without trigonometric calls (e_r = (dx, dy) / r);
+    on the axis itself (r = 0) the basis is taken as e_r = +x."""
+    dx = np.asarray(x, dtype=float) - center[0]
+    dy = np.asarray(y, dtype=float) - center[1]
+    r = np.hypot(dx, dy)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c, s = dx / r, dy / r
+    on_axis = r == 0
+    if np.any(on_axis):
+        c, s = np.where(on_axis, 1.0, c), np.where(on_axis, 0.0, s)
+    return r, c, s
+
+
 def cylindrical_basis(x, y, center=(0.0, 0.0)):
     """Unit vectors e_r and e_theta, each (N, 3), at the points (x, y)."""
-    _, th = polar(x, y, center)
-    c, s = np.cos(th), np.sin(th)
+    _, c, s = radial_cos_sin(x, y, center)
     z = np.zeros_like(c)
     return np.stack([c, s, z], axis=-1), np.stack([-s, c, z], axis=-1)
 
@@ -129,8 +143,7 @@ def cylindrical_basis(x, y, center=(0.0, 0.0)):
 def vector_to_cylindrical(v, x, y, center=(0.0, 0.0)):
     """(v_r, v_theta, v_z) of Cartesian vectors v (N, 3) in the basis at the points (x, y)."""
     v = np.asarray(v, dtype=float)
-    _, th = polar(x, y, center)
-    c, s = np.cos(th), np.sin(th)
+    _, c, s = radial_cos_sin(x, y, center)
     return c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], v[..., 2]
 
 

@@ -25,10 +25,11 @@ from compare.observables.displacement import align_by_id, angle_increment, ring_
 from compare.observables.fabric import (
     branch_vectors,
     contact_points,
+    contact_products,
     coordination_number,
     fabric_deviator,
+    fabric_from_products,
     normal_force,
-    ring_fabric,
     strong_mask,
 )
 from compare.observables.rings import ring_omega
@@ -234,10 +235,17 @@ def _grains_per_ring(fr, rings, cell, particles_frame=None, types=None):
     else:
         if "id1" not in fr:
             return np.full(rings.n, np.nan)
-        ids = np.concatenate([fr["id1"], fr["id2"]])
+        ids = np.concatenate([fr["id1"], fr["id2"]]).astype(np.int64)
         xs = np.concatenate([fr["x1"], fr["x2"]])
         ys = np.concatenate([fr["y1"], fr["y2"]])
-        _, first = np.unique(ids, return_index=True)
+        if len(ids) and 0 <= ids.min() and ids.max() < 4 * len(ids) + 1_000_000:
+            # one row per distinct id by a scatter (every row of an id holds the same position): O(N),
+            # measured several times faster than np.unique's sort
+            where = np.full(ids.max() + 1, -1, np.int64)
+            where[ids] = np.arange(len(ids))
+            first = where[where >= 0]
+        else:
+            _, first = np.unique(ids, return_index=True)
         r = np.hypot(xs[first] - cell.center[0], ys[first] - cell.center[1])
     ring = rings.assign(r)
     return np.bincount(ring[ring >= 0], minlength=rings.n)[:rings.n].astype(np.int64)
@@ -269,13 +277,14 @@ def fabric_table(contacts, cell: Cell, rings: Rings, dt: float | None = None, we
                               stacklevel=2)
                 warned = True
         block = {}
+        prod, ring = contact_products(l, cp, rings, cell.center)     # shared by the three variants
         for prefix, (w, s) in FABRIC_VARIANTS.items():
             if (w == "force" or s) and fn is None:
                 F = {c: np.full(rings.n, np.nan) for c in COMPONENTS}
                 cnt = np.zeros(rings.n, np.int64)
             else:
-                F, cnt = ring_fabric(l, cp, rings, cell.center, weights=fn if w == "force" else None,
-                                     mask=strong_mask(fn) if s else None)
+                F, cnt = fabric_from_products(prod, ring, rings.n, weights=fn if w == "force" else None,
+                                              mask=strong_mask(fn) if s else None)
             for c in COMPONENTS:
                 block[f"{prefix}F_{c}"] = F[c]
             a_rt, a_norm, a_angle = fabric_deviator(F)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from compare.geometry import COMPONENTS, Rings, vector_to_cylindrical
+from compare.geometry import COMPONENTS, Rings, radial_cos_sin
 from compare.observables._rings import ring_count, ring_sum, safe_div
 
 __all__ = [
@@ -58,6 +58,30 @@ def strong_mask(fn) -> np.ndarray:
     return fn > fn.mean() if fn.size else np.zeros(0, bool)
 
 
+def contact_products(l, cp, rings: Rings, center=(0.0, 0.0)):
+    """The per-contact pieces of the fabric, computed once per frame and shared by its variants:
+    ({rr, rt, ...} -> n_a n_b in the cylindrical basis at the contact point, ring index of the point)."""
+    l = np.asarray(l, dtype=float)
+    cp = np.asarray(cp, dtype=float)
+    norm = np.linalg.norm(l, axis=1)
+    if (norm == 0).any():
+        raise ValueError(f"{int((norm == 0).sum())} contacts have coincident centres (zero branch vector)")
+    r, c, s = radial_cos_sin(cp[:, 0], cp[:, 1], center)
+    nx, ny, nz = l[:, 0] / norm, l[:, 1] / norm, l[:, 2] / norm
+    comp = {"r": c * nx + s * ny, "t": -s * nx + c * ny, "z": nz}
+    return {k: comp[k[0]] * comp[k[1]] for k in COMPONENTS}, rings.assign(r)
+
+
+def fabric_from_products(prod: dict, ring, n_rings: int, weights=None, mask=None):
+    """F per ring from contact_products; weights (clipped at zero) and mask as in ring_fabric."""
+    if mask is not None:
+        ring = np.where(np.asarray(mask), ring, -1)
+    w = None if weights is None else np.clip(np.asarray(weights, dtype=float), 0.0, None)
+    wsum = ring_count(ring, n_rings).astype(float) if w is None else ring_sum(ring, w, n_rings)
+    F = {k: safe_div(ring_sum(ring, v if w is None else w * v, n_rings), wsum) for k, v in prod.items()}
+    return F, ring_count(ring, n_rings)
+
+
 def ring_fabric(l, cp, rings: Rings, center=(0.0, 0.0), weights=None, mask=None):
     """Fabric per ring: {rr, rt, tt, zz, rz, tz} -> (n_rings,) arrays and the contact count per ring.
 
@@ -65,21 +89,8 @@ def ring_fabric(l, cp, rings: Rings, center=(0.0, 0.0), weights=None, mask=None)
     weighted) or e.g. the normal force (force-weighted; negative weights count as zero, so F stays a
     fabric with trace 1). NaN where a ring has no contacts (or zero total weight).
     """
-    l = np.asarray(l, dtype=float)
-    cp = np.asarray(cp, dtype=float)
-    norm = np.linalg.norm(l, axis=1)
-    if (norm == 0).any():
-        raise ValueError(f"{int((norm == 0).sum())} contacts have coincident centres (zero branch vector)")
-    n_vec = l / norm[:, None]
-    ring = rings.assign(np.hypot(cp[:, 0] - center[0], cp[:, 1] - center[1]))
-    if mask is not None:
-        ring = np.where(np.asarray(mask), ring, -1)
-    w = np.ones(len(l)) if weights is None else np.clip(np.asarray(weights, dtype=float), 0.0, None)
-    nr, nt, nz = vector_to_cylindrical(n_vec, cp[:, 0], cp[:, 1], center)
-    comp = {"r": nr, "t": nt, "z": nz}
-    wsum = ring_sum(ring, w, rings.n)
-    F = {k: safe_div(ring_sum(ring, w * comp[k[0]] * comp[k[1]], rings.n), wsum) for k in COMPONENTS}
-    return F, ring_count(ring, rings.n)
+    prod, ring = contact_products(l, cp, rings, center)
+    return fabric_from_products(prod, ring, rings.n, weights, mask)
 
 
 def fabric_deviator(F: dict):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from compare.geometry import COMPONENTS, Rings, vector_to_cylindrical
+from compare.geometry import COMPONENTS, Rings, radial_cos_sin
 from compare.observables._rings import ring_count, ring_sum
 
 __all__ = ["ring_stress", "torque_balance_sigma_rt"]
@@ -28,11 +28,10 @@ def ring_stress(f, l, cp, rings: Rings, height: float, center=(0.0, 0.0)):
     f = np.asarray(f, dtype=float)
     l = np.asarray(l, dtype=float)
     cp = np.asarray(cp, dtype=float)
-    ring = rings.assign(np.hypot(cp[:, 0] - center[0], cp[:, 1] - center[1]))
-    fr, ft, fz = vector_to_cylindrical(f, cp[:, 0], cp[:, 1], center)
-    lr, lt, lz = vector_to_cylindrical(l, cp[:, 0], cp[:, 1], center)
-    fc = {"r": fr, "t": ft, "z": fz}
-    lc = {"r": lr, "t": lt, "z": lz}
+    r, c, s = radial_cos_sin(cp[:, 0], cp[:, 1], center)     # one basis per contact, for f and l
+    ring = rings.assign(r)
+    fc = {"r": c * f[:, 0] + s * f[:, 1], "t": -s * f[:, 0] + c * f[:, 1], "z": f[:, 2]}
+    lc = {"r": c * l[:, 0] + s * l[:, 1], "t": -s * l[:, 0] + c * l[:, 1], "z": l[:, 2]}
     volume = rings.area() * height
     count = ring_count(ring, rings.n)
     sig = {}

@@ -187,3 +187,19 @@ def test_read_only_run_still_gives_the_table(synthetic_run, monkeypatch):
     with pytest.warns(UserWarning, match="cannot write the table cache"):
         df = tables.stress(run, n_rings=2)
     assert len(df) == 3 * 2
+
+
+def test_grains_per_ring_from_contact_ids_without_a_particle_dump(tmp_path):
+    from compare.geometry import Cell
+    from compare.io import open_contacts
+    # grains 1, 2 at r = 1.2 (ring 0), grain 7 at r = 1.8 (ring 1); contacts 1-2, 2-7, 7-1
+    pos = {1: (1.2, 0.0, 0.0), 2: (0.0, 1.2, 0.0), 7: (-1.8, 0.0, 0.0)}
+    pairs = [(1, 2), (2, 7), (7, 1)]
+    rows = [[*pos[a], *pos[b], a, b, 0, *(np.subtract(pos[a], pos[b]))] for a, b in pairs]
+    p = write_dump_local(tmp_path / "c.txt", [(0, np.array(rows))], fmt="%.17g")
+    cell = Cell((0.0, 0.0), 1.0, 2.0)
+    df = tables.fabric_table(open_contacts(str(p), keywords=["pos", "id", "force"]), cell, cell.rings(2))
+    assert df["n_grains"].tolist() == [2, 1]
+    # contact points (branch midpoints) at r = 0.85, 1.08, 0.3: only 2-7 lies in a ring (ring 0)
+    assert df["n_contacts"].tolist() == [1, 0]
+    np.testing.assert_allclose(df["z_coord"], [1.0, 0.0])
