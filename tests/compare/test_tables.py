@@ -198,7 +198,9 @@ def test_grains_per_ring_from_contact_ids_without_a_particle_dump(tmp_path):
     rows = [[*pos[a], *pos[b], a, b, 0, *(np.subtract(pos[a], pos[b]))] for a, b in pairs]
     p = write_dump_local(tmp_path / "c.txt", [(0, np.array(rows))], fmt="%.17g")
     cell = Cell((0.0, 0.0), 1.0, 2.0)
-    df = tables.fabric_table(open_contacts(str(p), keywords=["pos", "id", "force"]), cell, cell.rings(2))
+    with pytest.warns(UserWarning, match="no contacts, their values are NaN"):
+        df = tables.fabric_table(open_contacts(str(p), keywords=["pos", "id", "force"]), cell, cell.rings(2))
+    assert np.isnan(df["F_rr"][1])
     assert df["n_grains"].tolist() == [2, 1]
     # contact points (branch midpoints) at r = 0.85, 1.08, 0.3: only 2-7 lies in a ring (ring 0)
     assert df["n_contacts"].tolist() == [1, 0]
