@@ -25,10 +25,11 @@ from compare.observables.displacement import align_by_id, angle_increment, ring_
 from compare.observables.fabric import (
     branch_vectors,
     contact_points,
+    contact_products,
     coordination_number,
     fabric_deviator,
+    fabric_from_products,
     normal_force,
-    ring_fabric,
     strong_mask,
 )
 from compare.observables.rings import ring_omega
@@ -234,10 +235,17 @@ def _grains_per_ring(fr, rings, cell, particles_frame=None, types=None):
     else:
         if "id1" not in fr:
             return np.full(rings.n, np.nan)
-        ids = np.concatenate([fr["id1"], fr["id2"]])
+        ids = np.concatenate([fr["id1"], fr["id2"]]).astype(np.int64)
         xs = np.concatenate([fr["x1"], fr["x2"]])
         ys = np.concatenate([fr["y1"], fr["y2"]])
-        _, first = np.unique(ids, return_index=True)
+        if len(ids) and 0 <= ids.min() and ids.max() < 4 * len(ids) + 1_000_000:
+            # one row per distinct id by a scatter (every row of an id holds the same position): O(N),
+            # measured several times faster than np.unique's sort
+            where = np.full(ids.max() + 1, -1, np.int64)
+            where[ids] = np.arange(len(ids))
+            first = where[where >= 0]
+        else:
+            _, first = np.unique(ids, return_index=True)
         r = np.hypot(xs[first] - cell.center[0], ys[first] - cell.center[1])
     ring = rings.assign(r)
     return np.bincount(ring[ring >= 0], minlength=rings.n)[:rings.n].astype(np.int64)
@@ -269,13 +277,14 @@ def fabric_table(contacts, cell: Cell, rings: Rings, dt: float | None = None, we
                               stacklevel=2)
                 warned = True
         block = {}
+        prod, ring = contact_products(l, cp, rings, cell.center)     # shared by the three variants
         for prefix, (w, s) in FABRIC_VARIANTS.items():
             if (w == "force" or s) and fn is None:
                 F = {c: np.full(rings.n, np.nan) for c in COMPONENTS}
                 cnt = np.zeros(rings.n, np.int64)
             else:
-                F, cnt = ring_fabric(l, cp, rings, cell.center, weights=fn if w == "force" else None,
-                                     mask=strong_mask(fn) if s else None)
+                F, cnt = fabric_from_products(prod, ring, rings.n, weights=fn if w == "force" else None,
+                                              mask=strong_mask(fn) if s else None)
             for c in COMPONENTS:
                 block[f"{prefix}F_{c}"] = F[c]
             a_rt, a_norm, a_angle = fabric_deviator(F)
@@ -343,7 +352,7 @@ def _file_key(p: Path):
 
 def _cached(run, name: str, options: dict, inputs, build) -> pd.DataFrame:
     key = {"table": name, "version": CACHE_VERSION, "options": options,
-           "geometry": run.meta.get("geometry"), "timestep": run.timestep,
+           "geometry": run.meta.get("geometry"), "types": run.meta.get("types"), "timestep": run.timestep,
            "inputs": [_file_key(Path(p)) for p in inputs]}
     h = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
     tdir = run.analysis_dir / "tables"
@@ -351,8 +360,11 @@ def _cached(run, name: str, options: dict, inputs, build) -> pd.DataFrame:
     if npz.is_file() and csv.is_file():
         return read_cached(npz)
     df = build()
-    write_table(df, csv, npz)
-    (tdir / f"{name}-{h}.json").write_text(json.dumps(key, indent=1, sort_keys=True, default=str))
+    try:
+        write_table(df, csv, npz)
+        (tdir / f"{name}-{h}.json").write_text(json.dumps(key, indent=1, sort_keys=True, default=str))
+    except OSError as e:      # e.g. someone else's read-only run: the table is still right, just not cached
+        warnings.warn(f"{tdir}: cannot write the table cache ({e}); the next call parses again", stacklevel=3)
     return df
 
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from compare.io import _cparse
 from compare.io.errors import DumpFormatError
 
 _TIMESTEP = b"ITEM: TIMESTEP"
@@ -351,7 +352,7 @@ class TextDump:
 
 class _Window:
     """File-like view of [start, end) of an open file: the C parser pulls it in its own small chunks, so
-    the frame's text is never held whole (less memory, fewer page faults; measured ~10 % faster)."""
+    the frame's text is never held whole (peak memory about two frame arrays instead of three)."""
 
     def __init__(self, fh, start, end):
         fh.seek(start)
@@ -364,7 +365,16 @@ class _Window:
 
 
 def parse_rows(path, fh, info: FrameInfo, ncol: int) -> np.ndarray:
-    """(n, ncol) float64 from the rows of one frame in an open file; DumpFormatError names the bad line."""
+    """(n, ncol) float64 from the rows of one frame in an open file; DumpFormatError names the bad line.
+
+    The compiled kernel when it is available (compare.io._cparse), else pandas' C parser; either way a
+    frame that is not n well-formed rows goes to the exact pass that names the bad line."""
+    if info.n and _cparse.available():
+        data = _cparse.parse_file_range(fh, info.data_offset, info.data_end, info.n, ncol)
+        if data is not None:
+            return data
+        fh.seek(info.data_offset)
+        return _diagnose(path, fh.read(info.data_end - info.data_offset), info, ncol)
     if info.n:
         data = _fast(_Window(fh, info.data_offset, info.data_end), info.n, ncol)
         if data is not None:
@@ -380,13 +390,19 @@ def _fast(source, n, ncol):
     # a short row leaves a NaN in a data column; a non-numeric field raises; blank lines shorten the table.
     # Any of these (and rows without the trailing space, or NaN/inf in the file) drops to the exact pass.
     try:
-        # only '' is NA and quoting is off: measured ~15 % faster than the defaults on these files
+        # only '' is NA and quoting is off: measured 10-20 % less CPU than the defaults on these files
         df = pd.read_csv(source, sep=" ", header=None, names=list(range(ncol + 1)),
                          dtype=np.float64, engine="c", keep_default_na=False, na_values=[""],
                          quoting=csv.QUOTE_NONE, doublequote=False)
-        full = df.to_numpy()
-        data = full[:, :ncol]
-        if full.shape[0] == n and np.isfinite(data).all() and np.isnan(full[:, ncol]).all():
+        if len(df) != n or not np.isnan(df[ncol].to_numpy()).all():
+            return None
+        # columns copied one by one into a column-major block, so each column is contiguous for the
+        # observables (as fast as DataFrame.to_numpy(), measured)
+        out = np.empty((ncol, n))
+        for i in range(ncol):
+            out[i] = df[i].to_numpy()
+        data = out.T
+        if np.isfinite(out).all():
             return data
     except (ValueError, pd.errors.ParserError):
         pass
@@ -400,7 +416,7 @@ def parse_block(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
         if block.strip():
             return _diagnose(path, block, info, ncol)
         return np.empty((0, ncol))
-    data = _fast(io.BytesIO(block), n, ncol)
+    data = _cparse.parse_rows(block, n, ncol) if _cparse.available() else _fast(io.BytesIO(block), n, ncol)
     if data is not None:
         return data
     return _diagnose(path, block, info, ncol)
