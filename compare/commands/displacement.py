@@ -54,5 +54,6 @@ def run(args) -> int:
     if args.wall_omega is not None:
         if not args.dt:
             raise SystemExit("error: --wall-omega needs --dt")
-        theta = lambda step: args.wall_omega * args.dt * step
+        def theta(step):
+            return args.wall_omega * args.dt * step
     return emit(tables.displacement_table(frames, cell, rg, start, args.dt, theta, args.types), args.out)
