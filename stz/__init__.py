@@ -11,6 +11,6 @@ Public API::
 """
 from . import rate, steady
 from .model import Cell, Params, SolverError
-from .solve import Solution, solve
+from .solver import Solution, solve
 
 __all__ = ["Params", "Cell", "SolverError", "Solution", "solve", "rate", "steady"]

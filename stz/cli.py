@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .model import Cell, Params, SolverError
-from .solve import solve
+from .solver import solve
 
 SCHEMA = {
     "model": {"zeta": True, "gamma": True, "lam": True, "mu_over_sf": True, "stress_law": False,

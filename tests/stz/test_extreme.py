@@ -35,7 +35,8 @@ def test_extreme_parameters_converge(key, value):
     tight = stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=1e-8, n_intervals=n_int)
     check_sane(loose)
     check_sane(tight)
-    # the time integration converges: rtol 1e-5 within 1e-4 of rtol 1e-8 on the same grid
+    # the time integration converges: rtol 1e-5 within 1e-4 of rtol 1e-8 on the same grid (the stiffest
+    # cases have global errors up to ~10 rtol)
     scale = np.max(np.abs(tight.s_in))
     assert np.max(np.abs(loose.s_in - tight.s_in)) <= 1e-4 * scale
     assert np.max(np.abs(loose.m - tight.m)) <= 1e-4

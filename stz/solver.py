@@ -41,9 +41,13 @@ class Solution:
     info: dict = field(default_factory=dict)
 
 
+# local error tolerance per unit of rtol (calibrated on the paper's case with a reversal: global error <= rtol)
+_ITOL = 0.5
+
+
 def default_intervals(rtol: float) -> int:
     """Simpson intervals across the gap for a target accuracy ``rtol`` (from the grid-convergence study)."""
-    return int(min(2048, max(16, 2 * math.ceil(0.5 * 3.0 * rtol ** -0.25))))
+    return int(min(2048, max(16, 2 * math.ceil(0.5 * 2.5 * rtol ** -0.25))))
 
 
 def _parse_segments(segments):
@@ -165,7 +169,7 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
     y[1 + n:] = _initial_m(m0, grid.r, cell)
 
     # tolerances: s_in relative to its O(1) scale, eps to the strain scale, m absolute
-    itol = 0.5 * rtol
+    itol = _ITOL * rtol
     atol = np.empty(2 * n + 1)
     atol[0] = itol
     atol[1:1 + n] = itol * (p.lam + 1.0 / p.mu_over_sf)

@@ -1,0 +1,305 @@
+"""Work-precision benchmark of the STZ Couette solver against scipy's solve_ivp, plus grid convergence.
+
+    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/bench_stz.py --out DIR [--quick]
+
+Case: the paper's 1 mm parameters (zeta 100, gamma 18000, lambda 0.04, mu/s_f 100, 1/r law), m0 = -1,
+one drive segment Theta in [0, 1], output at 101 tau and 7 radii.  Error = max of (relative error in s_in,
+error in u relative to max_r |u| at each tau, absolute error in m) against a converged reference (stz.solve,
+rtol 1e-10, 512 Simpson intervals; its own error is estimated against 256 intervals and printed).
+CPU time (time.process_time, best of several repeats for fast runs) in the same run for every solver.
+Writes DIR/stz.json, DIR/stz.md, DIR/stz_work_precision.png, DIR/stz_grid_convergence.png.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import stz  # noqa: E402
+from stz.couette import CouetteSystem  # noqa: E402
+from stz.grid import make_grid  # noqa: E402
+from stz.model import elastic_phi  # noqa: E402
+
+P = stz.Params(zeta=100.0, gamma=18000.0, lam=0.04, mu_over_sf=100.0)
+CELL = stz.Cell(0.102, 0.146)
+TAU = np.linspace(0.0, 1.0, 101)
+RADII = np.linspace(CELL.r_in, CELL.r_out, 7)
+SEGMENTS = [1.0]
+
+
+class Out:
+    """Outputs in the layout of stz.Solution (s_in, m, u) for the error metric."""
+
+    def __init__(self, s_in, m, u):
+        self.s_in, self.m, self.u = s_in, m, u
+
+
+def errors(sol, ref):
+    es = float(np.max(np.abs(sol.s_in - ref.s_in)) / np.max(np.abs(ref.s_in)))
+    scale = np.max(np.abs(ref.u), axis=1)
+    ok = scale > 0
+    eu = float(np.max(np.abs(sol.u - ref.u)[ok] / scale[ok, None]))
+    em = float(np.max(np.abs(sol.m - ref.m)))
+    return {"s_in": es, "u": eu, "m": em, "max": max(es, eu, em)}
+
+
+def timed(fn, min_time=0.3, max_rep=20):
+    """Best CPU time of repeated calls (at least one, more while the total stays under min_time)."""
+    best = np.inf
+    total = 0.0
+    res = None
+    for _ in range(max_rep):
+        t0 = time.process_time()
+        res = fn()
+        dt = time.process_time() - t0
+        best = min(best, dt)
+        total += dt
+        if total > min_time:
+            break
+    return res, best
+
+
+def run_stz(rtol, n_int):
+    return stz.solve(P, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=rtol, n_intervals=n_int)
+
+
+class TooMuchWork(Exception):
+    pass
+
+
+def run_scipy(method, rtol, n_int, max_fev=60000):
+    """solve_ivp on the same Simpson grid and equations (analytic dense Jacobian for implicit methods)."""
+    grid = make_grid(CELL.r_in, CELL.r_out, RADII, n_int)
+    sysm = CouetteSystem(P, CELL, grid)
+    n = grid.n
+    y0 = np.zeros(2 * n + 1)
+    y0[1 + n:] = -1.0
+    atol = np.empty(2 * n + 1)
+    atol[0] = rtol
+    atol[1:1 + n] = rtol * (P.lam + 1.0 / P.mu_over_sf)
+    atol[1 + n:] = rtol
+    count = [0]
+
+    def f(t, y):
+        count[0] += 1
+        if count[0] > max_fev:
+            raise TooMuchWork
+        return sysm.f(t, y, 1.0)
+
+    kw = {}
+    if method in ("Radau", "BDF", "LSODA"):
+        kw["jac"] = lambda t, y: sysm.jac_dense(t, y, 1.0)
+    r = solve_ivp(f, (0.0, SEGMENTS[0]), y0, method=method, t_eval=TAU, rtol=rtol, atol=atol, **kw)
+    if not r.success:
+        raise TooMuchWork
+    idx = grid.break_index[np.searchsorted(grid.breaks, RADII)]
+    bidx = np.searchsorted(grid.breaks, RADII)
+    s_in = r.y[0]
+    eps_grid = r.y[1:1 + n].T
+    m = r.y[1 + n:][idx].T
+    phi = 2.0 * (eps_grid / grid.r) @ grid.tail[bidx].T + elastic_phi(P, CELL, RADII, s_in)
+    return Out(s_in, m, phi * RADII), count[0]
+
+
+def pareto(points):
+    """Lower-left frontier of (time, error) points."""
+    pts = sorted(points, key=lambda p: p["time"])
+    front, best = [], np.inf
+    for p in pts:
+        if p["err"]["max"] < best:
+            front.append(p)
+            best = p["err"]["max"]
+    return front
+
+
+def fastest_at(points, target):
+    ok = [p for p in points if p["err"]["max"] <= target]
+    return min(ok, key=lambda p: p["time"]) if ok else None
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--quick", action="store_true", help="fewer settings (for a smoke run)")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.time()
+
+    print("reference ...", flush=True)
+    ref = run_stz(1e-10, 512)
+    ref_check = run_stz(1e-10, 256)
+    ref_err = errors(ref_check, ref)
+    print(f"  reference vs 256 intervals: {ref_err['max']:.2e}", flush=True)
+
+    # -- grid convergence (time-converged) ---------------------------------------------------------
+    grid_rows = []
+    for n_int in ([16, 32, 64, 128] if args.quick else [8, 16, 32, 64, 96, 128, 256]):
+        s = run_stz(1e-10, n_int)
+        e = errors(s, ref)
+        grid_rows.append({"n_intervals": n_int, "n_nodes": s.n_grid, "err": e})
+        print(f"  grid {n_int:4d}: {e['max']:.2e}", flush=True)
+
+    # -- work-precision ------------------------------------------------------------------------------
+    points = []
+    rtols_stz = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
+    grids_stz = [None, 16, 32, 64, 96, 128]
+    if args.quick:
+        rtols_stz, grids_stz = [1e-3, 1e-6], [None, 64]
+    for n_int in grids_stz:
+        for rtol in rtols_stz:
+            s, t = timed(lambda: run_stz(rtol, n_int))
+            e = errors(s, ref)
+            points.append({"solver": "stz (RODAS4)", "rtol": rtol, "n_intervals": s.info["n_intervals"],
+                           "grid": "default" if n_int is None else n_int, "time": t, "err": e,
+                           "steps": s.n_steps})
+            print(f"  stz   n={s.info['n_intervals']:4d} rtol={rtol:.0e}  {t * 1e3:8.2f} ms  err {e['max']:.2e}",
+                  flush=True)
+
+    scipy_plan = {
+        "LSODA": ([1e-4, 1e-5, 1e-6, 1e-7, 1e-8], [32, 64, 88, 128]),
+        "BDF": ([1e-4, 1e-5, 1e-6, 1e-7, 1e-8], [32, 64, 88, 128]),
+        "Radau": ([1e-4, 1e-5, 1e-6, 1e-7], [32, 64, 88, 128]),
+        "RK45": ([1e-4, 1e-6], [32, 88]),
+        "DOP853": ([1e-4, 1e-6, 1e-8], [32, 88]),
+    }
+    if args.quick:
+        scipy_plan = {"LSODA": ([1e-6, 1e-7], [88]), "Radau": ([1e-6], [88]), "BDF": ([1e-7], [88]),
+                      "RK45": ([1e-4], [32]), "DOP853": ([1e-6], [32])}
+    failures = []
+    for method, (rtols, grids) in scipy_plan.items():
+        for n_int in grids:
+            for rtol in rtols:
+                try:
+                    (o, nfev), t = timed(lambda: run_scipy(method, rtol, n_int), min_time=0.5, max_rep=5)
+                except TooMuchWork:
+                    failures.append({"solver": method, "rtol": rtol, "n_intervals": n_int})
+                    print(f"  {method:6s} n={n_int:4d} rtol={rtol:.0e}  gave up (> 60000 f-evals or failed)",
+                          flush=True)
+                    continue
+                e = errors(o, ref)
+                points.append({"solver": method, "rtol": rtol, "n_intervals": n_int, "grid": n_int,
+                               "time": t, "err": e, "nfev": nfev})
+                print(f"  {method:6s} n={n_int:4d} rtol={rtol:.0e}  {t * 1e3:8.2f} ms  err {e['max']:.2e}",
+                      flush=True)
+
+    # -- fit-grade timing ----------------------------------------------------------------------------
+    s, t_fit = timed(lambda: run_stz(1e-3, None), min_time=1.0, max_rep=200)
+    fit = {"rtol": 1e-3, "time": t_fit, "err": errors(s, ref), "n_intervals": s.info["n_intervals"],
+           "steps": s.n_steps}
+
+    # -- summary ---------------------------------------------------------------------------------------
+    solvers = sorted({p["solver"] for p in points}, key=lambda x: (x != "stz (RODAS4)", x))
+    targets = [1e-3, 1e-6]
+    summary = {}
+    for target in targets:
+        row = {}
+        for sv in solvers:
+            best = fastest_at([p for p in points if p["solver"] == sv], target)
+            row[sv] = best
+        summary[target] = row
+
+    def fmt_best(b):
+        if b is None:
+            return "not reached"
+        return f"{b['time'] * 1e3:.1f} ms (n={b['n_intervals']}, rtol={b['rtol']:.0e}, err {b['err']['max']:.1e})"
+
+    lines = ["# STZ Couette solver: work-precision", "",
+             "Case: paper's 1 mm parameters, m0 = -1, Theta in [0, 1], 101 output tau, 7 radii. "
+             "Error = max(rel. s_in, u rel. to max_r|u|, abs. m) vs. reference "
+             f"(stz rtol 1e-10, 512 intervals; its own error ~{ref_err['max']:.0e}). CPU time, one thread, "
+             "same run for all solvers (shared 2-core machine: absolute times are noisy, ratios less so).", ""]
+    lines += ["## Fastest setting reaching a target error", "",
+              "| solver | error <= 1e-3 | error <= 1e-6 |", "|---|---|---|"]
+    for sv in solvers:
+        lines.append(f"| {sv} | {fmt_best(summary[1e-3][sv])} | {fmt_best(summary[1e-6][sv])} |")
+    lines.append("")
+    ratio = {}
+    for target in targets:
+        ours = summary[target].get("stz (RODAS4)")
+        others = [b for k, b in summary[target].items() if k != "stz (RODAS4)" and b is not None]
+        if ours and others:
+            best_scipy = min(others, key=lambda b: b["time"])
+            ratio[target] = {"scipy": best_scipy["solver"], "speedup": best_scipy["time"] / ours["time"]}
+            lines.append(f"- error <= {target:.0e}: stz is **{ratio[target]['speedup']:.1f}x** faster than the best "
+                         f"scipy setting ({best_scipy['solver']}, n={best_scipy['n_intervals']}, "
+                         f"rtol={best_scipy['rtol']:.0e}).")
+    lines.append(f"- fit-grade solve (rtol 1e-3, default grid n={fit['n_intervals']}): **{fit['time'] * 1e3:.2f} ms**, "
+                 f"error {fit['err']['max']:.1e} ({fit['steps']} steps).")
+    lines += ["", "## All runs", "", "| solver | n_intervals | rtol | CPU ms | err s_in | err u | err m | err max |",
+              "|---|---|---|---|---|---|---|---|"]
+    for p in sorted(points, key=lambda p: (solvers.index(p["solver"]), p["n_intervals"], -p["rtol"])):
+        e = p["err"]
+        lines.append(f"| {p['solver']} | {p['n_intervals']} | {p['rtol']:.0e} | {p['time'] * 1e3:.2f} | "
+                     f"{e['s_in']:.1e} | {e['u']:.1e} | {e['m']:.1e} | {e['max']:.1e} |")
+    for fl in failures:
+        lines.append(f"| {fl['solver']} | {fl['n_intervals']} | {fl['rtol']:.0e} | gave up | | | | |")
+    lines += ["", "## Grid convergence (rtol 1e-10)", "", "| n_intervals | nodes | err s_in | err u | err m |",
+              "|---|---|---|---|---|"]
+    for g in grid_rows:
+        e = g["err"]
+        lines.append(f"| {g['n_intervals']} | {g['n_nodes']} | {e['s_in']:.1e} | {e['u']:.1e} | {e['m']:.1e} |")
+    lines += ["", f"Benchmark wall time {time.time() - t_start:.0f} s."]
+    (out / "stz.md").write_text("\n".join(lines) + "\n")
+
+    (out / "stz.json").write_text(json.dumps({
+        "case": {"params": P.__dict__, "cell": CELL.__dict__, "segments": SEGMENTS, "n_tau": TAU.size,
+                 "radii": RADII.tolist()},
+        "reference_error": ref_err, "grid_convergence": grid_rows, "points": points, "failures": failures,
+        "fastest": {str(k): {sv: b for sv, b in v.items()} for k, v in summary.items()},
+        "speedup_vs_best_scipy": {str(k): v for k, v in ratio.items()}, "fit_grade": fit,
+    }, indent=1, default=float))
+
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(7.5, 5.5))
+        colors = dict(zip(solvers, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 3))
+        for sv in solvers:
+            pts = [p for p in points if p["solver"] == sv]
+            ax.scatter([p["time"] for p in pts], [p["err"]["max"] for p in pts], s=12, alpha=0.35,
+                       color=colors[sv])
+            fr = pareto(pts)
+            ax.plot([p["time"] for p in fr], [p["err"]["max"] for p in fr], "-o", ms=4, color=colors[sv],
+                    label=sv)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("CPU time per solve (s)")
+        ax.set_ylabel("max error (s_in rel., u rel., m abs.)")
+        ax.axhline(1e-6, color="0.6", lw=0.8, ls="--")
+        ax.axhline(1e-3, color="0.6", lw=0.8, ls=":")
+        ax.set_title("STZ Couette cell, paper 1 mm case, Theta in [0, 1]\n(lines: best over grid and tolerance)")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "stz_work_precision.png", dpi=120)
+        plt.close(fig)
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        ns = [g["n_intervals"] for g in grid_rows]
+        for key in ("s_in", "u", "m"):
+            ax.loglog(ns, [g["err"][key] for g in grid_rows], "-o", ms=4, label=key)
+        ax.loglog(ns, [grid_rows[0]["err"]["u"] * (ns[0] / n) ** 4 for n in ns], "k--", lw=0.8, label="h^4")
+        ax.set_xlabel("Simpson intervals across the gap")
+        ax.set_ylabel("error vs. 512 intervals")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "stz_grid_convergence.png", dpi=120)
+        plt.close(fig)
+    except Exception as exc:  # the numbers are written; a missing figure is reported, not fatal
+        print(f"figure not written: {exc}", file=sys.stderr)
+    print(f"wrote {out}/stz.md, stz.json, stz_work_precision.png ({time.time() - t_start:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
