@@ -43,6 +43,7 @@ class CouetteSystem:
         self.inv_lam = 1.0 / p.lam
         self.g_neg_over_lam = -self.g / p.lam
         self.rate = rate if rate is not None else RateTable(p.zeta, p.rate_form)
+        self.last_glC = np.zeros(self.n)  # gamma lam C of the latest rhs() call (for the step checks)
 
     # -- fast pieces used by the integrator ------------------------------------------------------
     def rhs(self, y: np.ndarray, d: float, out: np.ndarray) -> np.ndarray:
@@ -59,11 +60,11 @@ class CouetteSystem:
             return out
         sg = 1.0 if s_in > 0 else -1.0
         m = y[1 + n:]
-        Cv = self.rate.value(abs(s_in) * self.g)
+        glC = self.rate.value(abs(s_in) * self.g, self.gl)
+        self.last_glC = glC
         # fe = gamma lam C (sg - m);  fm = fe (1 - s m) / lam
         np.subtract(sg, m, out=fe)
-        fe *= Cv
-        fe *= self.gl
+        fe *= glC
         np.multiply(self.g_neg_over_lam * s_in, m, out=fm)
         fm += self.inv_lam
         fm *= fe

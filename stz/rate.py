@@ -176,20 +176,24 @@ class RateTable:
             self.lconst_A = self.lconst - (delta if form == "paper" else 0.0)
             self.c = math.expm1(delta) if form == "paper" else 0.0
 
-    def value(self, a: np.ndarray) -> np.ndarray:
-        """C(a) for a = |s| > 0 (callers handle a = 0, where C = 0)."""
+    def value(self, a: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """scale * C(a) for a = |s| > 0 (callers handle a = 0, where C = 0)."""
         if self.inf:
-            return np.maximum(a - 1.0, 0.0)
+            return scale * np.maximum(a - 1.0, 0.0)
         z = self.zeta
+        # ln(scale A) = zeta (ln a - a + 1) + ln a + const, in this order so that no large terms cancel;
+        # exp underflows quietly to 0 far below yield
         la = np.log(a)
-        # ln A = zeta (ln a - a + 1) + ln a - const; exp underflows quietly to 0 far below yield
         lA = la - a
+        lA += 1.0
         lA *= z
         lA += la
-        lA += z - self.lconst_A
+        lA += math.log(scale) - self.lconst_A
         Cv = np.exp(lA, out=lA)
-        P = gammainc(self.a1, z * a)
-        P *= a - self.c1
+        P = gammainc(self.a1, a * z)
+        t = a * scale
+        t -= scale * self.c1
+        P *= t
         Cv += P
         return np.maximum(Cv, 0.0, out=Cv)
 

@@ -38,6 +38,18 @@ D = np.array([
 ])
 
 
+def _unstable_step_limit(sys: CouetteSystem, y: np.ndarray, watch: np.ndarray) -> float:
+    """0.5 / (largest positive d m'/dm among the watched nodes) at state y, from the last RHS's C values."""
+    n = sys.n
+    s = y[0] * sys.g[watch]
+    m = y[1 + n:][watch]
+    sg = np.sign(s)
+    # d m'/dm = -gamma C [(1 - s m) + s (sign(s) - m)]
+    jmm = -(sys.last_glC[watch] / sys.p.lam) * ((1.0 - s * m) + s * (sg - m))
+    jmax = jmm.max()
+    return 0.5 / jmax if jmax > 0 else np.inf
+
+
 class SegmentResult:
     __slots__ = ("y", "out", "n_steps", "n_rejected", "h_last")
 
@@ -79,7 +91,8 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
     t = 0.0
     hmin = 1e-13 * length
     if h0 is None or not h0 > 0:
-        h0 = min(length, 1e-3 / max(sys.K, 1.0))
+        # the start is elastic loading at d s_in/dtau = K: a first step of a few percent of the yield strain
+        h0 = min(length, 0.05 / max(sys.K, 1.0))
     h = min(h0, length)
     n_steps = n_rej = 0
     hacc = erracc = None
@@ -100,6 +113,10 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
         unst = (Jmm > 0.0) & (dm != 0.0)
         if unst.any():
             h = min(h, 0.5 / Jmm[unst].max())
+        # nodes within 1e-3 of |m| = 1 (but not on it) may sit near the unstable fixed point: watch them
+        dm_watch = (np.abs(dm) < 1e-3) & (dm != 0.0)
+        unst_watch = bool(dm_watch.any())
+        h_force = None
         last = False
         if t + h >= length * (1.0 - 1e-13):
             h = length - t
@@ -151,8 +168,27 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
                     err = float((np.abs(K[5]) / sk).max())
                     if not math.isfinite(err):
                         err = np.inf
-                    elif np.abs(ynew[km_sl]).max() > m_lim:
-                        err = max(err, 10.0)
+                    else:
+                        mabs = np.abs(ynew[km_sl])
+                        if mabs.max() > 1.0:
+                            if mabs.max() > m_lim:
+                                err = max(err, 10.0)
+                            else:
+                                # |m| <= 1 is invariant.  An overshoot is clipped (rounding level) unless it
+                                # jumped a node from inside onto the unstable side (|s| > 1, m of the sign of
+                                # s): clipping would pin it at the fixed point |m| = 1 for ever.
+                                s_new = ynew[0] * sys.g
+                                bad = (mabs > 1.0) & (np.abs(y[km_sl]) < 1.0) & (np.abs(s_new) > 1.0) \
+                                    & (ynew[km_sl] * s_new > 0)
+                                if bad.any():
+                                    err = max(err, 10.0)
+                        if err <= 1.0 and unst_watch:
+                            # the growth rate of near-fixed-point m modes at the step's end must have been
+                            # resolved too (it can jump when s crosses 1 within the step)
+                            h_lim = _unstable_step_limit(sys, yst, dm_watch)
+                            if h > h_lim:
+                                err = 10.0
+                                h_force = h_lim
             n_steps += 1
             if not math.isfinite(err):
                 fac_h = 4.0
@@ -161,6 +197,9 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
             hnew = h / fac_h
             if err <= 1.0:
                 break
+            if h_force is not None:
+                hnew = min(hnew, h_force)
+                h_force = None
             n_rej += 1
             reject = True
             last = False

@@ -71,6 +71,9 @@ def test_m0_just_below_one_still_yields():
     assert a.m[-1, 0] < 0.95           # m left the fixed point near the wall
     np.testing.assert_allclose(a.s_in, b.s_in, rtol=1e-5)
     np.testing.assert_allclose(a.m, b.m, atol=1e-5)
+    # fit grade too: yields at the right time, not merely eventually
+    c = stz.solve(p, CELL, 1 - 1e-12, [1.0], tau=tau, radii=RADII, rtol=1e-3)
+    np.testing.assert_allclose(c.s_in, b.s_in, rtol=2e-3)
 
 
 def test_grid_point_with_s_exactly_one():
