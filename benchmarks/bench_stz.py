@@ -99,7 +99,8 @@ def run_scipy(method, rtol, n_int, max_fev=60000):
     kw = {}
     if method in ("Radau", "BDF", "LSODA"):
         kw["jac"] = lambda t, y: sysm.jac_dense(t, y, 1.0)
-    r = solve_ivp(f, (0.0, SEGMENTS[0]), y0, method=method, t_eval=TAU, rtol=rtol, atol=atol, **kw)
+    with np.errstate(all="ignore"):  # explicit methods overflow in rejected trial stages
+        r = solve_ivp(f, (0.0, SEGMENTS[0]), y0, method=method, t_eval=TAU, rtol=rtol, atol=atol, **kw)
     if not r.success:
         raise TooMuchWork
     idx = grid.break_index[np.searchsorted(grid.breaks, RADII)]
@@ -152,13 +153,13 @@ def main() -> int:
 
     # -- work-precision ------------------------------------------------------------------------------
     points = []
-    rtols_stz = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
-    grids_stz = [None, 16, 32, 64, 96, 128]
+    rtols_stz = [1e-2, 3e-3, 1e-3, 1e-4, 1e-5, 3e-6, 1e-6, 1e-7, 1e-8]
+    grids_stz = [None, 16, 24, 32, 48, 64, 80, 96, 128]
     if args.quick:
         rtols_stz, grids_stz = [1e-3, 1e-6], [None, 64]
     for n_int in grids_stz:
         for rtol in rtols_stz:
-            s, t = timed(lambda: run_stz(rtol, n_int))
+            s, t = timed(lambda rtol=rtol, n_int=n_int: run_stz(rtol, n_int))
             e = errors(s, ref)
             points.append({"solver": "stz (RODAS4)", "rtol": rtol, "n_intervals": s.info["n_intervals"],
                            "grid": "default" if n_int is None else n_int, "time": t, "err": e,
@@ -167,7 +168,7 @@ def main() -> int:
                   flush=True)
 
     scipy_plan = {
-        "LSODA": ([1e-4, 1e-5, 1e-6, 1e-7, 1e-8], [32, 64, 88, 128]),
+        "LSODA": ([1e-3, 3e-4, 1e-4, 1e-5, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8], [16, 24, 32, 48, 64, 80, 88, 128]),
         "BDF": ([1e-4, 1e-5, 1e-6, 1e-7, 1e-8], [32, 64, 88, 128]),
         "Radau": ([1e-4, 1e-5, 1e-6, 1e-7], [32, 64, 88, 128]),
         "RK45": ([1e-4, 1e-6], [32, 88]),
@@ -181,7 +182,7 @@ def main() -> int:
         for n_int in grids:
             for rtol in rtols:
                 try:
-                    (o, nfev), t = timed(lambda: run_scipy(method, rtol, n_int), min_time=0.5, max_rep=5)
+                    (o, nfev), t = timed(lambda m=method, r=rtol, k=n_int: run_scipy(m, r, k), min_time=0.5, max_rep=5)
                 except TooMuchWork:
                     failures.append({"solver": method, "rtol": rtol, "n_intervals": n_int})
                     print(f"  {method:6s} n={n_int:4d} rtol={rtol:.0e}  gave up (> 60000 f-evals or failed)",

@@ -50,6 +50,20 @@ def _unstable_step_limit(sys: CouetteSystem, y: np.ndarray, watch: np.ndarray) -
     return 0.5 / jmax if jmax > 0 else np.inf
 
 
+def _solve(lin, r: np.ndarray, k: np.ndarray, n: int) -> None:
+    """k = (I/(h gamma) - J)^-1 r for the arrowhead Jacobian, by block elimination of the s_in unknown:
+    k_s = (r_s + q.r_m)/den,  k_m = dmi r_m + u k_s,  k_e = ifac r_e + W r_m + v k_s  (V = [v, u])."""
+    q, iden, V, dmi, W, ifac = lin
+    rm = r[1 + n:]
+    ks = (r[0] + q.dot(rm)) * iden
+    k[0] = ks
+    kk = k[1:]
+    np.multiply(V, ks, out=kk)
+    kk[n:] += dmi * rm
+    kk[:n] += W * rm
+    kk[:n] += ifac * r[1:1 + n]
+
+
 class SegmentResult:
     __slots__ = ("y", "out", "n_steps", "n_rejected", "h_last")
 
@@ -99,7 +113,6 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
     reject = False
     A_rows = [A[i, :i] for i in range(5)]
     m_lim = 1.0 + m_slack
-    ke_sl = slice(1, 1 + n)
     km_sl = slice(1 + n, None)
     while True:
         if n_steps >= max_steps:
@@ -131,26 +144,15 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
                 q = Jsm * dmi
                 den = fac - Jss - q.dot(Jms)
                 if abs(den) > 1e-12 * fac:
-                    # k = M^-1 r by block elimination of the s_in unknown:
-                    #   k_s = (r_s + q.r_m)/den,  k_m = dmi r_m + u k_s,  k_e = ifac r_e + W r_m + v k_s
+                    # factors of the O(N) solve (see _solve)
                     u = Jms * dmi
                     W = Jem * (ifac * dmi)
                     V[:n] = (Jem * u + Jes) * ifac
                     V[n:] = u
                     iden = 1.0 / den
-
-                    def solve(r, k):
-                        rm = r[km_sl]
-                        ks = (r[0] + q.dot(rm)) * iden
-                        k[0] = ks
-                        kk = k[1:]
-                        np.multiply(V, ks, out=kk)
-                        kk[n:] += dmi * rm
-                        kk[:n] += W * rm
-                        kk[:n] += ifac * r[ke_sl]
-
+                    lin = (q, iden, V, dmi, W, ifac)
                     Cch = Cc / h
-                    solve(f0, K[0])
+                    _solve(lin, f0, K[0], n)
                     for i in range(1, 6):
                         if i < 5:
                             np.dot(A_rows[i], K[:i], out=yst)
@@ -160,7 +162,7 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
                         sys.rhs(yst, d, f)
                         np.dot(Cch[i, :i], K[:i], out=rhs)
                         rhs += f
-                        solve(rhs, K[i])
+                        _solve(lin, rhs, K[i], n)
                     ynew = yst + K[5]
                     sk = np.maximum(np.abs(y), np.abs(ynew))
                     sk *= rtol

@@ -152,7 +152,8 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
         radii = np.array([cell.r_in, 0.5 * (cell.r_in + cell.r_out), cell.r_out])
     radii = np.asarray(radii, dtype=float).ravel()
     rs = 1e-12 * cell.r_out
-    if radii.size == 0 or not np.all(np.isfinite(radii)) or radii.min() < cell.r_in - rs or radii.max() > cell.r_out + rs:
+    if (radii.size == 0 or not np.all(np.isfinite(radii))
+            or radii.min() < cell.r_in - rs or radii.max() > cell.r_out + rs):
         raise ValueError(f"radii must lie in the cell [{cell.r_in:g}, {cell.r_out:g}] m")
     radii = np.clip(radii, cell.r_in, cell.r_out)
     if n_intervals is None:

@@ -126,7 +126,7 @@ def test_exact_form_is_integral_of_P():
     from scipy.special import gammainc
     for z in (1.0, 30.0):
         for s in (0.5, 1.0, 2.5):
-            val, _ = quad(lambda t: gammainc(z + 1, z * t), 0, s, epsabs=0, epsrel=1e-13)
+            val, _ = quad(lambda t, z=z: gammainc(z + 1, z * t), 0, s, epsabs=0, epsrel=1e-13)
             assert rate.C(s, z, "exact") == pytest.approx(val, rel=1e-10)
 
 
