@@ -139,6 +139,7 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
             ifac = h * GAMMA
             den_m = fac - Jmm
             err = np.inf
+            m_over = False
             if np.abs(den_m).min() > 1e-12 * fac:
                 dmi = 1.0 / den_m
                 q = Jsm * dmi
@@ -172,7 +173,8 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
                         err = np.inf
                     else:
                         mabs = np.abs(ynew[km_sl])
-                        if mabs.max() > 1.0:
+                        m_over = mabs.max() > 1.0
+                        if m_over:
                             if mabs.max() > m_lim:
                                 err = max(err, 10.0)
                             else:
@@ -219,8 +221,10 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
         hacc = h
         erracc = max(1e-2, err)
         # clip rounding-level excursions of m beyond +-1 (|m| <= 1 is invariant for the exact flow)
-        mnew = ynew[km_sl]
-        np.clip(mnew, -1.0, 1.0, out=mnew)
+        if m_over:
+            mnew = ynew[km_sl]
+            np.minimum(mnew, 1.0, out=mnew)
+            np.maximum(mnew, -1.0, out=mnew)
         t_new = length if last else t + h
         j_end = t_out.size if last else int(np.searchsorted(t_out, t_new, side="right"))
         if j_end > j_out:
@@ -236,5 +240,7 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
             hnew = min(hnew, h)
         reject = False
         h = hnew
-    np.clip(out[:, km_sl], -1.0, 1.0, out=out[:, km_sl])
+    mo = out[:, km_sl]
+    np.minimum(mo, 1.0, out=mo)
+    np.maximum(mo, -1.0, out=mo)
     return SegmentResult(y, out, n_steps, n_rej, h)
