@@ -219,7 +219,9 @@ def main() -> int:
              "Case: paper's 1 mm parameters, m0 = -1, Theta in [0, 1], 101 output tau, 7 radii. "
              "Error = max(rel. s_in, u rel. to max_r|u|, abs. m) vs. reference "
              f"(stz rtol 1e-10, 512 intervals; its own error ~{ref_err['max']:.0e}). CPU time, one thread, "
-             "same run for all solvers (shared 2-core machine: absolute times are noisy, ratios less so).", ""]
+             "same run for all solvers (shared 2-core machine: absolute times are noisy, ratios less so). "
+             "All solvers integrate the same equations on the same Simpson grids with the same right-hand side "
+             "(stz.couette.CouetteSystem.f) and, for the implicit scipy methods, the analytic Jacobian.", ""]
     lines += ["## Fastest setting reaching a target error", "",
               "| solver | error <= 1e-3 | error <= 1e-6 |", "|---|---|---|"]
     for sv in solvers:
