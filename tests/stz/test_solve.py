@@ -189,3 +189,22 @@ def test_bad_parameters():
 def test_unsolvable_case_raises_solver_error():
     with pytest.raises(stz.SolverError, match="steps"):
         stz.solve(P, CELL, -1.0, [1.0], rtol=1e-8, max_steps=5)
+
+
+@pytest.mark.parametrize("law", ["1/r", "1/r2"])
+def test_wall_rotation_identity_both_stress_laws(law):
+    # phi(r_in) = Theta exactly for either law (the prefactor of eq. 16 or its 1/r^2 counterpart)
+    p = stz.Params(stress_law=law)
+    sol = stz.solve(p, CELL, -1.0, [0.4, -0.2], tau=np.linspace(0, 0.6, 13), radii=RADII, rtol=1e-6)
+    np.testing.assert_allclose(sol.phi[:, 0], sol.theta, rtol=1e-10, atol=1e-14)
+    g = (CELL.r_in / RADII) ** (1 if law == "1/r" else 2)
+    np.testing.assert_allclose(sol.s, np.outer(sol.s_in, g), rtol=1e-14)
+
+
+def test_sharp_rate_limit_zeta_infinite():
+    # zeta = inf: C = max(|s| - 1, 0); no creep below the flow stress, so the outer wall stays elastic
+    p = stz.Params(zeta=np.inf)
+    sol = stz.solve(p, CELL, -1.0, [1.0], tau=[0.5, 1.0], radii=RADII, rtol=1e-6)
+    assert np.all(np.isfinite(sol.u)) and np.all(np.abs(sol.m) <= 1.0)
+    assert np.all(sol.eps[:, -1] == 0.0) and np.all(sol.m[:, -1] == -1.0)
+    assert sol.s_in[-1] == pytest.approx(stz.steady.s_in_inf(p, CELL), rel=1e-3)
