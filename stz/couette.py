@@ -20,7 +20,10 @@ and s_in; the s_in-row depends on every m_j.  A linear solve with I/(h gamma) - 
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from scipy.special import gammainc
 
 from .grid import RadialGrid
 from .model import Cell, Params, stress_shape, wall_stiffness
@@ -44,6 +47,11 @@ class CouetteSystem:
         self.g_neg_over_lam = -self.g / p.lam
         self.rate = rate if rate is not None else RateTable(p.zeta, p.rate_form)
         self.last_glC = np.zeros(self.n)  # gamma lam C of the latest rhs() call (for the step checks)
+        rt = self.rate
+        if not rt.inf:
+            # ln(gamma lam A(S g)) = lng + (zeta+1) ln S - zeta S g  for S = |s_in|  (A: first term of eq. 12)
+            z = rt.zeta
+            self._lng = (z + 1.0) * np.log(self.g) + (z - rt.lconst_A + math.log(self.gl))
 
     # -- fast pieces used by the integrator ------------------------------------------------------
     def rhs(self, y: np.ndarray, d: float, out: np.ndarray) -> np.ndarray:
@@ -60,7 +68,7 @@ class CouetteSystem:
             return out
         sg = 1.0 if s_in > 0 else -1.0
         m = y[1 + n:]
-        glC = self.rate.value(abs(s_in) * self.g, self.gl)
+        glC = self._glC(abs(s_in))
         self.last_glC = glC
         # fe = gamma lam C (sg - m);  fm = fe (1 - s m) / lam
         np.subtract(sg, m, out=fe)
@@ -70,6 +78,26 @@ class CouetteSystem:
         fm *= fe
         out[0] = self.K * d - self.wr2K.dot(fe)
         return out
+
+    def _glC(self, S: float) -> np.ndarray:
+        """gamma lam C(S g_i) at all nodes: eq. 12 with the node constants folded in (10 numpy calls).
+
+        Same formula as RateTable.value; the log of the first term is assembled from per-node constants,
+        which costs ~1e-12 relative accuracy at zeta = 1e4 (far below the solver's tolerances)."""
+        rt = self.rate
+        if rt.inf:
+            return self.gl * np.maximum(S * self.g - 1.0, 0.0)
+        z = rt.zeta
+        x = self.g * (z * S)                      # zeta |s_i|, the argument of P
+        lA = np.subtract(self._lng, x)
+        lA += (z + 1.0) * math.log(S)
+        glC = np.exp(lA, out=lA)
+        P = gammainc(rt.a1, x)
+        t = self.g * (self.gl * S)
+        t -= self.gl * rt.c1
+        P *= t
+        glC += P
+        return np.maximum(glC, 0.0, out=glC)
 
     def rhs_and_jac(self, y: np.ndarray, d: float, out: np.ndarray):
         """f(y) into ``out`` and the nonzero Jacobian blocks (Jes, Jem, Jms, Jmm, Jss, Jsm); also sign(s) - m."""

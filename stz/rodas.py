@@ -53,15 +53,14 @@ def _unstable_step_limit(sys: CouetteSystem, y: np.ndarray, watch: np.ndarray) -
 def _solve(lin, r: np.ndarray, k: np.ndarray, n: int) -> None:
     """k = (I/(h gamma) - J)^-1 r for the arrowhead Jacobian, by block elimination of the s_in unknown:
     k_s = (r_s + q.r_m)/den,  k_m = dmi r_m + u k_s,  k_e = ifac r_e + W r_m + v k_s  (V = [v, u])."""
-    q, iden, V, dmi, W, ifac = lin
+    q, iden, V, Dd, W = lin
     rm = r[1 + n:]
     ks = (r[0] + q.dot(rm)) * iden
     k[0] = ks
     kk = k[1:]
-    np.multiply(V, ks, out=kk)
-    kk[n:] += dmi * rm
+    np.multiply(Dd, r[1:], out=kk)   # [ifac r_e, dmi r_m]
     kk[:n] += W * rm
-    kk[:n] += ifac * r[1:1 + n]
+    kk += V * ks
 
 
 class SegmentResult:
@@ -102,6 +101,7 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
     rhs = np.empty(nn)
     yst = np.empty(nn)
     V = np.empty(2 * n)
+    Dd = np.empty(2 * n)
     t = 0.0
     hmin = 1e-13 * length
     if h0 is None or not h0 > 0:
@@ -151,7 +151,9 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
                     V[:n] = (Jem * u + Jes) * ifac
                     V[n:] = u
                     iden = 1.0 / den
-                    lin = (q, iden, V, dmi, W, ifac)
+                    Dd[:n] = ifac
+                    Dd[n:] = dmi
+                    lin = (q, iden, V, Dd, W)
                     Cch = Cc / h
                     _solve(lin, f0, K[0], n)
                     for i in range(1, 6):

@@ -88,7 +88,8 @@ def test_grid_point_with_s_exactly_one():
     J = sysm.jac_dense(0.0, y)
     assert np.all(np.isfinite(f)) and np.all(np.isfinite(J))
     c1 = float(stz.rate.C(1.0, 1e4))
-    assert f[1] == pytest.approx(p.gamma * p.lam * c1 * 1.5, rel=1e-12)
+    # (the integrator's right-hand side folds node constants into eq. 12: ~1e-12 relative at zeta = 1e4)
+    assert f[1] == pytest.approx(p.gamma * p.lam * c1 * 1.5, rel=1e-10)
     # a protocol that stops exactly when s(r_in) = 1 (m0 = 1: purely elastic, s_in = K Theta) and restarts
     # from there, forwards (stays a fixed point) and backwards (flows)
     K = wall_stiffness(p, CELL)
