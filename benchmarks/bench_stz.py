@@ -243,7 +243,8 @@ def main() -> int:
               "|---|---|---|---|---|---|---|---|"]
     for p in sorted(points, key=lambda p: (solvers.index(p["solver"]), p["n_intervals"], -p["rtol"])):
         e = p["err"]
-        lines.append(f"| {p['solver']} | {p['n_intervals']} | {p['rtol']:.0e} | {p['time'] * 1e3:.2f} | "
+        nlab = f"{p['n_intervals']} (default)" if p.get("grid") == "default" else f"{p['n_intervals']}"
+        lines.append(f"| {p['solver']} | {nlab} | {p['rtol']:.0e} | {p['time'] * 1e3:.2f} | "
                      f"{e['s_in']:.1e} | {e['u']:.1e} | {e['m']:.1e} | {e['max']:.1e} |")
     for fl in failures:
         lines.append(f"| {fl['solver']} | {fl['n_intervals']} | {fl['rtol']:.0e} | gave up | | | | |")
