@@ -208,3 +208,14 @@ def test_sharp_rate_limit_zeta_infinite():
     assert np.all(np.isfinite(sol.u)) and np.all(np.abs(sol.m) <= 1.0)
     assert np.all(sol.eps[:, -1] == 0.0) and np.all(sol.m[:, -1] == -1.0)
     assert sol.s_in[-1] == pytest.approx(stz.steady.s_in_inf(p, CELL), rel=1e-3)
+
+
+def test_exact_rate_form_in_the_cell():
+    # the exact gamma-integral form of eq. 12 runs through the same solver; at zeta = 100 it differs
+    # from the paper's Stirling form by ~0.1 % in C near s = 1, so the torques differ slightly
+    pe = stz.Params(rate_form="exact")
+    a = stz.solve(P, CELL, -1.0, [1.0], tau=[0.05, 1.0], radii=RADII, rtol=1e-7)
+    b = stz.solve(pe, CELL, -1.0, [1.0], tau=[0.05, 1.0], radii=RADII, rtol=1e-7)
+    rel = np.abs(b.s_in / a.s_in - 1)
+    assert np.all(rel > 1e-6) and np.all(rel < 1e-2)
+    assert b.s_in[-1] == pytest.approx(stz.steady.s_in_inf(pe, CELL), rel=1e-3)
