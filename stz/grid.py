@@ -32,21 +32,36 @@ def _simpson_weights(n_int: int, h: float) -> np.ndarray:
     return w * (h / 3.0)
 
 
-def make_grid(r_in: float, r_out: float, radii, n_intervals: int) -> RadialGrid:
+def make_grid(r_in: float, r_out: float, radii, n_intervals: int, r_f: float | None = None,
+              width: float = 0.0) -> RadialGrid:
     """Simpson grid on [r_in, r_out] of about ``n_intervals`` intervals with a node at every radius.
 
-    Radii must lie in [r_in, r_out] (checked by the caller).
+    With ``r_f`` (the steady yield radius) the gap is split into three zones: the flowing band
+    [r_in, r_f], the transition [r_f, r_f (1 + width)] where the stress is just below the flow stress, and
+    the jammed rest.  Each zone gets at least a third of the intervals (more if it is longer), so that a
+    narrow flowing band (large gamma lam) or a sharp rate function (large zeta) is resolved; for the
+    paper's parameters the grid stays close to uniform.  Radii must lie in [r_in, r_out] (checked by the
+    caller).
     """
-    cuts = np.unique(np.concatenate([[r_in, r_out], np.asarray(radii, dtype=float)]))
+    span = r_out - r_in
+    zone_edges = [r_in, r_out]
+    if r_f is not None and r_in < r_f < r_out:
+        zone_edges = [r_in, r_f] + ([r_f * (1 + width)] if r_f * (1 + width) < r_out else []) + [r_out]
+    zone_edges = np.array(zone_edges)
+    zl = np.diff(zone_edges)
+    share = np.maximum(zl / span, 1.0 / 3.0) if zl.size > 1 else np.ones(1)
+    share /= share.sum()
+    density = share * span / zl            # intervals per unit length, relative to uniform
+    cuts = np.unique(np.concatenate([zone_edges, np.asarray(radii, dtype=float)]))
     cuts = cuts[(cuts >= r_in) & (cuts <= r_out)]
     lengths = np.diff(cuts)
-    span = r_out - r_in
     nodes = [np.array([r_in])]
     weights = []
     piece_slices = []
     start = 0
     for lo, hi, ln in zip(cuts[:-1], cuts[1:], lengths):
-        k = max(2, 2 * int(math.ceil(0.5 * n_intervals * ln / span - 1e-9)))
+        dens = density[min(int(np.searchsorted(zone_edges, 0.5 * (lo + hi))) - 1, density.size - 1)]
+        k = max(2, 2 * int(math.ceil(0.5 * n_intervals * dens * ln / span - 1e-9)))
         x = np.linspace(lo, hi, k + 1)
         nodes.append(x[1:])
         weights.append(_simpson_weights(k, (hi - lo) / k))

@@ -76,8 +76,23 @@ def _rate_table(zeta: float, form: str) -> RateTable:
 
 
 @lru_cache(maxsize=64)
-def _grid_cached(r_in: float, r_out: float, radii: tuple, n_intervals: int) -> RadialGrid:
-    return make_grid(r_in, r_out, np.array(radii), n_intervals)
+def _grid_cached(r_in: float, r_out: float, radii: tuple, n_intervals: int, r_f: float | None = None,
+                 width: float = 0.0) -> RadialGrid:
+    return make_grid(r_in, r_out, np.array(radii), n_intervals, r_f=r_f, width=width)
+
+
+def _adaptive_zones(p: Params, cell: Cell):
+    """(r_f, width) for grid='adaptive': the steady yield radius snapped to 1/64 of the gap (so that the
+    grid, and with it the discretisation error, changes only at isolated parameter values and is cached),
+    and the width of the sub-yield transition, ~4/sqrt(zeta) in s."""
+    from .steady import r_f_estimate
+    rf = r_f_estimate(p, cell)
+    if not (cell.r_in < rf < cell.r_out):
+        return None, 0.0
+    q = (cell.r_out - cell.r_in) / 64.0
+    rf = cell.r_in + q * max(1, round((rf - cell.r_in) / q))
+    width = min(1.0, max(0.02, 4.0 / math.sqrt(p.zeta))) if math.isfinite(p.zeta) else 0.02
+    return rf, width
 
 
 def _initial_m(m0, r: np.ndarray, cell: Cell) -> np.ndarray:
@@ -113,7 +128,7 @@ def _initial_m(m0, r: np.ndarray, cell: Cell) -> np.ndarray:
 
 
 def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None, rtol: float = 1e-6,
-          n_intervals: int | None = None, max_steps: int = 200000) -> Solution:
+          n_intervals: int | None = None, grid: str = "uniform", max_steps: int = 200000) -> Solution:
     """Integrate the STZ Couette model (eqs. 15-20) through ``segments`` and report at ``tau``, ``radii``.
 
     p, cell: model parameters and geometry.
@@ -125,6 +140,11 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
     radii: output radii (m) in [r_in, r_out]; default: r_in, centre, r_out.  They are grid nodes.
     rtol: accuracy knob (about the relative error in s_in, u and absolute error in m); fit grade ~1e-3.
     n_intervals: Simpson intervals across the gap (default chosen from rtol).
+    grid: "uniform" (default: equal Simpson intervals between the output radii; the model is then a smooth
+        function of the parameters, as a least-squares fit wants; calibrated on the paper's parameters) or
+        "adaptive" (at least a third of the intervals each in the flowing band [r_in, r_f] and in the
+        sub-yield transition beyond r_f; needed for rtol-level accuracy when the band is narrow
+        (gamma lam >~ 1e4) or C is sharp (zeta >~ 1e3); changes at isolated parameter values).
     """
     if not isinstance(p, Params) or not isinstance(cell, Cell):
         raise TypeError("solve(p, cell, ...): p must be stz.Params and cell stz.Cell")
@@ -163,7 +183,14 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
         raise ValueError("n_intervals must be >= 2")
 
     uniq = np.unique(radii)
-    grid = _grid_cached(cell.r_in, cell.r_out, tuple(uniq.tolist()), n_intervals)
+    grid_kind = grid
+    if grid == "uniform":
+        rgrid = _grid_cached(cell.r_in, cell.r_out, tuple(uniq.tolist()), n_intervals)
+    elif grid == "adaptive":
+        rgrid = _grid_cached(cell.r_in, cell.r_out, tuple(uniq.tolist()), n_intervals, *_adaptive_zones(p, cell))
+    else:
+        raise ValueError(f"grid must be 'uniform' or 'adaptive', got {grid!r}")
+    grid = rgrid
     sys = CouetteSystem(p, cell, grid, _rate_table(p.zeta, p.rate_form))
     n = grid.n
     y = np.zeros(2 * n + 1)
@@ -215,4 +242,4 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
         raise SolverError("non-finite state in the output")
     return Solution(tau=tau, theta=theta, radii=radii, s_in=s_in, eps=eps, m=m, s=s, phi=phi, u=u,
                     segment=segment_of, n_grid=n, n_steps=n_steps, n_rejected=n_rej,
-                    info={"n_intervals": n_intervals, "method": "rodas4", "rtol": rtol})
+                    info={"n_intervals": n_intervals, "method": "rodas4", "rtol": rtol, "grid": grid_kind})

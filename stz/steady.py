@@ -7,6 +7,7 @@ signed s and returns signed strains and rates.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy.integrate import quad
@@ -115,3 +116,38 @@ def r_f(p: Params, cell: Cell) -> float:
     """
     s = s_in_inf(p, cell)
     return s * cell.r_in if p.stress_law == "1/r" else cell.r_in * math.sqrt(s)
+
+
+def r_f_estimate(p: Params, cell: Cell, n_nodes: int = 24) -> float:
+    """Cheap r_f (relative accuracy ~1e-4 while r_f is inside the cell) for placing the grid; ``r_f`` is
+    the accurate value.
+
+    With s(r) = s_in r_in/r the flow balance is a single integral over s:
+    2 lam gamma int_1^S C(s) (s - 1)/s^2 ds = 1 (1/r law; lam gamma for the 1/r^2 law), S = s_in.
+    """
+    S = _steady_wall_stress_estimate(p.zeta, p.rate_form, p.lam * p.gamma * (2.0 if p.stress_law == "1/r" else 1.0),
+                                     n_nodes)
+    return S * cell.r_in if p.stress_law == "1/r" else cell.r_in * math.sqrt(S)
+
+
+@lru_cache(maxsize=8)
+def _gauss_legendre(n: int):
+    return np.polynomial.legendre.leggauss(n)
+
+
+@lru_cache(maxsize=256)
+def _steady_wall_stress_estimate(zeta: float, form: str, scale: float, n_nodes: int) -> float:
+    xg, wg = _gauss_legendre(n_nodes)
+    tab = _rate.RateTable(zeta, form)
+    target = 1.0 / scale
+
+    def F(S):
+        s = 1.0 + 0.5 * (S - 1.0) * (xg + 1.0)
+        return 0.5 * (S - 1.0) * float(np.dot(wg, tab.value(s) * (s - 1.0) / (s * s))) - target
+
+    hi = 1.01
+    while F(hi) < 0.0:
+        hi = 1.0 + 2.0 * (hi - 1.0)
+        if hi > 1e6:
+            return math.inf
+    return brentq(F, 1.0, hi, rtol=1e-5)

@@ -116,3 +116,20 @@ def test_max_steps_gives_solver_error_not_garbage():
     p = stz.Params(**{**BASE, "gamma": 1e6, "mu_over_sf": 1e4})
     with pytest.raises(stz.SolverError, match="more than 50 steps"):
         stz.solve(p, CELL, -1.0, [1.0], rtol=1e-8, max_steps=50)
+
+
+def test_adaptive_grid_resolves_a_narrow_flowing_band():
+    # gamma = 1e6: r_f = 104.5 mm, a 2.5 mm flowing band that the uniform default grid under-resolves;
+    # grid="adaptive" puts a third of the intervals there (measured: m error 1.3e-3 -> 4e-5 at rtol 1e-6)
+    p = stz.Params(**{**BASE, "gamma": 1e6})
+    tau = np.linspace(0.0, 1.0, 11)
+    ref = stz.solve(p, CELL, -1.0, [0.5, -0.5], tau=tau, radii=RADII, rtol=1e-8, n_intervals=512)
+    uni = stz.solve(p, CELL, -1.0, [0.5, -0.5], tau=tau, radii=RADII, rtol=1e-6)
+    ada = stz.solve(p, CELL, -1.0, [0.5, -0.5], tau=tau, radii=RADII, rtol=1e-6, grid="adaptive")
+    e_uni = np.max(np.abs(uni.m - ref.m))
+    e_ada = np.max(np.abs(ada.m - ref.m))
+    assert e_ada < e_uni / 5
+    assert np.max(np.abs(ada.s_in - ref.s_in)) < 1e-4 * np.max(np.abs(ref.s_in))
+    assert ada.info["grid"] == "adaptive"
+    with pytest.raises(ValueError, match="grid"):
+        stz.solve(p, CELL, -1.0, [0.5], grid="fine")
