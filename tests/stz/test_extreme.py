@@ -133,3 +133,22 @@ def test_adaptive_grid_resolves_a_narrow_flowing_band():
     assert ada.info["grid"] == "adaptive"
     with pytest.raises(ValueError, match="grid"):
         stz.solve(p, CELL, -1.0, [0.5], grid="fine")
+
+
+def test_m0_just_below_one_matches_an_explicit_integrator():
+    # independent check of the delayed yield: DOP853 with small steps follows the growth of the 1e-12 bias
+    # exactly (the system is only mildly stiff, so it is stable at max_step 2e-5)
+    from scipy.integrate import solve_ivp
+    p = stz.Params(**BASE)
+    radii = np.linspace(CELL.r_in, CELL.r_out, 5)
+    grid = make_grid(CELL.r_in, CELL.r_out, radii, 16)
+    sysm = CouetteSystem(p, CELL, grid)
+    n = grid.n
+    y0 = np.zeros(2 * n + 1)
+    y0[1 + n:] = 1 - 1e-12
+    tau = np.array([0.01, 0.02, 0.05, 0.1])
+    r = solve_ivp(lambda t, y: sysm.f(t, y, 1.0), (0, 0.1), y0, method="DOP853", t_eval=tau, rtol=1e-12,
+                  atol=1e-16, max_step=2e-5)
+    assert r.success
+    sol = stz.solve(p, CELL, 1 - 1e-12, [0.1], tau=tau, radii=radii, rtol=1e-6, n_intervals=16)
+    np.testing.assert_allclose(sol.s_in, r.y[0], rtol=2e-5)
