@@ -38,6 +38,31 @@ D = np.array([
 ])
 
 
+def _unstable_step_limit(sys: CouetteSystem, y: np.ndarray, watch: np.ndarray) -> float:
+    """0.5 / (largest positive d m'/dm among the watched nodes) at state y, from the last RHS's C values."""
+    n = sys.n
+    s = y[0] * sys.g[watch]
+    m = y[1 + n:][watch]
+    sg = np.sign(s)
+    # d m'/dm = -gamma C [(1 - s m) + s (sign(s) - m)]
+    jmm = -(sys.last_glC[watch] / sys.p.lam) * ((1.0 - s * m) + s * (sg - m))
+    jmax = jmm.max()
+    return 0.5 / jmax if jmax > 0 else np.inf
+
+
+def _solve(lin, r: np.ndarray, k: np.ndarray, n: int) -> None:
+    """k = (I/(h gamma) - J)^-1 r for the arrowhead Jacobian, by block elimination of the s_in unknown:
+    k_s = (r_s + q.r_m)/den,  k_m = dmi r_m + u k_s,  k_e = ifac r_e + W r_m + v k_s  (V = [v, u])."""
+    q, iden, V, Dd, W = lin
+    rm = r[1 + n:]
+    ks = (r[0] + q.dot(rm)) * iden
+    k[0] = ks
+    kk = k[1:]
+    np.multiply(Dd, r[1:], out=kk)   # [ifac r_e, dmi r_m]
+    kk[:n] += W * rm
+    kk += V * ks
+
+
 class SegmentResult:
     __slots__ = ("y", "out", "n_steps", "n_rejected", "h_last")
 
@@ -76,17 +101,18 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
     rhs = np.empty(nn)
     yst = np.empty(nn)
     V = np.empty(2 * n)
+    Dd = np.empty(2 * n)
     t = 0.0
     hmin = 1e-13 * length
     if h0 is None or not h0 > 0:
-        h0 = min(length, 1e-3 / max(sys.K, 1.0))
+        # the start is elastic loading at d s_in/dtau = K: a first step of a few percent of the yield strain
+        h0 = min(length, 0.05 / max(sys.K, 1.0))
     h = min(h0, length)
     n_steps = n_rej = 0
     hacc = erracc = None
     reject = False
     A_rows = [A[i, :i] for i in range(5)]
     m_lim = 1.0 + m_slack
-    ke_sl = slice(1, 1 + n)
     km_sl = slice(1 + n, None)
     while True:
         if n_steps >= max_steps:
@@ -100,6 +126,10 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
         unst = (Jmm > 0.0) & (dm != 0.0)
         if unst.any():
             h = min(h, 0.5 / Jmm[unst].max())
+        # nodes within 1e-3 of |m| = 1 (but not on it) may sit near the unstable fixed point: watch them
+        dm_watch = (np.abs(dm) < 1e-3) & (dm != 0.0)
+        unst_watch = bool(dm_watch.any())
+        h_force = None
         last = False
         if t + h >= length * (1.0 - 1e-13):
             h = length - t
@@ -109,31 +139,23 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
             ifac = h * GAMMA
             den_m = fac - Jmm
             err = np.inf
+            m_over = False
             if np.abs(den_m).min() > 1e-12 * fac:
                 dmi = 1.0 / den_m
                 q = Jsm * dmi
                 den = fac - Jss - q.dot(Jms)
                 if abs(den) > 1e-12 * fac:
-                    # k = M^-1 r by block elimination of the s_in unknown:
-                    #   k_s = (r_s + q.r_m)/den,  k_m = dmi r_m + u k_s,  k_e = ifac r_e + W r_m + v k_s
+                    # factors of the O(N) solve (see _solve)
                     u = Jms * dmi
                     W = Jem * (ifac * dmi)
                     V[:n] = (Jem * u + Jes) * ifac
                     V[n:] = u
                     iden = 1.0 / den
-
-                    def solve(r, k):
-                        rm = r[km_sl]
-                        ks = (r[0] + q.dot(rm)) * iden
-                        k[0] = ks
-                        kk = k[1:]
-                        np.multiply(V, ks, out=kk)
-                        kk[n:] += dmi * rm
-                        kk[:n] += W * rm
-                        kk[:n] += ifac * r[ke_sl]
-
+                    Dd[:n] = ifac
+                    Dd[n:] = dmi
+                    lin = (q, iden, V, Dd, W)
                     Cch = Cc / h
-                    solve(f0, K[0])
+                    _solve(lin, f0, K[0], n)
                     for i in range(1, 6):
                         if i < 5:
                             np.dot(A_rows[i], K[:i], out=yst)
@@ -143,7 +165,7 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
                         sys.rhs(yst, d, f)
                         np.dot(Cch[i, :i], K[:i], out=rhs)
                         rhs += f
-                        solve(rhs, K[i])
+                        _solve(lin, rhs, K[i], n)
                     ynew = yst + K[5]
                     sk = np.maximum(np.abs(y), np.abs(ynew))
                     sk *= rtol
@@ -151,8 +173,28 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
                     err = float((np.abs(K[5]) / sk).max())
                     if not math.isfinite(err):
                         err = np.inf
-                    elif np.abs(ynew[km_sl]).max() > m_lim:
-                        err = max(err, 10.0)
+                    else:
+                        mabs = np.abs(ynew[km_sl])
+                        m_over = mabs.max() > 1.0
+                        if m_over:
+                            if mabs.max() > m_lim:
+                                err = max(err, 10.0)
+                            else:
+                                # |m| <= 1 is invariant.  An overshoot is clipped (rounding level) unless it
+                                # jumped a node from inside onto the unstable side (|s| > 1, m of the sign of
+                                # s): clipping would pin it at the fixed point |m| = 1 for ever.
+                                s_new = ynew[0] * sys.g
+                                bad = (mabs > 1.0) & (np.abs(y[km_sl]) < 1.0) & (np.abs(s_new) > 1.0) \
+                                    & (ynew[km_sl] * s_new > 0)
+                                if bad.any():
+                                    err = max(err, 10.0)
+                        if err <= 1.0 and unst_watch:
+                            # the growth rate of near-fixed-point m modes at the step's end must have been
+                            # resolved too (it can jump when s crosses 1 within the step)
+                            h_lim = _unstable_step_limit(sys, yst, dm_watch)
+                            if h > h_lim:
+                                err = 10.0
+                                h_force = h_lim
             n_steps += 1
             if not math.isfinite(err):
                 fac_h = 4.0
@@ -161,6 +203,9 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
             hnew = h / fac_h
             if err <= 1.0:
                 break
+            if h_force is not None:
+                hnew = min(hnew, h_force)
+                h_force = None
             n_rej += 1
             reject = True
             last = False
@@ -178,8 +223,10 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
         hacc = h
         erracc = max(1e-2, err)
         # clip rounding-level excursions of m beyond +-1 (|m| <= 1 is invariant for the exact flow)
-        mnew = ynew[km_sl]
-        np.clip(mnew, -1.0, 1.0, out=mnew)
+        if m_over:
+            mnew = ynew[km_sl]
+            np.minimum(mnew, 1.0, out=mnew)
+            np.maximum(mnew, -1.0, out=mnew)
         t_new = length if last else t + h
         j_end = t_out.size if last else int(np.searchsorted(t_out, t_new, side="right"))
         if j_end > j_out:
@@ -195,5 +242,7 @@ def _integrate_segment(sys: CouetteSystem, y0: np.ndarray, d: float, length: flo
             hnew = min(hnew, h)
         reject = False
         h = hnew
-    np.clip(out[:, km_sl], -1.0, 1.0, out=out[:, km_sl])
+    mo = out[:, km_sl]
+    np.minimum(mo, 1.0, out=mo)
+    np.maximum(mo, -1.0, out=mo)
     return SegmentResult(y, out, n_steps, n_rej, h)

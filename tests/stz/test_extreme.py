@@ -35,7 +35,8 @@ def test_extreme_parameters_converge(key, value):
     tight = stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=1e-8, n_intervals=n_int)
     check_sane(loose)
     check_sane(tight)
-    # the time integration converges: rtol 1e-5 within 1e-4 of rtol 1e-8 on the same grid
+    # the time integration converges: rtol 1e-5 within 1e-4 of rtol 1e-8 on the same grid (the stiffest
+    # cases have global errors up to ~10 rtol)
     scale = np.max(np.abs(tight.s_in))
     assert np.max(np.abs(loose.s_in - tight.s_in)) <= 1e-4 * scale
     assert np.max(np.abs(loose.m - tight.m)) <= 1e-4
@@ -70,6 +71,9 @@ def test_m0_just_below_one_still_yields():
     assert a.m[-1, 0] < 0.95           # m left the fixed point near the wall
     np.testing.assert_allclose(a.s_in, b.s_in, rtol=1e-5)
     np.testing.assert_allclose(a.m, b.m, atol=1e-5)
+    # fit grade too: yields at the right time, not merely eventually
+    c = stz.solve(p, CELL, 1 - 1e-12, [1.0], tau=tau, radii=RADII, rtol=1e-3)
+    np.testing.assert_allclose(c.s_in, b.s_in, rtol=2e-3)
 
 
 def test_grid_point_with_s_exactly_one():
@@ -84,7 +88,8 @@ def test_grid_point_with_s_exactly_one():
     J = sysm.jac_dense(0.0, y)
     assert np.all(np.isfinite(f)) and np.all(np.isfinite(J))
     c1 = float(stz.rate.C(1.0, 1e4))
-    assert f[1] == pytest.approx(p.gamma * p.lam * c1 * 1.5, rel=1e-12)
+    # (the integrator's right-hand side folds node constants into eq. 12: ~1e-12 relative at zeta = 1e4)
+    assert f[1] == pytest.approx(p.gamma * p.lam * c1 * 1.5, rel=1e-10)
     # a protocol that stops exactly when s(r_in) = 1 (m0 = 1: purely elastic, s_in = K Theta) and restarts
     # from there, forwards (stays a fixed point) and backwards (flows)
     K = wall_stiffness(p, CELL)
@@ -111,3 +116,39 @@ def test_max_steps_gives_solver_error_not_garbage():
     p = stz.Params(**{**BASE, "gamma": 1e6, "mu_over_sf": 1e4})
     with pytest.raises(stz.SolverError, match="more than 50 steps"):
         stz.solve(p, CELL, -1.0, [1.0], rtol=1e-8, max_steps=50)
+
+
+def test_adaptive_grid_resolves_a_narrow_flowing_band():
+    # gamma = 1e6: r_f = 104.5 mm, a 2.5 mm flowing band that the uniform default grid under-resolves;
+    # grid="adaptive" puts a third of the intervals there (measured: m error 1.3e-3 -> 4e-5 at rtol 1e-6)
+    p = stz.Params(**{**BASE, "gamma": 1e6})
+    tau = np.linspace(0.0, 1.0, 11)
+    ref = stz.solve(p, CELL, -1.0, [0.5, -0.5], tau=tau, radii=RADII, rtol=1e-8, n_intervals=512)
+    uni = stz.solve(p, CELL, -1.0, [0.5, -0.5], tau=tau, radii=RADII, rtol=1e-6)
+    ada = stz.solve(p, CELL, -1.0, [0.5, -0.5], tau=tau, radii=RADII, rtol=1e-6, grid="adaptive")
+    e_uni = np.max(np.abs(uni.m - ref.m))
+    e_ada = np.max(np.abs(ada.m - ref.m))
+    assert e_ada < e_uni / 5
+    assert np.max(np.abs(ada.s_in - ref.s_in)) < 1e-4 * np.max(np.abs(ref.s_in))
+    assert ada.info["grid"] == "adaptive"
+    with pytest.raises(ValueError, match="grid"):
+        stz.solve(p, CELL, -1.0, [0.5], grid="fine")
+
+
+def test_m0_just_below_one_matches_an_explicit_integrator():
+    # independent check of the delayed yield: DOP853 with small steps follows the growth of the 1e-12 bias
+    # exactly (the system is only mildly stiff, so it is stable at max_step 2e-5)
+    from scipy.integrate import solve_ivp
+    p = stz.Params(**BASE)
+    radii = np.linspace(CELL.r_in, CELL.r_out, 5)
+    grid = make_grid(CELL.r_in, CELL.r_out, radii, 16)
+    sysm = CouetteSystem(p, CELL, grid)
+    n = grid.n
+    y0 = np.zeros(2 * n + 1)
+    y0[1 + n:] = 1 - 1e-12
+    tau = np.array([0.01, 0.02, 0.05, 0.1])
+    r = solve_ivp(lambda t, y: sysm.f(t, y, 1.0), (0, 0.1), y0, method="DOP853", t_eval=tau, rtol=1e-12,
+                  atol=1e-16, max_step=2e-5)
+    assert r.success
+    sol = stz.solve(p, CELL, 1 - 1e-12, [0.1], tau=tau, radii=radii, rtol=1e-6, n_intervals=16)
+    np.testing.assert_allclose(sol.s_in, r.y[0], rtol=2e-5)
