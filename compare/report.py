@@ -4,6 +4,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -57,7 +58,7 @@ class Doc:
                 out.append("|" + "---|" * len(b[1]))
                 out.extend("| " + " | ".join(r) + " |" for r in b[2])
             elif b[0] == "img":
-                out.append(f"![{b[2]}]({b[1].relative_to(base).as_posix()})\n\n*{b[2]}*")
+                out.append(f"![{b[2]}]({Path(os.path.relpath(b[1], base)).as_posix()})\n\n*{b[2]}*")
             elif b[0] == "pre":
                 out.append(b[1])
             out.append("")
@@ -217,6 +218,8 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
         for b in bench:
             doc.h(3, b.stem)
             doc.pre(b.read_text())
+            for png in sorted(b.parent.glob(f"{b.stem}*.png")):
+                doc.img(png, f"make bench: {png.stem}")
     else:
         doc.p("No benchmark results yet: run `make bench` and then `make dem` again to include them.")
 
