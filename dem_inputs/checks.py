@@ -112,6 +112,17 @@ def contact_pressure(contacts: np.ndarray, r_lo: float, r_hi: float, z_top: floa
     return float(((f[sel] * (x1[sel] - x2[sel])).sum()) / (3 * vol))
 
 
+def overlap_over_own_d(contacts: np.ndarray, radius: np.ndarray, mobile: np.ndarray) -> float:
+    """Largest overlap / d of a mobile grain in one contact frame: delta / (2 r_k) over the mobile grains k
+    of each pair. radius and mobile are indexed by atom id (columns: ... id1 id2 (7, 8) ... delta (13))."""
+    if not len(contacts):
+        return 0.0
+    i1, i2, delta = contacts[:, 6].astype(int), contacts[:, 7].astype(int), contacts[:, 12]
+    r1 = np.where(mobile[i1], radius[i1], np.inf)
+    r2 = np.where(mobile[i2], radius[i2], np.inf)
+    return float((delta / (2 * np.minimum(r1, r2))).max())
+
+
 def run_checks(run_dir: Path, plan: dict, thermo_overlap: list[tuple[int, float]]) -> dict:
     """Overlap, inertial number near the inner wall and steady ring profile of a finished run."""
     checks: dict = {}
@@ -128,6 +139,26 @@ def run_checks(run_dir: Path, plan: dict, thermo_overlap: list[tuple[int, float]
     checks["ring_edges"] = edges.tolist()
     dumps = plan["dumps"]
     steady = _steady_window(plan)
+    if "particles" in dumps and "contacts" in dumps and dumps["particles"]["format"] == "custom_bin":
+        # Exact overlap / own d in every contact frame (radii by id from the last particle frame).
+        cols = dumps["particles"]["columns"]
+        ci = {c: i for i, c in enumerate(cols)}
+        last = None
+        for _, a in read_particles_bin(run_dir / dumps["particles"]["files"][0], cols):
+            last = a
+        if last is not None and len(last):
+            ids = last[:, ci["id"]].astype(int)
+            radius = np.full(ids.max() + 1, np.inf)
+            mobile = np.zeros(ids.max() + 1, bool)
+            radius[ids] = last[:, ci["radius"]]
+            mobile[ids] = last[:, ci["type"]] == 1
+            per_frame = [(s, overlap_over_own_d(c, radius, mobile)) for s, c in
+                         read_contacts_local(run_dir / dumps["contacts"]["files"][0], len(dumps["contacts"]["columns"]))]
+            if per_frame:
+                s_max, v_max = max(per_frame, key=lambda t: t[1])
+                checks["max_overlap_over_own_d_contact_frames"] = v_max
+                checks["max_overlap_over_own_d_step"] = s_max
+                checks["contact_frames"] = len(per_frame)
     if "particles" in dumps and steady and dumps["particles"]["format"] == "custom_bin":
         cols = dumps["particles"]["columns"]
         ci = {c: i for i, c in enumerate(cols)}
