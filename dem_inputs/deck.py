@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 
+from .scene import INSERT_FRACTION
+
 TYPE_MOBILE, TYPE_INNER, TYPE_OUTER, TYPE_BOTTOM = 1, 2, 3, 4  # 4: material of the bottom plate only
 N_TYPES = 4
 PARTICLE_COLUMNS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
@@ -96,12 +98,19 @@ def plan(scene: dict) -> dict:
     n_mobile = round(gr["packing_fraction"] * math.pi * (r_hi**2 - r_lo**2) * g["fill_height"] / v_mean)
     steps_per_d = d / (nu["wall_speed"] * dt)
 
-    def every(travel_d: float) -> int:
+    def steps_of(travel_d: float) -> int:
         return max(1, round(travel_d * steps_per_d))
+
+    # Every output interval is a multiple of the torque interval, so each particle and contact frame has a
+    # torque row at the same step (the torque can be checked against the contact forces frame by frame).
+    base = steps_of(out["torque_every_d"]) if out["torque"] else 1
+
+    def every(travel_d: float) -> int:
+        return max(base, round(steps_of(travel_d) / base) * base)
 
     phases, step, theta = [], 0, 0.0
     for p in scene["phases"]:
-        n = every(p["travel_d"])
+        n = steps_of(p["travel_d"])
         dtheta = p["drive"] * omega * n * dt
         ph = {"name": p["name"], "kind": p["kind"], "drive": p["drive"], "steps": n,
               "step_start": step, "step_end": step + n, "theta_start": theta, "theta_end": theta + dtheta,
@@ -125,7 +134,7 @@ def plan(scene: dict) -> dict:
                              "every": every(out["contacts_every_d"]),
                              "keywords": list(CONTACT_KEYWORDS), "columns": list(CONTACT_COLUMNS)}
     if out["torque"]:
-        dumps["torque"] = {"format": "fix_print", "files": ["torque.txt"], "every": every(out["torque_every_d"]),
+        dumps["torque"] = {"format": "fix_print", "files": ["torque.txt"], "every": base,
                            "columns": list(TORQUE_COLUMNS)}
     if out["vtk"]:
         dumps["vtk"] = {"format": "vtk", "files": ["dump/vtk/particles_*.vtk"], "every": every(out["vtk_every_d"])}
@@ -141,6 +150,8 @@ def plan(scene: dict) -> dict:
                      "r_mobile_hi": r_hi, "z_bottom": 0.0, "fill_height": g["fill_height"],
                      "z_top": g["height"]},
         "inner_layer": inner, "outer_layer": outer, "n_mobile_target": n_mobile,
+        # Insert below the height the loose packing needs, not the box top: a shorter drop, softer impacts.
+        "z_insert": min(g["height"], g["fill_height"] * gr["packing_fraction"] / INSERT_FRACTION + 2 * d_max),
         "drive": {"wall_speed": nu["wall_speed"], "r_drive": r_drive, "omega": omega},
         "steps_per_d": steps_per_d, "thermo_every": every(nu["thermo_every_d"]),
         "total_steps": step, "phases": phases, "dumps": dumps, "ranks": ranks, "processors": procs,
@@ -253,8 +264,8 @@ def render(scene: dict, p: dict | None = None) -> str:
     pairs = " ".join(f"pts{i} {_f(w)}" for i in range(1, len(p["sizes"]) + 1))
     a(f"fix             pdd all particledistribution/discrete/numberbased {scene['seeds']['distribution']} "
       f"{len(p['sizes'])} {pairs}")
-    a(f"region          ins_out cylinder z 0 0 {_f(g['r_mobile_hi'])} 0 {_f(g['z_top'])} units box")
-    a(f"region          ins_in cylinder z 0 0 {_f(g['r_mobile_lo'])} 0 {_f(g['z_top'])} side out units box")
+    a(f"region          ins_out cylinder z 0 0 {_f(g['r_mobile_hi'])} 0 {_f(p['z_insert'])} units box")
+    a(f"region          ins_in cylinder z 0 0 {_f(g['r_mobile_lo'])} 0 {_f(p['z_insert'])} side out units box")
     a("region          ins_reg intersect 2 ins_out ins_in units box")
     a(f"fix             ins mobile insert/pack seed {scene['seeds']['insert']} distributiontemplate pdd "
       f"insert_every once overlapcheck yes all_in yes particles_in_region {p['n_mobile_target']} "

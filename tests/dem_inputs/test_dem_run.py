@@ -140,6 +140,45 @@ def test_torque_changes_sign_at_reversal(smoke_run):
     assert late_mean("forward") > 0 and late_mean("restart") < 0
 
 
+def test_torque_equals_the_contact_forces_on_the_inner_layer(smoke_run):
+    """torque.txt (lever arm plus own torque of the glued grains) against sum (c x f)_z over the contacts of
+    the inner layer in the contact dump at the same steps (contact point c on the wall grain's surface):
+    equal to 0.5 % of the steady torque in stops (nearly static forces), within 10 % while shearing."""
+    from dem_inputs.checks import read_contacts_local
+    m = _meta(smoke_run)
+    cols = m["dumps"]["particles"]["columns"]
+    ci = {c: i for i, c in enumerate(cols)}
+    last = list(read_particles_bin(smoke_run / m["dumps"]["particles"]["files"][0], cols))[-1][1]
+    ids = last[:, ci["id"]].astype(int)
+    radius, inner = np.zeros(ids.max() + 1), np.zeros(ids.max() + 1, bool)
+    radius[ids], inner[ids] = last[:, ci["radius"]], last[:, ci["type"]] == 2
+    torque = {int(r[0]): r[3] for r in np.loadtxt(smoke_run / "torque.txt", comments="#")}
+    scale = max(abs(v) for v in torque.values())             # the steady torque's size
+    stopped, moving = 0, 0
+    for step, c in read_contacts_local(smoke_run / m["dumps"]["contacts"]["files"][0], 13):
+        if step not in torque or abs(torque[step]) < 1e-5 or step <= m["phases"][1]["step_end"]:
+            continue                                      # no shear stress yet (fill, settle)
+        i1, i2 = c[:, 6].astype(int), c[:, 7].astype(int)
+        total = 0.0
+        for first, sel in ((True, inner[i1]), (False, inner[i2])):
+            xw, xo = (c[sel, 0:3], c[sel, 3:6]) if first else (c[sel, 3:6], c[sel, 0:3])
+            f = c[sel, 9:12] * (1 if first else -1)           # force on the wall grain
+            rw = radius[(i1 if first else i2)[sel]]
+            n = (xo - xw) / np.linalg.norm(xo - xw, axis=1)[:, None]
+            cp = xw + (rw - c[sel, 12] / 2)[:, None] * n
+            total += (cp[:, 0] * f[:, 1] - cp[:, 1] * f[:, 0]).sum()
+        err = abs(-total - torque[step]) / scale
+        if any(p["step_start"] < step <= p["step_end"] for p in m["phases"] if p["kind"] == "stop"):
+            assert err < 5e-3, f"step {step} (stop): contact sum {-total:.6g} vs torque {torque[step]:.6g}"
+            stopped += 1
+        else:
+            # compute pair/gran/local re-evaluates the forces at end-of-step velocities (pair_gran.cpp
+            # compute_pgl): in motion its damping and tangential parts differ by a few per cent.
+            assert err < 0.1, f"step {step}: contact sum {-total:.6g} vs torque {torque[step]:.6g}"
+            moving += 1
+    assert stopped >= 2 and moving >= 10
+
+
 def test_finished_run_is_reused(smoke_run):
     stamp = (smoke_run / "DONE").stat().st_mtime_ns
     again = ensure_run("smoke", smoke_run.parents[1], ranks=1, **QUIET)
