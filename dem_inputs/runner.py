@@ -325,6 +325,7 @@ def _finish(run_dir: Path, meta: dict, p: dict, st: LogState, phase_t: dict, wal
             raise RunError(f"phase {ph_meta['name']} missing from the output", run_dir, _tail(run_dir / "screen.txt"))
         t = phase_t.get(ph.name)
         ph_meta["wall_time_s"] = ph.loop_time_s if ph.loop_time_s is not None else (t[1] - t[0] if t else None)
+        ph_meta["timing_s"] = dict(ph.timing)         # LIGGGHTS' Pair/Neigh/Comm/Outpt/Other breakdown
         if ph.atoms is not None:
             n_mobile = ph.atoms - meta["grains"]["n_inner_wall"] - meta["grains"]["n_outer_wall"]
     loop = sum(ph["wall_time_s"] or 0 for ph in meta["phases"])

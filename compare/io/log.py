@@ -24,6 +24,7 @@ _PHASE_BEGIN = re.compile(r"^PHASE_BEGIN (?P<name>\S+)(?P<rest>.*)$")
 _PHASE_END = re.compile(r"^PHASE_END (?P<name>\S+)")
 _KV = re.compile(r"(\w+)=(\S+)")
 _LOOP = re.compile(r"^Loop time of (?P<t>\S+) on (?P<p>\d+) procs for (?P<n>\d+) steps with (?P<a>\d+) atoms")
+_TIMING = re.compile(r"^(?P<what>Pair|Neigh|Comm|Outpt|Other|Modify)\s+time \(%\) = (?P<t>\S+)")
 _LOST = re.compile(r"Lost atoms: original (?P<orig>\d+) current (?P<cur>\d+)")
 _TIMESTEP_WARNING = re.compile(r"time-step is .* of (rayleigh|hertz) time|time step too large|time step way too large")
 _GRID = re.compile(r"^(?P<px>\d+) by (?P<py>\d+) by (?P<pz>\d+) MPI processor grid")
@@ -47,6 +48,7 @@ class Phase:
     loop_time_s: float | None = None     # LIGGGHTS' own "Loop time" of this phase's run
     atoms: int | None = None
     ended: bool = False
+    timing: dict[str, float] = field(default_factory=dict)   # LIGGGHTS' breakdown: Pair, Neigh, Comm, Outpt, Other (s)
     thermo: list[list[float]] = field(default_factory=list)
     thermo_columns: list[str] = field(default_factory=list)
 
@@ -110,6 +112,9 @@ class LogState:
             if self.current is not None:
                 self.current.loop_time_s = float(m.group("t"))
                 self.current.atoms = int(m.group("a"))
+            return
+        if (m := _TIMING.match(s)) and self.current is not None:
+            self.current.timing[m.group("what")] = float(m.group("t"))
             return
         if s.startswith("Step ") or s == "Step":
             self._columns = s.split()

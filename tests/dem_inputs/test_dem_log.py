@@ -12,6 +12,10 @@ PHASE_BEGIN fill kind=fill drive=0 steps=100 step_start=0 step_end=100 index=1 o
        0      655              0         -1e+20
      100     1180  0.00011084641  0.00011350733
 Loop time of 0.23535 on 1 procs for 100 steps with 1180 atoms, finish time Sun Dec 13 10:28:12 2026
+
+
+Pair  time (%) = 0.104533 (44.4159)
+Outpt time (%) = 0.00704514 (2.99347)
 PHASE_END fill
 PHASE_BEGIN shear kind=shear drive=-1 steps=50 step_start=100 step_end=150 index=2 of=2
 WARNING: time-step is  30.000000 % of rayleigh time (../fix_check_timestep_gran.cpp:233)
@@ -28,6 +32,7 @@ def test_phases_thermo_and_warnings():
     assert [p.name for p in st.phases] == ["fill", "shear"]
     assert st.phases[0].ended and st.phases[0].loop_time_s == pytest.approx(0.23535)
     assert st.phases[0].atoms == 1180 and not st.phases[1].ended
+    assert st.phases[0].timing == {"Pair": pytest.approx(0.104533), "Outpt": pytest.approx(0.00704514)}
     assert st.phases[1].drive == -1 and st.phases[1].step_start == 100
     assert len(st.warnings) == 2 and len(st.timestep_warnings) == 1
     assert st.thermo_column("c_overlap_max")[-1] == (120, pytest.approx(0.00022))
