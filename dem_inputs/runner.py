@@ -37,7 +37,7 @@ DEFAULT_BINARY = "liggghts"
 DECK_NAME = "in.couette"
 SCHEMA = 1
 # Bump when what the runner writes into a run directory changes: it joins the hash, so old runs are not reused.
-RUN_FORMAT = 2
+RUN_FORMAT = 3
 _version_cache: dict[str, str] = {}
 _live: set[subprocess.Popen] = set()       # LIGGGHTS launches in flight (stopped on SIGTERM / Ctrl-C)
 
