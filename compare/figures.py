@@ -165,7 +165,7 @@ def fig_m_fabric(runs: list[RunAnalysis]):
     return fig
 
 
-def fig_error_cost(solver_table, dem_points):
+def fig_error_cost(solver_table, dem_points, conv_table=None):
     """Fig. 5: error against run time, (a) the STZ solver, (b) DEM observables' standard error."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(8.0, 3.2), layout="constrained")
     for method, g in solver_table.groupby("method"):
@@ -178,8 +178,14 @@ def fig_error_cost(solver_table, dem_points):
     a.legend()
     for (label, obs), g in dem_points.groupby(["run", "observable"]):
         b.loglog(g["cost_s"], g["sem_rel"], "o-", ms=3, label=f"{label}: {obs}")
+    if conv_table is not None and len(conv_table):
+        for (label, q), g in conv_table.groupby(["run", "quantity"]):
+            if q not in ("steady torque (N m)", "steady omega ring 1 / wall"):
+                continue
+            b.loglog(g["cost_base_s"], np.abs(g["rel_change"]), "*", ms=9,
+                     label=f"{label}: |change of {q.split(' (')[0]}| at dt/2")
     b.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    b.set_xlabel("DEM cost of the averaging window (CPU s)")
+    b.set_xlabel("DEM cost (CPU s): averaging window; stars: whole run")
     b.set_ylabel("relative standard error")
     b.set_title("(b) DEM steady observables", loc="left")
     b.legend()
@@ -212,11 +218,11 @@ def fig_stress(runs: list[RunAnalysis]):
     return fig
 
 
-def draw_all(runs, solver_table, dem_points):
+def draw_all(runs, solver_table, dem_points, conv_table=None):
     """(key, file name, Figure or None) for every figure of the report."""
     return [("fig1", "fig1_ring_omega", fig_ring_omega(runs)),
             ("fig2", "fig2_displacement", fig_displacement(runs)),
             ("fig3", "fig3_torque", fig_torque(runs)),
             ("fig4", "fig4_m_fabric", fig_m_fabric(runs)),
-            ("fig5", "fig5_error_cost", fig_error_cost(solver_table, dem_points)),
+            ("fig5", "fig5_error_cost", fig_error_cost(solver_table, dem_points, conv_table)),
             ("fig6", "fig6_stress", fig_stress(runs))]

@@ -281,16 +281,64 @@ def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None
     from .run import open_run
 
     timer = timer or Timer()
-    runs = [analyse_run(open_run(p), n_rings, timer, fit_options or {}) for p in run_dirs]
-    runs.sort(key=lambda ra: ra.meta["grains"]["d_mean"])
+    analysed = [analyse_run(open_run(p), n_rings, timer, fit_options or {}) for p in run_dirs]
+    runs = sorted((ra for ra in analysed if not ra.meta["scene"].get("convergence_of")),
+                  key=lambda ra: ra.meta["grains"]["d_mean"])
+    twins = [ra for ra in analysed if ra.meta["scene"].get("convergence_of")]
     fig_dir = Path(out_dir) / "figures"
     with timer("error vs cost"):
         solver_tab = solver_error_cost()
         dem_tab = pd.concat([dem_error_cost(ra) for ra in runs], ignore_index=True)
+        conv_tab = convergence_table(runs, twins)
     with timer("figures"):
         figs = {key: figures.save(fig, fig_dir, fname)
-                for key, fname, fig in figures.draw_all(runs, solver_tab, dem_tab)}
+                for key, fname, fig in figures.draw_all(runs, solver_tab, dem_tab, conv_tab)}
     with timer("report"):
         path = report.write(Path(out_dir), name, runs, figs, solver_tab, dem_tab, timer.stages,
-                            bench_dir or Path("runs/bench"))
+                            bench_dir or Path("runs/bench"), conv_tab)
     return path
+
+
+def _run_cost(ra: RunAnalysis) -> float:
+    return float(ra.meta.get("performance", {}).get("loop_time_s") or ra.meta["performance"]["wall_time_s"])
+
+
+def convergence_table(runs: list[RunAnalysis], twins: list[RunAnalysis]) -> pd.DataFrame:
+    """How the observables and fitted parameters of a run change in its convergence twin (e.g. dt/2).
+
+    Each change is set against the base run's own standard error, so that a change within the noise reads as
+    such; the cost is LIGGGHTS' loop time of each run.
+    """
+    by_name = {ra.name: ra for ra in runs}
+    rows = []
+    for tw in twins:
+        base = by_name.get(tw.meta["scene"]["convergence_of"])
+        if base is None:
+            warnings.warn(f"{tw.name}: its base scene {tw.meta['scene']['convergence_of']!r} is not in this set",
+                          stacklevel=2)
+            continue
+        what = f"dt {base.meta['timestep']:.3g} -> {tw.meta['timestep']:.3g} s"
+
+        def quantities(ra):
+            q = {"steady torque (N m)": (abs(ra.obs.get("torque_steady", np.nan)), None),
+                 "torque after reversal / steady (first d)": (ra.obs.get("torque_after_reversal_over_steady"), None),
+                 "steady omega ring 1 / wall": (ra.steady["omega_norm"].iloc[0], ra.steady["omega_norm_sem"].iloc[0]),
+                 "steady omega ring 2 / wall": (ra.steady["omega_norm"].iloc[1], ra.steady["omega_norm_sem"].iloc[1]),
+                 "r_f (m)": (ra.fit.r_f, ra.fit.r_f_stderr)}
+            for k in ("lam", "gamma", "zeta", "mu_over_sf"):
+                q[k] = (ra.fit.values[k], ra.fit.stderr.get(k))
+            if ra.m_track:
+                q["m-fabric Pearson r"] = (ra.m_track["agreement"]["pearson_r"], None)
+            return q
+
+        qb, qt = quantities(base), quantities(tw)
+        if base.torque is not None:
+            t = base.torque[analysis.in_phase(base.torque["step"], base.proto.phase_before, second_half=True)]
+            qb["steady torque (N m)"] = (qb["steady torque (N m)"][0], analysis.batch_sem(t["torque"].to_numpy()))
+        for k, (vb, se) in qb.items():
+            vt = qt[k][0]
+            rows.append({"run": base.label, "change": what, "quantity": k, "base": vb, "twin": vt,
+                         "rel_change": (vt - vb) / abs(vb) if vb else np.nan,
+                         "change_over_se": (vt - vb) / se if se else np.nan,
+                         "cost_base_s": _run_cost(base), "cost_twin_s": _run_cost(tw)})
+    return pd.DataFrame(rows)

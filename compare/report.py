@@ -92,7 +92,8 @@ def _png(paths):
     return next((p for p in paths if p.suffix == ".png"), None) if paths else None
 
 
-def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stages: dict, bench_dir: Path) -> Path:
+def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stages: dict, bench_dir: Path,
+          conv_tab=None) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     doc = Doc()
     doc.h(1, f"STZ theory against DEM: shear reversal in a Taylor-Couette cell ({name})")
@@ -210,6 +211,14 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
           "window:")
     doc.table(["run", "observable", "frames", "cost (CPU s)", "relative SE"],
               [[r.run, r.observable, r.frames, _f(r.cost_s), _f(r.sem_rel)] for r in dem_tab.itertuples()])
+    if conv_tab is not None and len(conv_tab):
+        g = conv_tab.iloc[0]
+        doc.p(f"DEM timestep convergence ({g['change']}, cost {g['cost_base_s']:.0f} s -> {g['cost_twin_s']:.0f} s "
+              "of LIGGGHTS loop time): change of each quantity, and the change in units of the base run's "
+              "standard error where one exists.")
+        doc.table(["run", "quantity", "dt", "dt/2", "relative change", "change / SE"],
+                  [[r.run, r.quantity, _f(r.base, ".4g"), _f(r.twin, ".4g"), _f(r.rel_change, ".2g"),
+                    _f(r.change_over_se, ".2g")] for r in conv_tab.itertuples()])
     if _png(figs.get("fig5")):
         doc.img(_png(figs["fig5"]), "Fig. 5: error against run time.")
     bench = sorted(Path(bench_dir).glob("*.md")) if Path(bench_dir).exists() else []

@@ -157,7 +157,8 @@ def _meta(scene: dict, p: dict, h: str, set_name: str | None, version: str, bina
               for ph in p["phases"]]
     return {
         "schema": SCHEMA, "status": "running",
-        "scene": {"name": scene["name"], "hash": h, "set": set_name},
+        "scene": {"name": scene["name"], "hash": h, "set": set_name,
+                  "convergence_of": scene["scene"].get("convergence_of") or None},
         "liggghts": {"version": version, "binary": binary},
         "launch": {"command": command, "ranks": ranks, "processors": p["processors"] or [0, 0, 1]},
         "timestep": p["dt"], "rayleigh_time": p["rayleigh_time"], "hertz_time": p["hertz_time"],

@@ -43,6 +43,9 @@ def _prime(v):
 SCHEMA: dict[str, dict[str, tuple]] = {
     "scene": {
         "description": ((str,), "", None, ""),
+        # A numerical-convergence twin of another scene (same physics, finer numerics, e.g. half the
+        # timestep): the analysis compares the two instead of fitting this one on its own.
+        "convergence_of": ((str,), "", None, ""),
     },
     "geometry": {
         "r_in": ((float, int), REQUIRED, _pos, "must be > 0 (m, inner smooth cylinder)"),
