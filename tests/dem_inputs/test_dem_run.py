@@ -15,7 +15,19 @@ import pytest
 
 from compare.io.log import read_log
 from dem_inputs import RunError, ensure_run, is_finished, load_scene
-from dem_inputs.checks import read_particles_bin
+from compare.io.dump_binary import DumpCustomBinary
+from compare.io.dump_local import DumpLocal
+
+
+def read_particles_bin(path, cols):
+    """(step, rows x columns) per frame, through the suite's binary reader."""
+    for fr in DumpCustomBinary(path, cols):
+        yield fr.step, np.column_stack([fr[c] for c in cols])
+
+
+def read_contacts_local(path, spec):
+    for fr in DumpLocal(path, keywords=spec.get("keywords"), columns=spec["columns"]):
+        yield fr.step, np.column_stack([fr[c] for c in spec["columns"]]) if len(fr) else np.zeros((0, 13))
 from dem_inputs.runner import _meta_hash
 from dem_inputs.scene import SCENES_DIR, validate
 
@@ -144,7 +156,6 @@ def test_torque_equals_the_contact_forces_on_the_inner_layer(smoke_run):
     """torque.txt (lever arm plus own torque of the glued grains) against sum (c x f)_z over the contacts of
     the inner layer in the contact dump at the same steps (contact point c on the wall grain's surface):
     equal to 0.5 % of the steady torque in stops (nearly static forces), within 10 % while shearing."""
-    from dem_inputs.checks import read_contacts_local
     m = _meta(smoke_run)
     cols = m["dumps"]["particles"]["columns"]
     ci = {c: i for i, c in enumerate(cols)}
@@ -155,7 +166,7 @@ def test_torque_equals_the_contact_forces_on_the_inner_layer(smoke_run):
     torque = {int(r[0]): r[3] for r in np.loadtxt(smoke_run / "torque.txt", comments="#")}
     scale = max(abs(v) for v in torque.values())             # the steady torque's size
     stopped, moving = 0, 0
-    for step, c in read_contacts_local(smoke_run / m["dumps"]["contacts"]["files"][0], 13):
+    for step, c in read_contacts_local(smoke_run / m["dumps"]["contacts"]["files"][0], m["dumps"]["contacts"]):
         if step not in torque or abs(torque[step]) < 1e-5 or step <= m["phases"][1]["step_end"]:
             continue                                      # no shear stress yet (fill, settle)
         i1, i2 = c[:, 6].astype(int), c[:, 7].astype(int)

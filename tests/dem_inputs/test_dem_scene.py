@@ -29,14 +29,19 @@ def test_every_shipped_scene_validates_and_renders():
 def test_sets_name_existing_scenes():
     sets = load_sets()
     assert sets["smoke"] == ["smoke"]
-    assert len(sets["default"]) == 2
+    # two grain sizes plus the timestep-convergence twin of the large grains
+    assert sets["default"] == ["default_small", "default_large", "default_large_dt2"]
+    twin = load_scene("default_large_dt2")
+    assert twin["scene"]["convergence_of"] == "default_large"
+    base = load_scene("default_large")
+    assert twin["numerics"]["timestep_rayleigh_fraction"] == base["numerics"]["timestep_rayleigh_fraction"] / 2
     for names in sets.values():
         for n in names:
             assert n in list_scenes()
 
 
 def test_default_scenes_same_cell_twice_the_diameters():
-    a, b = (load_scene(n) for n in load_sets()["default"])
+    a, b = (load_scene(n) for n in load_sets()["default"] if not load_scene(n)["scene"]["convergence_of"])
     assert a["geometry"] == b["geometry"]
     ratio = a["grains"]["d_mean"] / b["grains"]["d_mean"]
     assert sorted([ratio, 1 / ratio])[1] == pytest.approx(2.0)
