@@ -258,7 +258,9 @@ def main():
             size_mb = path.stat().st_size / 1e6
             frame_mb = rows * (9 if fmt != "local" else 16) * 8 / 1e6
             entry = {"file_mb": size_mb, "frames": n_frames, "rows_per_frame": rows, "frame_array_mb": frame_mb}
-            methods = ("raw", "ours", "pandas", "index", "last") if fmt != "custom_bin" else ("raw", "ours", "index", "last")
+            methods = ("raw", "ours", "index", "last")
+            if fmt != "custom_bin":   # the binary reader has no pandas path
+                methods = ("raw", "ours", "pandas", "index", "last")
             jobs = {m: (sys.executable, m, fmt, path) for m in methods}
             if ovito_py:
                 jobs["ovito"] = (ovito_py, "ovito", fmt, path)

@@ -66,7 +66,8 @@ def write_fix_print(path, rows, title="# step time theta torque"):
     with open(path, "w") as fh:
         if title:
             fh.write(title + "\n")
-        fh.writelines(" ".join(repr(float(v)) if not float(v).is_integer() else str(int(v)) for v in r) + "\n" for r in rows)
+        fh.writelines(" ".join(repr(float(v)) if not float(v).is_integer() else str(int(v)) for v in r) + "\n"
+                      for r in rows)
     return Path(path)
 
 

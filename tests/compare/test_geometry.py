@@ -29,7 +29,8 @@ def test_assign_edges_and_outside():
     np.testing.assert_allclose(rg.area(), np.pi * np.array([1.5 ** 2 - 1, 4 - 1.5 ** 2]))
 
 
-@pytest.mark.parametrize("kw", [dict(center=(0, 0), r_in=2, r_out=1), dict(center=(0, 0), r_in=1, r_out=2, r_mobile_lo=0.5)])
+@pytest.mark.parametrize("kw", [dict(center=(0, 0), r_in=2, r_out=1),
+                                dict(center=(0, 0), r_in=1, r_out=2, r_mobile_lo=0.5)])
 def test_bad_geometry_is_refused(kw):
     with pytest.raises(ValueError):
         Cell(**kw)

@@ -14,9 +14,11 @@ import numpy as np
 import pytest
 
 from compare.io.log import read_log
-from dem_inputs import RunError, ensure_run, is_finished, load_scene
 from compare.io.dump_binary import DumpCustomBinary
 from compare.io.dump_local import DumpLocal
+from dem_inputs import RunError, ensure_run, is_finished, load_scene
+from dem_inputs.runner import _meta_hash
+from dem_inputs.scene import SCENES_DIR, validate
 
 
 def read_particles_bin(path, cols):
@@ -28,8 +30,7 @@ def read_particles_bin(path, cols):
 def read_contacts_local(path, spec):
     for fr in DumpLocal(path, keywords=spec.get("keywords"), columns=spec["columns"]):
         yield fr.step, np.column_stack([fr[c] for c in spec["columns"]]) if len(fr) else np.zeros((0, 13))
-from dem_inputs.runner import _meta_hash
-from dem_inputs.scene import SCENES_DIR, validate
+
 
 QUIET = {"progress": lambda s: None}
 

@@ -23,7 +23,8 @@ def _err(raw, match):
 def test_every_shipped_scene_validates_and_renders():
     for name in list_scenes():
         deck = write_deck(name)
-        assert "PROTOCOL_DONE" in deck and deck.count("print           \"PHASE_BEGIN") == len(load_scene(name)["phases"])
+        n_phases = len(load_scene(name)["phases"])
+        assert "PROTOCOL_DONE" in deck and deck.count("print           \"PHASE_BEGIN") == n_phases
 
 
 def test_sets_name_existing_scenes():
