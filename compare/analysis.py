@@ -101,6 +101,18 @@ def in_phase(steps, phase, second_half=False) -> np.ndarray:
     return (steps > lo) & (steps <= hi)
 
 
+def steady_mask(steps, proto: Protocol) -> np.ndarray:
+    """The steady state before the reversal: the second half of every shear phase before it that has the
+    drive of the phase just before it (the preparation and the restart in the paper's protocol)."""
+    steps = np.asarray(steps)
+    drive = proto.phase_before["drive"]
+    mask = np.zeros(steps.shape, bool)
+    for p in proto.phases[: proto.i_rev]:
+        if p["kind"] == "shear" and p["drive"] == drive:
+            mask |= in_phase(steps, p, second_half=True)
+    return mask
+
+
 def batch_sem(x, n_batches=5) -> float:
     """Standard error of a correlated time series' mean by batch means."""
     x = np.asarray(x, float)
@@ -112,14 +124,14 @@ def batch_sem(x, n_batches=5) -> float:
 
 
 def steady_profile(rings: pd.DataFrame, meta: dict, proto: Protocol) -> pd.DataFrame:
-    """Mean ring angular velocity over the second half of the steady phase before the reversal.
+    """Mean ring angular velocity over the steady state before the reversal (`steady_mask`).
 
     omega_norm is in units of the wall's angular velocity and positive for the drive of that phase.
     """
     ph = proto.phase_before
-    sel = rings[in_phase(rings["step"], ph, second_half=True)]
+    sel = rings[steady_mask(rings["step"], proto)]
     if sel.empty:
-        raise ValueError(f"no particle frame in the second half of phase {ph['name']!r}")
+        raise ValueError(f"no particle frame in the steady state before the reversal (phase {ph['name']!r})")
     rows = []
     for ring, g in sel.groupby("ring"):
         w = g["omega"].to_numpy() * ph["drive"] / proto.omega
@@ -145,7 +157,7 @@ def fit_data(meta, disp: pd.DataFrame, torque: pd.DataFrame | None, proto: Proto
         tq = torque.sort_values("step")
         tau = tau_of_theta(tq["theta"].to_numpy())
         ph = proto.phase_before
-        steady = in_phase(tq["step"], ph, second_half=True)
+        steady = steady_mask(tq["step"], proto)
         t_ss = abs(np.mean(tq["torque"].to_numpy()[steady]))
         start = tq["step"].to_numpy() > ph["step_start"] if torque_from == "phase_before" else np.ones(len(tq), bool)
         t_tau = tau[start]
@@ -155,7 +167,7 @@ def fit_data(meta, disp: pd.DataFrame, torque: pd.DataFrame | None, proto: Proto
 
 
 def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, proto: Protocol,
-                 steady: pd.DataFrame, jam_threshold=0.01, window_d=1.0) -> dict:
+                 steady: pd.DataFrame, jam_threshold=0.01, window_d=1.0, transient_d=0.5) -> dict:
     """The paper's four observations, each as a number from the DEM."""
     d = meta["grains"]["d_mean"]
     r_drive = meta["drive"]["r_drive"]
@@ -168,7 +180,7 @@ def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, p
         steps = tq["step"].to_numpy()
         T = tq["torque"].to_numpy()
         travel = tau_of_theta(tq["theta"].to_numpy()) * r_drive / d
-        t_ss = np.mean(T[in_phase(steps, restart, second_half=True)])
+        t_ss = np.mean(T[steady_mask(steps, proto)])
 
         def early(phase):
             sel = in_phase(steps, phase)
@@ -187,22 +199,20 @@ def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, p
             "travel_to_recover_90pct_d": float(rv_travel[rec[0]] - rv_travel[0]) if rec.size else float("nan"),
             "window_d": window_d,
         })
-    # transient flow in previously jammed rings after the reversal
-    steps = rings["step"].to_numpy()
-    sel = in_phase(steps, rev)
+    # transient flow after the reversal, in every ring, against the steady state before it
+    sel = in_phase(rings["step"].to_numpy(), rev)
     sub = rings[sel]
     if not sub.empty:
-        t0 = sub["time"].min()
-        early_sub = sub[(sub["time"] - t0) * proto.omega * r_drive / d <= 2.0 * window_d]
-        jammed = []
+        t0 = rev["step_start"] * meta["timestep"]
+        early_sub = sub[(sub["time"] - t0) * proto.omega * r_drive / d <= transient_d]
+        per_ring = []
         for _, row in steady.iterrows():
-            if abs(row["omega_norm"]) >= jam_threshold:
-                continue
             w = early_sub[early_sub["ring"] == row["ring"]]["omega"].to_numpy() * rev["drive"] / proto.omega
-            jammed.append({"ring": int(row["ring"]), "steady": float(row["omega_norm"]),
-                           "transient": float(np.mean(w))})
-        out["jammed_rings_after_reversal"] = jammed
-        out["transient_window_d"] = 2.0 * window_d
+            per_ring.append({"ring": int(row["ring"]), "steady": float(row["omega_norm"]),
+                             "transient": float(np.mean(w)) if w.size else float("nan"),
+                             "jammed": bool(abs(row["omega_norm"]) < jam_threshold)})
+        out["rings_after_reversal"] = per_ring
+        out["transient_window_d"] = transient_d
     return out
 
 

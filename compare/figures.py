@@ -186,7 +186,7 @@ def fig_error_cost(solver_table, dem_points, conv_table=None):
                      label=f"{label}: |change of {q.split(' (')[0]}| at dt/2")
     b.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     b.set_xlabel("DEM cost (CPU s): averaging window; stars: whole run")
-    b.set_ylabel("relative standard error")
+    b.set_ylabel("relative error of a window average")
     b.set_title("(b) DEM steady observables", loc="left")
     b.legend()
     return fig

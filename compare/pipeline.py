@@ -46,7 +46,7 @@ class Timer:
 def _label(meta: dict) -> str:
     g = meta["geometry"]
     d = meta["grains"]["d_mean"]
-    return f"d = {d * 1e3:g} mm, gap {(g['r_mobile_hi'] - g['r_mobile_lo']) / d:.0f} d"
+    return f"d = {d * 1e3:g} mm, gap {(g['r_out'] - g['r_in']) / d:.0f} d"
 
 
 def load_tables(run, n_rings: int, proto: analysis.Protocol) -> dict:
@@ -109,7 +109,7 @@ def m_tracking(ra: RunAnalysis) -> dict | None:
     rev = proto.phases[proto.i_rev]
     fab = ra.fabric
     steps_all = np.array(sorted(fab["step"].unique()))
-    steady = analysis.in_phase(steps_all, ph, second_half=True)
+    steady = analysis.steady_mask(steps_all, proto)
     after = steps_all >= rev["step_start"]
     if not steady.any():
         warnings.warn(f"{ra.name}: no contact frame in the steady window of {ph['name']}; m tracking skipped",
@@ -165,7 +165,7 @@ def stress_law_check(ra: RunAnalysis) -> dict | None:
     if ra.stress is None:
         return None
     ph = ra.proto.phase_before
-    st = ra.stress[analysis.in_phase(ra.stress["step"], ph, second_half=True)]
+    st = ra.stress[analysis.steady_mask(ra.stress["step"], ra.proto)]
     if st.empty:
         return None
     g = st.groupby("ring")
@@ -192,26 +192,35 @@ def stress_law_check(ra: RunAnalysis) -> dict | None:
 
 
 def dem_error_cost(ra: RunAnalysis) -> pd.DataFrame:
-    """Relative standard error of steady observables against the DEM cost of the averaging window."""
+    """Error of a steady observable averaged over a window against the DEM cost of that window.
+
+    The error of a window of L frames is the scatter (standard deviation) of the means of the independent
+    windows of L frames that fit in the steady state, relative to the overall mean; the cost is the CPU
+    time LIGGGHTS spends on those steps (grains x steps / grain-steps per second of the run).
+    """
     perf = ra.meta.get("performance", {})
-    n = ra.meta["grains"]["n_mobile"] + ra.meta["grains"]["n_inner_wall"] + ra.meta["grains"]["n_outer_wall"]
+    n = ra.meta["grains"]["n_mobile"]          # grain-steps/s of the runner count mobile grains
     gsps = perf.get("grain_steps_per_s")
-    ph = ra.proto.phase_before
     rows = []
     series = {}
     if ra.torque is not None:
-        t = ra.torque[analysis.in_phase(ra.torque["step"], ph, second_half=True)]
+        t = ra.torque[analysis.steady_mask(ra.torque["step"], ra.proto)]
         series["torque"] = (t["step"].to_numpy(), t["torque"].to_numpy())
-    inner = ra.rings[(ra.rings["ring"] == 0) & analysis.in_phase(ra.rings["step"], ph, second_half=True)]
+    inner = ra.rings[(ra.rings["ring"] == 0) & analysis.steady_mask(ra.rings["step"], ra.proto)]
     series["omega ring 1"] = (inner["step"].to_numpy(), inner["omega"].to_numpy())
     for obs, (steps, x) in series.items():
-        sizes = sorted({int(len(x) * f) for f in (0.125, 0.25, 0.5, 1.0)} - {0, 1, 2, 3})
-        for k in sizes:
-            xs = x[-k:]
-            span = steps[-1] - steps[-k]
-            cost = span * n / gsps if gsps else float(span)
-            rows.append({"run": ra.label, "observable": obs, "frames": k, "cost_s": cost,
-                         "sem_rel": analysis.batch_sem(xs, n_batches=4) / abs(np.mean(xs))})
+        if len(x) < 4:
+            continue
+        dstep = np.median(np.diff(steps)) if len(steps) > 1 else 1
+        mean = abs(np.mean(x))
+        for n_win in (16, 8, 4, 2):
+            L = len(x) // n_win
+            if L < 1:
+                continue
+            means = x[: L * n_win].reshape(n_win, L).mean(axis=1)
+            cost = L * dstep * n / gsps if gsps else float(L * dstep)
+            rows.append({"run": ra.label, "observable": obs, "frames": L, "windows": n_win, "cost_s": cost,
+                         "sem_rel": float(np.std(means, ddof=1) / mean)})
     return pd.DataFrame(rows)
 
 
@@ -333,7 +342,7 @@ def convergence_table(runs: list[RunAnalysis], twins: list[RunAnalysis]) -> pd.D
 
         qb, qt = quantities(base), quantities(tw)
         if base.torque is not None:
-            t = base.torque[analysis.in_phase(base.torque["step"], base.proto.phase_before, second_half=True)]
+            t = base.torque[analysis.steady_mask(base.torque["step"], base.proto)]
             qb["steady torque (N m)"] = (qb["steady torque (N m)"][0], analysis.batch_sem(t["torque"].to_numpy()))
         for k, (vb, se) in qb.items():
             vt = qt[k][0]

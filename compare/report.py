@@ -145,12 +145,12 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
                      _f(o.get("torque_restart_same_over_steady")),
                      f"{_f(o.get('torque_after_reversal_over_steady'))}; "
                      f"90 % of steady after {_f(o.get('travel_to_recover_90pct_d'))} d",
-                     "; ".join(f"ring {j['ring'] + 1}: {_f(j['transient'], '.2g')} vs {_f(j['steady'], '.1g')}"
-                               for j in o.get("jammed_rings_after_reversal", [])) or "–"])
+                     "; ".join(f"{j['ring'] + 1}{'*' if j['jammed'] else ''}: {_f(j['transient'], '.2g')} vs "
+                               f"{_f(j['steady'], '.2g')}" for j in o.get("rings_after_reversal", [])) or "–"])
     doc.table(["run", "1. localisation: jammed rings in steady shear",
                "2. restart same direction: torque/steady over the first d",
                "3. after reversal: torque/steady over the first d; recovery",
-               "4. previously jammed rings: omega/omega_wall in the first 2 d after reversal vs steady"], rows)
+               "4. ring: omega/omega_wall over the first 0.5 d after reversal vs steady (* jammed)"], rows)
     for k in ("fig1", "fig2", "fig3"):
         if _png(figs.get(k)):
             doc.img(_png(figs[k]), {"fig1": "Fig. 1: ring angular velocities (DEM), phases marked; reversal shaded.",
@@ -207,10 +207,11 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
           "timed in this run:")
     doc.table(["rtol", "CPU time per solve (s)", "max error"],
               [[_f(r.rtol, ".0e"), _f(r.time_s), _f(r.error, ".2e")] for r in solver_tab.itertuples()])
-    doc.p("DEM: relative standard error (batch means) of steady observables against the cost of the averaging "
-          "window:")
-    doc.table(["run", "observable", "frames", "cost (CPU s)", "relative SE"],
-              [[r.run, r.observable, r.frames, _f(r.cost_s), _f(r.sem_rel)] for r in dem_tab.itertuples()])
+    doc.p("DEM: the error of a steady observable averaged over a window (scatter of independent windows' means, "
+          "relative to the mean) against the DEM cost of the window:")
+    doc.table(["run", "observable", "frames per window", "independent windows", "cost (CPU s)",
+               "relative error of one window"],
+              [[r.run, r.observable, r.frames, r.windows, _f(r.cost_s), _f(r.sem_rel)] for r in dem_tab.itertuples()])
     if conv_tab is not None and len(conv_tab):
         g = conv_tab.iloc[0]
         doc.p(f"DEM timestep convergence ({g['change']}, cost {g['cost_base_s']:.0f} s -> {g['cost_twin_s']:.0f} s "
@@ -219,6 +220,13 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
         doc.table(["run", "quantity", "dt", "dt/2", "relative change", "change / SE"],
                   [[r.run, r.quantity, _f(r.base, ".4g"), _f(r.twin, ".4g"), _f(r.rel_change, ".2g"),
                     _f(r.change_over_se, ".2g")] for r in conv_tab.itertuples()])
+        big = conv_tab[np.abs(conv_tab["change_over_se"]) > 3]
+        if len(big):
+            doc.p("Changes beyond 3 standard errors of the base run: "
+                  + ", ".join(f"{r.quantity} ({r.change_over_se:+.1f} SE)" for r in big.itertuples())
+                  + ". A halved timestep also gives another realisation of the packing, so these changes bound "
+                  "the timestep error together with the run-to-run scatter; where they exceed the fit's standard "
+                  "errors, those errors understate the uncertainty of a single DEM run.")
     if _png(figs.get("fig5")):
         doc.img(_png(figs["fig5"]), "Fig. 5: error against run time.")
     bench = sorted(Path(bench_dir).glob("*.md")) if Path(bench_dir).exists() else []
