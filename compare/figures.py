@@ -167,7 +167,7 @@ def fig_m_fabric(runs: list[RunAnalysis]):
 
 def fig_error_cost(solver_table, dem_points, conv_table=None):
     """Fig. 5: error against run time, (a) the STZ solver, (b) DEM observables' standard error."""
-    fig, (a, b) = plt.subplots(1, 2, figsize=(8.0, 3.2), layout="constrained")
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8.0, 3.8), layout="constrained")
     for method, g in solver_table.groupby("method"):
         g = g.sort_values("time_s")
         a.loglog(g["time_s"], g["error"], "o-", ms=3, label=method)
@@ -188,7 +188,7 @@ def fig_error_cost(solver_table, dem_points, conv_table=None):
     b.set_xlabel("DEM cost (CPU s): averaging window; stars: whole run")
     b.set_ylabel("relative error of a window average")
     b.set_title("(b) DEM steady observables", loc="left")
-    b.legend()
+    b.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
     return fig
 
 
