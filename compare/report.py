@@ -5,6 +5,7 @@ import base64
 import html
 import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -88,20 +89,23 @@ class Doc:
         return "\n".join(out)
 
 
+@dataclass
+class _Inputs:
+    runs: list
+    figs: dict
+    solver_tab: object
+    dem_tab: object
+    stages: dict
+    bench_dir: Path
+    conv_tab: object = None
+
+
 def _png(paths):
     return next((p for p in paths if p.suffix == ".png"), None) if paths else None
 
 
-def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stages: dict, bench_dir: Path,
-          conv_tab=None) -> Path:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    doc = Doc()
-    doc.h(1, f"STZ theory against DEM: shear reversal in a Taylor-Couette cell ({name})")
-    doc.p("DEM: LIGGGHTS runs of the scenes below through the protocol: shear negative to steady state, stop, "
-          "restart negative, stop, positive (the reversal), stop, positive again. STZ: the model of Falk, Toiya & "
-          "Losert (eqs. 12-20) solved for the cell and fitted to the ring displacements after the reversal and to "
-          "the normalised torque. Standard errors from the fit's Jacobian (scaled by the reduced chi-square).")
-
+def _section_dem_runs(doc: Doc, x: _Inputs):
+    runs = x.runs
     doc.h(2, "DEM runs")
     rows = []
     for ra in runs:
@@ -113,6 +117,9 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
     doc.table(["run", "scene", "mobile grains", "dt (s)", "ranks", "wall time (s)", "grain-steps/s",
                "max overlap / d", "inertial number (inner)"], rows)
 
+
+def _section_fit(doc: Doc, x: _Inputs):
+    runs = x.runs
     doc.h(2, "Fitted STZ parameters")
     rows = []
     for key in ("lam", "gamma", "zeta", "mu_over_sf"):
@@ -135,6 +142,9 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
         doc.p(f"Displacement residual rms per ring ({ra.label}, in d): "
               + ", ".join(_f(x / ra.meta["grains"]["d_mean"], ".2g") for x in ra.fit.ring_rms))
 
+
+def _section_observations(doc: Doc, x: _Inputs):
+    runs, figs = x.runs, x.figs
     doc.h(2, "The paper's four observations, in the DEM")
     rows = []
     for ra in runs:
@@ -157,6 +167,9 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
                                     "fig2": "Fig. 2: ring displacement after reversal, DEM points and STZ lines.",
                                     "fig3": "Fig. 3: normalised torque, DEM points and STZ line."}[k])
 
+
+def _section_m_fabric(doc: Doc, x: _Inputs):
+    runs, figs = x.runs, x.figs
     doc.h(2, "Does m track the contact anisotropy?")
     rows = []
     for ra in runs:
@@ -189,6 +202,9 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
     if _png(figs.get("fig4")):
         doc.img(_png(figs["fig4"]), "Fig. 4: m of the fitted STZ model (lines) and a_rt/a* of the DEM (points).")
 
+
+def _section_stress_law(doc: Doc, x: _Inputs):
+    runs, figs = x.runs, x.figs
     doc.h(2, "Stress law: 1/r (eq. 15) or 1/r^2 (torque balance)?")
     rows = []
     for ra in runs:
@@ -202,6 +218,9 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
     if _png(figs.get("fig6")):
         doc.img(_png(figs["fig6"]), "Fig. 6: steady sigma_rtheta(r) from contacts against the two laws.")
 
+
+def _section_error_cost(doc: Doc, x: _Inputs):
+    figs, solver_tab, dem_tab, conv_tab, bench_dir = x.figs, x.solver_tab, x.dem_tab, x.conv_tab, x.bench_dir
     doc.h(2, "Error against run time")
     doc.p("STZ solver, paper 1 mm case (prepared negative, reversed), error against a converged reference, "
           "timed in this run:")
@@ -240,8 +259,27 @@ def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stage
     else:
         doc.p("No benchmark results yet: run `make bench` and then `make dem` again to include them.")
 
+
+def _section_stages(doc: Doc, x: _Inputs):
+    stages = x.stages
     doc.h(2, "Run time per stage (this invocation; cached stages cost little)")
     doc.table(["stage", "wall time (s)"], [[k, _f(v, ".2f")] for k, v in stages.items()])
+
+
+def write(out_dir: Path, name: str, runs, figs: dict, solver_tab, dem_tab, stages: dict, bench_dir: Path,
+          conv_tab=None) -> Path:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    doc = Doc()
+    doc.h(1, f"STZ theory against DEM: shear reversal in a Taylor-Couette cell ({name})")
+    doc.p("DEM: LIGGGHTS runs of the scenes below through the protocol: shear negative to steady state, stop, "
+          "restart negative, stop, positive (the reversal), stop, positive again. STZ: the model of Falk, Toiya & "
+          "Losert (eqs. 12-20) solved for the cell and fitted to the ring displacements after the reversal and to "
+          "the normalised torque. Standard errors from the fit's Jacobian (scaled by the reduced chi-square).")
+
+    x = _Inputs(runs, figs, solver_tab, dem_tab, stages, Path(bench_dir), conv_tab)
+    for section in (_section_dem_runs, _section_fit, _section_observations, _section_m_fabric,
+                    _section_stress_law, _section_error_cost, _section_stages):
+        section(doc, x)
 
     md = out_dir / "report.md"
     md.write_text(doc.markdown(out_dir))
