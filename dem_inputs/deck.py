@@ -298,19 +298,25 @@ def render(scene: dict, p: dict | None = None) -> str:
     a("thermo_style    custom step atoms ke c_overlap_max")
     a("thermo_modify   lost error norm no flush yes")
     a(f"thermo          {p['thermo_every']}")
+    # Dumps are declared where the first shear phase begins: no figure or check uses frames of the pouring
+    # and settling (and a frame at step 0 would hold no grains).
+    dump_defs = []
     if set(dumps) & {"particles", "contacts", "vtk"}:
-        a("shell           mkdir dump")
+        dump_defs.append("shell           mkdir dump")
     if "particles" in dumps:
         dp = dumps["particles"]
-        a(f"dump            particles all custom {dp['every']} {dp['files'][0]} {' '.join(PARTICLE_COLUMNS)}")
+        dump_defs.append(f"dump            particles all custom {dp['every']} {dp['files'][0]} "
+                         f"{' '.join(PARTICLE_COLUMNS)}")
     if "contacts" in dumps:
         dc = dumps["contacts"]
         cols = " ".join(f"c_contacts[{i}]" for i in range(1, len(CONTACT_COLUMNS) + 1))
-        a(f"dump            contacts all local {dc['every']} {dc['files'][0]} {cols}")
+        dump_defs.append(f"dump            contacts all local {dc['every']} {dc['files'][0]} {cols}")
     if "vtk" in dumps:
-        a("shell           mkdir dump/vtk")
+        dump_defs.append("shell           mkdir dump/vtk")
         dv = dumps["vtk"]
-        a(f"dump            vtk all custom/vtk {dv['every']} {dv['files'][0]} id type x y z vx vy vz radius")
+        dump_defs.append(f"dump            vtk all custom/vtk {dv['every']} {dv['files'][0]} "
+                         "id type x y z vx vy vz radius")
+    first_dumped = next((k for k, ph in enumerate(p["phases"], 1) if ph["kind"] not in ("fill", "settle")), None)
 
     section("Protocol")
     a("fix             drive inner move linear 0 0 0   # the inner layer holds still until a shear phase")
@@ -335,8 +341,13 @@ def render(scene: dict, p: dict | None = None) -> str:
             a("velocity        inner set 0 0 0 units box")
             a("set             group inner omegax 0 omegay 0 omegaz 0")
             a(f"variable        theta equal {_f(ph['theta_start'])}")
-        for kind, every in ph["every"].items():
-            a(f"dump_modify     {kind} every {every}")
+        if k == first_dumped:
+            a("# Outputs from here on (the first phase after pouring and settling)")
+            for line in dump_defs:
+                a(line)
+        if first_dumped is not None and k >= first_dumped:
+            for kind, every in ph["every"].items():
+                a(f"dump_modify     {kind} every {every}")
         a(f"run             {ph['steps']}")
         a(f"print           \"PHASE_END {ph['name']}\"")
     a("")

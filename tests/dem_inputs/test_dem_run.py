@@ -97,6 +97,9 @@ def test_inner_wall_turns_by_the_prescribed_angle_and_stands_still_in_stops(smok
     for ph in m["phases"]:
         sel = (steps >= ph["step_start"]) & (steps <= ph["step_end"])
         expect[sel] = ph["theta_start"] + ph["drive"] * om * (steps[sel] - ph["step_start"]) * dt
+    first_shear = next(ph for ph in m["phases"] if ph["kind"] == "shear")
+    assert steps.min() >= first_shear["step_start"]      # no frames of pouring and settling: nothing uses them
+    theta += expect[0]            # frames begin with the first shear phase, already turning
     assert np.abs(theta - expect).max() < 1e-6
     rev = next(p for p in m["phases"] if p["name"] == "reverse")
     assert rev["theta_end"] - rev["theta_start"] > 0.05          # turned counter-clockwise by a real angle
