@@ -136,6 +136,13 @@ def _section_fit(doc: Doc, x: _Inputs):
     rows.append(["fit wall time (s), evaluations"] + [f"{ra.fit.wall_time_s:.1f}, {ra.fit.nfev}" for ra in runs] + [""])
     doc.table(["parameter"] + [ra.label for ra in runs] + ["paper"], rows)
     for ra in runs:
+        est = next((st for st in ra.fit.starts if st.get("zeta") == 100.0), None)
+        if est:
+            doc.p(f"Section-IV steady-state estimates, {ra.label} (zeta = 100; r_f from the steady ring velocities, "
+                  f"lambda from eq. 21 on the rings outside r_f, gamma from eq. 22): lam = {est['lam']:.3g}, "
+                  f"gamma = {est['gamma']:.3g}. The fit starts from these, one start per zeta of a coarse scan, and "
+                  "refines all four parameters by bounded least squares on the full solution.")
+    for ra in runs:
         names = list(ra.fit.free)
         doc.p(f"Parameter correlations, {ra.label}:")
         doc.table([""] + names, [[n] + [_f(c, ".2f") for c in row] for n, row in zip(names, ra.fit.corr)])
