@@ -128,7 +128,8 @@ def _initial_m(m0, r: np.ndarray, cell: Cell) -> np.ndarray:
 
 
 def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None, rtol: float = 1e-6,
-          n_intervals: int | None = None, grid: str = "uniform", max_steps: int = 200000) -> Solution:
+          n_intervals: int | None = None, grid: str = "uniform", max_steps: int = 200000,
+          engine: str = "numba") -> Solution:
     """Integrate the STZ Couette model (eqs. 15-20) through ``segments`` and report at ``tau``, ``radii``.
 
     p, cell: model parameters and geometry.
@@ -145,6 +146,10 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
         "adaptive" (at least a third of the intervals each in the flowing band [r_in, r_f] and in the
         sub-yield transition beyond r_f; needed for rtol-level accuracy when the band is narrow
         (gamma lam >~ 1e4) or C is sharp (zeta >~ 1e3); changes at isolated parameter values).
+    max_steps: RODAS4 steps allowed per segment (then SolverError).
+    engine: "numba" (default: the compiled kernels of ``stz.rodas_jit``, one call per solve) or "numpy"
+        (the reference implementation, ``stz.rodas`` + ``stz.couette``).  Same scheme, formulas and step
+        control; they agree to rounding error amplified by the step-size control (well inside rtol).
     """
     if not isinstance(p, Params) or not isinstance(cell, Cell):
         raise TypeError("solve(p, cell, ...): p must be stz.Params and cell stz.Cell")
@@ -191,6 +196,8 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
     else:
         raise ValueError(f"grid must be 'uniform' or 'adaptive', got {grid!r}")
     grid = rgrid
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     sys = CouetteSystem(p, cell, grid, _rate_table(p.zeta, p.rate_form))
     n = grid.n
     y = np.zeros(2 * n + 1)
@@ -202,6 +209,11 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
     atol[0] = itol
     atol[1:1 + n] = itol * (p.lam + 1.0 / p.mu_over_sf)
     atol[1 + n:] = itol
+    idx, bidx = _output_index(grid, radii)
+    info = {"n_intervals": n_intervals, "method": "rodas4", "rtol": rtol, "grid": grid_kind, "engine": engine}
+    if engine == "numba":
+        return _solve_numba(sys, seg, lengths, drive, tau_edges, tau, radii, y, itol, atol, max_steps,
+                            idx, bidx, info)
 
     states = np.empty((tau.size, 2 * n + 1))
     segment_of = np.empty(tau.size, dtype=int)
@@ -224,12 +236,7 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
         y = res.y
         n_steps += res.n_steps
         n_rej += res.n_rejected
-    # theta(tau): linear on each segment, exact
-    theta_edges = np.concatenate([[0.0], np.cumsum(seg)])
-    theta = theta_edges[segment_of] + drive[segment_of] * (tau - tau_edges[segment_of])
-
-    idx = grid.break_index[np.searchsorted(grid.breaks, radii)]
-    bidx = np.searchsorted(grid.breaks, radii)
+    theta = _theta(seg, drive, tau_edges, tau, segment_of)
     s_in = states[:, 0]
     eps_grid = states[:, 1:1 + n]
     eps = eps_grid[:, idx]
@@ -241,5 +248,80 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
     if not (np.all(np.isfinite(states))):
         raise SolverError("non-finite state in the output")
     return Solution(tau=tau, theta=theta, radii=radii, s_in=s_in, eps=eps, m=m, s=s, phi=phi, u=u,
-                    segment=segment_of, n_grid=n, n_steps=n_steps, n_rejected=n_rej,
-                    info={"n_intervals": n_intervals, "method": "rodas4", "rtol": rtol, "grid": grid_kind})
+                    segment=segment_of, n_grid=n, n_steps=n_steps, n_rejected=n_rej, info=info)
+
+
+ENGINES = ("numba", "numpy")
+
+
+def _output_index(grid: RadialGrid, radii: np.ndarray):
+    """(node index of each output radius, index of its cut in grid.breaks)."""
+    bidx = np.searchsorted(grid.breaks, radii)
+    return grid.break_index[bidx], bidx
+
+
+def _theta(seg, drive, tau_edges, tau, segment_of):
+    """theta(tau): linear on each segment, exact."""
+    theta_edges = np.concatenate([[0.0], np.cumsum(seg)])
+    return theta_edges[segment_of] + drive[segment_of] * (tau - tau_edges[segment_of])
+
+
+_JIT = None
+
+
+def _jit():
+    """The compiled engine (imported on first use: numba's import and the kernels' cache load take ~0.5 s)."""
+    global _JIT
+    if _JIT is None:
+        try:
+            from . import rodas_jit
+        except ImportError as exc:  # pragma: no cover - numba is a core dependency
+            raise ImportError(f"stz.solve(engine='numba') needs numba ({exc}); install it (pip install numba) "
+                              "or pass engine='numpy' (the slower reference path)") from exc
+        _JIT = (rodas_jit, rodas_jit.coefficients())
+    return _JIT
+
+
+def _solve_numba(sys: CouetteSystem, seg, lengths, drive, tau_edges, tau, radii, y0, itol, atol, max_steps,
+                 idx, bidx, info) -> Solution:
+    rj, (A, Cc, D) = _jit()
+    p, cell, grid = sys.p, sys.cell, sys.grid
+    rt = sys.rate
+    lng = sys._lng if not rt.inf else np.zeros(sys.n)
+    states, segment_of, kinfo = rj.integrate_protocol(
+        rj.gammainc_c, y0, lengths, drive, tau_edges, tau, itol, atol, int(max_steps), 1e-3,
+        sys.g, lng, sys.wr2K, sys.g_neg_over_lam, sys.K, sys.gl, sys.gamma, sys.inv_lam, p.lam,
+        _rate_constants(rt), A, Cc, D)
+    status = int(kinfo[0])
+    if status != rj.OK:
+        i = int(kinfo[3])
+        where = f"segment {i} ({seg[i]:+g} rad)"
+        t = kinfo[4]
+        rtol = info["rtol"]
+        if status == rj.MAX_STEPS:
+            raise SolverError(f"{where}: more than {max_steps} steps at tau={t:.6g} of {lengths[i]:.6g}; "
+                              f"the case is too stiff for rtol={rtol * _ITOL:g} (try a looser rtol)")
+        if status == rj.NONFINITE_RHS:
+            raise SolverError(f"{where}: non-finite right-hand side at tau={t:.6g}")
+        if status == rj.STEP_TOO_SMALL:
+            raise SolverError(f"{where}: step size too small at tau={t:.6g} (error {kinfo[5]:.3g}); "
+                              f"the case cannot be solved at rtol={rtol * _ITOL:g}")
+        raise SolverError(f"{where}: more than {max_steps} steps at tau={t:.6g}")
+    el_shape = elastic_phi(p, cell, radii, 1.0)
+    s_in, eps, m, s, phi, u, finite = rj.outputs(states, idx, bidx, sys.g, grid.r, grid.tail, el_shape, radii)
+    if not finite:
+        raise SolverError("non-finite state in the output")
+    theta = _theta(seg, drive, tau_edges, tau, segment_of)
+    return Solution(tau=tau, theta=theta, radii=radii, s_in=s_in, eps=eps, m=m, s=s, phi=phi, u=u,
+                    segment=segment_of, n_grid=sys.n, n_steps=int(kinfo[1]), n_rejected=int(kinfo[2]),
+                    info=info)
+
+
+@lru_cache(maxsize=64)
+def _rate_constants_cached(zeta: float, form: str) -> np.ndarray:
+    from .rodas_jit import rate_constants
+    return rate_constants(_rate_table(zeta, form))
+
+
+def _rate_constants(rt: RateTable) -> np.ndarray:
+    return _rate_constants_cached(rt.zeta, rt.form)

@@ -1,0 +1,514 @@
+"""The compiled engine: the whole protocol integration of ``stz.rodas`` / ``stz.couette`` as numba kernels.
+
+Same scheme, formulas and step-size rules as the numpy reference path (``stz.rodas._integrate_segment``,
+``stz.couette.CouetteSystem``), written as loops over the nodes so that one call integrates every drive
+segment of a protocol (eqs. 15-20 with RODAS4, its dense output at the requested tau, the analytic arrowhead
+Jacobian, the O(N) block elimination of the s_in unknown, the max-norm error, the predictive step control and
+the rules near |m| = 1) and forms the outputs (eq. 15's local stress, the Simpson tails of phi).  The numpy
+path spends its time in per-call overhead on arrays of 16..130 nodes; here a step costs what its arithmetic
+costs, most of it in P(a, x).
+
+P(a, x), the regularized lower incomplete gamma function of eq. 12, is scipy's own C implementation
+(``scipy.special.cython_special.gammainc``, bit-identical to ``scipy.special.gammainc``), reached through
+its C-API address as a ctypes function.  It is passed to the kernels as an argument (not a global) so that
+numba can cache the compiled kernels on disk (``cache=True``): the pointer is unboxed at run time, never
+baked into the cached machine code.
+
+Kernels report failures as status codes; ``stz.solver`` turns them into ``SolverError`` messages.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+from numba import njit
+from numba.extending import get_cython_function_address
+
+from .rodas import A as _A, Cc as _Cc, D as _D, GAMMA
+
+_gammainc_addr = get_cython_function_address("scipy.special.cython_special", "gammainc")
+#: P(a, x) as a ctypes function (scipy's C implementation); an argument of the kernels below.
+gammainc_c = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_double, ctypes.c_double)(_gammainc_addr)
+
+# status codes of integrate_protocol
+OK = 0
+MAX_STEPS = 1          # more than max_steps steps (at the start of a step)
+NONFINITE_RHS = 2      # non-finite right-hand side at an accepted state
+STEP_TOO_SMALL = 3     # step size below 1e-13 of the segment length after a rejection
+MAX_STEPS_REJECT = 4   # max_steps reached while rejecting
+
+# rate constants, packed in a float64 array (kept in this order by rate_constants())
+_RC_INF, _RC_ZETA, _RC_A1, _RC_C1, _RC_LCA, _RC_CSL = range(6)
+
+
+def rate_constants(rate) -> np.ndarray:
+    """[inf, zeta, a1 = zeta+1, c1 = 1+1/zeta, lconst_A, c/(1+c)] of a ``stz.rate.RateTable``."""
+    if rate.inf:
+        return np.array([1.0, np.inf, 0.0, 0.0, 0.0, 0.0])
+    csl = rate.c / (1.0 + rate.c) if rate.c else 0.0
+    return np.array([0.0, rate.zeta, rate.a1, rate.c1, rate.lconst_A, csl])
+
+
+@njit(cache=True, fastmath=False)
+def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC):
+    """f(y) into out, gamma lam C(s_i) into glC (eqs. 12, 15, 16, 19, 20; as CouetteSystem.rhs)."""
+    s_in = y[0]
+    if s_in == 0.0:
+        # no stress: C(0) = 0, no plastic flow
+        for i in range(n):
+            out[1 + i] = 0.0
+            out[1 + n + i] = 0.0
+            glC[i] = 0.0
+        out[0] = K * d
+        return
+    sg = 1.0 if s_in > 0 else -1.0
+    S = abs(s_in)
+    acc = 0.0
+    if rc[_RC_INF] != 0.0:
+        for i in range(n):
+            v = gl * max(S * g[i] - 1.0, 0.0)
+            glC[i] = v
+    else:
+        z = rc[_RC_ZETA]
+        a1 = rc[_RC_A1]
+        lS = (z + 1.0) * math.log(S)
+        glc1 = gl * rc[_RC_C1]
+        for i in range(n):
+            x = g[i] * (z * S)
+            e = math.exp((lng[i] - x) + lS)
+            # far below yield exp underflows to 0 and the (negative) P term is clipped: skip P
+            if e == 0.0 and S * g[i] < rc[_RC_C1]:
+                glC[i] = 0.0
+                continue
+            v = e + gam(a1, x) * (g[i] * (gl * S) - glc1)
+            glC[i] = v if v > 0.0 else 0.0
+    for i in range(n):
+        m = y[1 + n + i]
+        fe = (sg - m) * glC[i]
+        out[1 + i] = fe
+        out[1 + n + i] = (gnl[i] * s_in * m + inv_lam) * fe
+        acc += wr2K[i] * fe
+    out[0] = K * d - acc
+
+
+@njit(cache=True)
+def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, Jsm, dm):
+    """f(y) into out and the arrowhead Jacobian blocks (as CouetteSystem.rhs_and_jac); returns Jss."""
+    s_in = y[0]
+    sg = 1.0 if s_in > 0 else (-1.0 if s_in < 0 else 0.0)
+    S = abs(s_in)
+    inf = rc[_RC_INF] != 0.0
+    z = rc[_RC_ZETA]
+    a1 = rc[_RC_A1]
+    c1 = rc[_RC_C1]
+    lca = rc[_RC_LCA]
+    csl = rc[_RC_CSL]
+    acc_f = 0.0
+    acc_j = 0.0
+    for i in range(n):
+        m = y[1 + n + i]
+        gi = g[i]
+        s = s_in * gi
+        dmi = sg - m
+        dm[i] = dmi
+        if s_in == 0.0:
+            Cv = 0.0
+            Cp = 0.0
+        elif inf:
+            a = S * gi
+            Cv = max(a - 1.0, 0.0)
+            Cp = 1.0 if a > 1.0 else 0.0
+        else:
+            a = S * gi
+            la = math.log(a)
+            Av = math.exp(z * (la - a + 1.0) + la - lca)
+            P = gam(a1, z * a)
+            Cv = Av + (a - c1) * P
+            if Cv < 0.0:
+                Cv = 0.0
+            if csl != 0.0:
+                Cp = P + Av * csl * ((z + 1.0) / a - z)
+            else:
+                Cp = P
+        one_sm = 1.0 - s * m
+        gC = gamma_ * Cv
+        fe = Cv * dmi * gl
+        out[1 + i] = fe
+        out[1 + n + i] = gC * dmi * one_sm
+        acc_f += wr2K[i] * fe
+        CpD = Cp * (sg * dmi) * gi
+        jes = gl * CpD
+        Jes[i] = jes
+        jem = -gl * Cv
+        Jem[i] = jem
+        Jms[i] = gamma_ * CpD * one_sm - gC * dmi * gi * m
+        Jmm[i] = -gC * (one_sm + s * dmi)
+        Jsm[i] = -wr2K[i] * jem
+        acc_j += wr2K[i] * jes
+    out[0] = K * d - acc_f
+    return -acc_j
+
+
+@njit(cache=True)
+def _lin_solve(r, k, n, q, iden, V, Dd, W):
+    """k = (I/(h gamma) - J)^-1 r by block elimination of s_in (the rank-one coupling; stz.rodas._solve)."""
+    acc = 0.0
+    for i in range(n):
+        acc += q[i] * r[1 + n + i]
+    ks = (r[0] + acc) * iden
+    k[0] = ks
+    for i in range(n):
+        k[1 + i] = Dd[i] * r[1 + i] + W[i] * r[1 + n + i] + V[i] * ks
+        k[1 + n + i] = Dd[n + i] * r[1 + n + i] + V[n + i] * ks
+
+
+@njit(cache=True)
+def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
+             n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, info):
+    """Integrate one drive segment of sign d over tau in [0, length] from state y (updated in place).
+
+    Dense output at t_out (sorted, in [0, length]) into out[j_out + j].  As stz.rodas._integrate_segment.
+    info <- [status, n_steps, n_rejected, tau at failure, error at failure].  Returns nothing.
+    """
+    nn = 2 * n + 1
+    n_t = t_out.size
+    jo = 0
+    while jo < n_t and t_out[jo] <= 0.0:
+        for c in range(nn):
+            out[j_out + jo, c] = y[c]
+        jo += 1
+    info[0] = OK
+    info[1] = 0.0
+    info[2] = 0.0
+    if length <= 0.0:
+        while jo < n_t:
+            for c in range(nn):
+                out[j_out + jo, c] = y[c]
+            jo += 1
+        return
+    Kst = work[0:6]
+    f0 = work[6]
+    f = work[7]
+    rhs = work[8]
+    yst = work[9]
+    ynew = work[10]
+    V = work[11, :2 * n]
+    Dd = work[12, :2 * n]
+    Jes = work[13, :n]
+    Jem = work[14, :n]
+    Jms = work[15, :n]
+    Jmm = work[16, :n]
+    Jsm = work[17, :n]
+    dm = work[18, :n]
+    q = work[19, :n]
+    W = work[20, :n]
+    dmiv = work[21, :n]
+    glC = work[22, :n]
+    c23 = work[23:25]
+
+    t = 0.0
+    hmin = 1e-13 * length
+    h = min(length, 0.05 / max(K, 1.0))
+    n_steps = 0
+    n_rej = 0
+    hacc = -1.0
+    erracc = 1.0
+    reject = False
+    m_lim = 1.0 + m_slack
+    hnew = h
+    err = 0.0
+    fac_h = 1.0
+    while True:
+        if n_steps >= max_steps:
+            info[0] = MAX_STEPS
+            info[1] = n_steps
+            info[2] = n_rej
+            info[3] = t
+            return
+        Jss = _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, f0, Jes, Jem, Jms, Jmm, Jsm, dm)
+        fs = 0.0
+        for c in range(nn):
+            fs += f0[c]
+        if not math.isfinite(fs):
+            info[0] = NONFINITE_RHS
+            info[1] = n_steps
+            info[2] = n_rej
+            info[3] = t
+            return
+        # resolve locally unstable m modes (m exponentially close to the wrong fixed point at s > 1): an
+        # L-stable method would otherwise damp their physical growth away, below the error control
+        jmax = 0.0
+        has_unst = False
+        unst_watch = False
+        for i in range(n):
+            if dm[i] != 0.0:
+                if Jmm[i] > 0.0:
+                    if not has_unst or Jmm[i] > jmax:
+                        jmax = Jmm[i]
+                    has_unst = True
+                if abs(dm[i]) < 1e-3:
+                    unst_watch = True   # within 1e-3 of |m| = 1, possibly near the unstable fixed point
+        if has_unst:
+            h = min(h, 0.5 / jmax)
+        h_force = -1.0
+        last = False
+        if t + h >= length * (1.0 - 1e-13):
+            h = length - t
+            last = True
+        m_over = False
+        while True:
+            fac = 1.0 / (h * GAMMA)
+            ifac = h * GAMMA
+            err = np.inf
+            m_over = False
+            dmin = np.inf
+            for i in range(n):
+                v = abs(fac - Jmm[i])
+                if v < dmin:
+                    dmin = v
+            if dmin > 1e-12 * fac:
+                qJ = 0.0
+                for i in range(n):
+                    dmi = 1.0 / (fac - Jmm[i])
+                    dmiv[i] = dmi
+                    q[i] = Jsm[i] * dmi
+                    qJ += q[i] * Jms[i]
+                den = fac - Jss - qJ
+                if abs(den) > 1e-12 * fac:
+                    # factors of the O(N) solve
+                    for i in range(n):
+                        u = Jms[i] * dmiv[i]
+                        W[i] = Jem[i] * (ifac * dmiv[i])
+                        V[i] = (Jem[i] * u + Jes[i]) * ifac
+                        V[n + i] = u
+                        Dd[i] = ifac
+                        Dd[n + i] = dmiv[i]
+                    iden = 1.0 / den
+                    _lin_solve(f0, Kst[0], n, q, iden, V, Dd, W)
+                    for st in range(1, 6):
+                        if st < 5:
+                            for c in range(nn):
+                                acc = 0.0
+                                for j in range(st):
+                                    acc += A[st, j] * Kst[j, c]
+                                yst[c] = acc + y[c]
+                        else:
+                            for c in range(nn):
+                                yst[c] += Kst[4, c]
+                        _rhs(gam, yst, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, f, glC)
+                        for c in range(nn):
+                            acc = 0.0
+                            for j in range(st):
+                                acc += (Cc[st, j] / h) * Kst[j, c]
+                            rhs[c] = acc + f[c]
+                        _lin_solve(rhs, Kst[st], n, q, iden, V, Dd, W)
+                    err = 0.0
+                    for c in range(nn):
+                        yn = yst[c] + Kst[5, c]
+                        ynew[c] = yn
+                        sk = max(abs(y[c]), abs(yn)) * itol + atol[c]
+                        e = abs(Kst[5, c]) / sk
+                        if not (e <= err):   # also catches NaN
+                            err = e
+                    if not math.isfinite(err):
+                        err = np.inf
+                    else:
+                        mmax = 0.0
+                        for i in range(n):
+                            v = abs(ynew[1 + n + i])
+                            if v > mmax:
+                                mmax = v
+                        m_over = mmax > 1.0
+                        if m_over:
+                            if mmax > m_lim:
+                                err = max(err, 10.0)
+                            else:
+                                # |m| <= 1 is invariant.  An overshoot is clipped (rounding level) unless it
+                                # jumped a node from inside onto the unstable side (|s| > 1, m of the sign of
+                                # s): clipping would pin it at the fixed point |m| = 1 for ever
+                                for i in range(n):
+                                    mn = ynew[1 + n + i]
+                                    sn = ynew[0] * g[i]
+                                    if (abs(mn) > 1.0 and abs(y[1 + n + i]) < 1.0 and abs(sn) > 1.0
+                                            and mn * sn > 0):
+                                        err = max(err, 10.0)
+                                        break
+                        if err <= 1.0 and unst_watch:
+                            # the growth rate of near-fixed-point m modes at the step's end must have been
+                            # resolved too (it can jump when s crosses 1 within the step)
+                            jm = -np.inf
+                            for i in range(n):
+                                if abs(dm[i]) < 1e-3 and dm[i] != 0.0:
+                                    s = yst[0] * g[i]
+                                    m = yst[1 + n + i]
+                                    sgs = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
+                                    v = -(glC[i] / lam) * ((1.0 - s * m) + s * (sgs - m))
+                                    if v > jm:
+                                        jm = v
+                            h_lim = 0.5 / jm if jm > 0 else np.inf
+                            if h > h_lim:
+                                err = 10.0
+                                h_force = h_lim
+            n_steps += 1
+            if not math.isfinite(err):
+                fac_h = 4.0
+            else:
+                fac_h = max(1 / 6, min(5.0, err ** 0.25 / 0.9))
+            hnew = h / fac_h
+            if err <= 1.0:
+                break
+            if h_force >= 0.0:
+                hnew = min(hnew, h_force)
+                h_force = -1.0
+            n_rej += 1
+            reject = True
+            last = False
+            h = hnew
+            if h < hmin:
+                info[0] = STEP_TOO_SMALL
+                info[1] = n_steps
+                info[2] = n_rej
+                info[3] = t
+                info[4] = err
+                return
+            if n_steps >= max_steps:
+                info[0] = MAX_STEPS_REJECT
+                info[1] = n_steps
+                info[2] = n_rej
+                info[3] = t
+                return
+        # accepted: predictive (Gustafsson) step size controller
+        if hacc > 0.0:
+            facgus = (hacc / h) * (err * err / erracc) ** 0.25 / 0.9
+            fac_h = max(fac_h, max(1 / 6, min(5.0, facgus)))
+            hnew = h / fac_h
+        hacc = h
+        erracc = max(1e-2, err)
+        if m_over:
+            # clip rounding-level excursions of m beyond +-1 (|m| <= 1 is invariant for the exact flow)
+            for i in range(n):
+                v = ynew[1 + n + i]
+                ynew[1 + n + i] = min(max(v, -1.0), 1.0)
+        t_new = length if last else t + h
+        if jo < n_t and (last or t_out[jo] <= t_new):
+            for r in range(2):
+                for c in range(nn):
+                    acc = 0.0
+                    for j in range(5):
+                        acc += D[r, j] * Kst[j, c]
+                    c23[r, c] = acc
+            while jo < n_t and (last or t_out[jo] <= t_new):
+                th = (t_out[jo] - t) / h
+                for c in range(nn):
+                    out[j_out + jo, c] = (1 - th) * y[c] + th * (ynew[c] + (1 - th) * (c23[0, c] + th * c23[1, c]))
+                jo += 1
+        for c in range(nn):
+            y[c] = ynew[c]
+        t = t_new
+        if last:
+            break
+        if reject:
+            hnew = min(hnew, h)
+        reject = False
+        h = hnew
+    info[1] = n_steps
+    info[2] = n_rej
+
+
+@njit(cache=True)
+def integrate_protocol(gam, y0, lengths, drive, tau_edges, tau, itol, atol, max_steps, m_slack,
+                       g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D):
+    """All segments of a protocol; returns (states at tau (n_tau, 2N+1), segment index of each tau, info).
+
+    info = [status, n_steps, n_rejected, failing segment, tau at failure, error at failure, h of the last
+    step].  A tau on a segment boundary belongs to the earlier segment (the state is continuous there).
+    """
+    n = g.size
+    nn = 2 * n + 1
+    n_tau = tau.size
+    states = np.empty((n_tau, nn))
+    seg_of = np.zeros(n_tau, dtype=np.int64)
+    info = np.zeros(7)
+    sinfo = np.zeros(5)
+    work = np.zeros((25, nn))
+    y = y0.copy()
+    n_steps = 0
+    n_rej = 0
+    for i in range(lengths.size):
+        lo = tau_edges[i]
+        hi = tau_edges[i + 1]
+        j0 = 0
+        if i > 0:
+            j0 = np.searchsorted(tau, lo, side="right")
+        j1 = np.searchsorted(tau, hi, side="right")
+        for j in range(j0, j1):
+            seg_of[j] = i
+        L = lengths[i]
+        if L == 0.0:
+            for j in range(j0, j1):
+                for c in range(nn):
+                    states[j, c] = y[c]
+            continue
+        t_rel = tau[j0:j1] - lo
+        _segment(gam, y, drive[i], L, t_rel, states, j0, itol, atol, max_steps, m_slack,
+                 n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, sinfo)
+        n_steps += int(sinfo[1])
+        n_rej += int(sinfo[2])
+        if sinfo[0] != OK:
+            info[0] = sinfo[0]
+            info[3] = i
+            info[4] = sinfo[3]
+            info[5] = sinfo[4]
+            break
+        # clip the dense output's m to [-1, 1] (as the reference path)
+        for j in range(j0, j1):
+            for c in range(1 + n, nn):
+                states[j, c] = min(max(states[j, c], -1.0), 1.0)
+    info[1] = n_steps
+    info[2] = n_rej
+    return states, seg_of, info
+
+
+@njit(cache=True)
+def outputs(states, idx, bidx, g, r, tail, el_shape, radii):
+    """s_in, eps, m, s, phi, u at the output radii from the grid states (eq. 15 and the Simpson tails of
+    phi(r) = int_r^r_out 2 (eps + s/mu)/r' dr'; el_shape is the elastic part per unit s_in)."""
+    n_tau = states.shape[0]
+    n = g.size
+    n_r = idx.size
+    s_in = np.empty(n_tau)
+    eps = np.empty((n_tau, n_r))
+    m = np.empty((n_tau, n_r))
+    s = np.empty((n_tau, n_r))
+    phi = np.empty((n_tau, n_r))
+    u = np.empty((n_tau, n_r))
+    finite = True
+    er = np.empty(n)
+    for j in range(n_tau):
+        sj = states[j, 0]
+        s_in[j] = sj
+        for i in range(n):
+            er[i] = states[j, 1 + i] / r[i]
+        for k in range(n_r):
+            ii = idx[k]
+            eps[j, k] = states[j, 1 + ii]
+            m[j, k] = states[j, 1 + n + ii]
+            s[j, k] = sj * g[ii]
+            row = tail[bidx[k]]
+            acc = 0.0
+            for i in range(n):
+                acc += er[i] * row[i]
+            ph = 2.0 * acc + sj * el_shape[k]
+            phi[j, k] = ph
+            u[j, k] = ph * radii[k]
+        for c in range(states.shape[1]):
+            if not math.isfinite(states[j, c]):
+                finite = False
+    return s_in, eps, m, s, phi, u, finite
+
+
+def coefficients():
+    """RODAS4's (A, C, D) as contiguous float64 arrays for the kernels."""
+    return (np.ascontiguousarray(_A, dtype=np.float64), np.ascontiguousarray(_Cc, dtype=np.float64),
+            np.ascontiguousarray(_D, dtype=np.float64))
