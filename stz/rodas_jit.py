@@ -39,19 +39,107 @@ STEP_TOO_SMALL = 3     # step size below 1e-13 of the segment length after a rej
 MAX_STEPS_REJECT = 4   # max_steps reached while rejecting
 
 # rate constants, packed in a float64 array (kept in this order by rate_constants())
-_RC_INF, _RC_ZETA, _RC_A1, _RC_C1, _RC_LCA, _RC_CSL = range(6)
+_RC_INF, _RC_ZETA, _RC_A1, _RC_C1, _RC_LCA, _RC_CSL, _RC_KAPPA = range(7)
 
 
 def rate_constants(rate) -> np.ndarray:
-    """[inf, zeta, a1 = zeta+1, c1 = 1+1/zeta, lconst_A, c/(1+c)] of a ``stz.rate.RateTable``."""
+    """[inf, zeta, a1 = zeta+1, c1 = 1+1/zeta, lconst_A, c/(1+c), kappa] of a ``stz.rate.RateTable``.
+
+    kappa = D/A: D = x^a1 e^-x / Gamma(a1+1) (x = zeta |s|) over A, the first term of eq. 12 in the
+    table's form (D = B zeta/(zeta+1), A = B e^delta for the paper's form, A = B for the exact one)."""
     if rate.inf:
-        return np.array([1.0, np.inf, 0.0, 0.0, 0.0, 0.0])
+        return np.array([1.0, np.inf, 0.0, 0.0, 0.0, 0.0, 0.0])
     csl = rate.c / (1.0 + rate.c) if rate.c else 0.0
-    return np.array([0.0, rate.zeta, rate.a1, rate.c1, rate.lconst_A, csl])
+    kappa = math.exp(rate.lconst_A - rate.lconst - math.log1p(1.0 / rate.zeta))
+    return np.array([0.0, rate.zeta, rate.a1, rate.c1, rate.lconst_A, csl, kappa])
+
+# --- P(a, x) for the fixed a = zeta + 1 of a solve: piecewise Chebyshev interpolation of scipy's values ------
+# One solve calls P ~1e5 times at 170 ns each (87 % of the run time at rtol 1e-6).  The s = x/zeta axis
+# [0, S_MAX] is cut into pieces of width 1/ceil(2 sqrt(zeta)) (the width of C's knee), s = 1 being a cut.
+# A piece is built on first use from DEG+1 scipy values at its Chebyshev points and kept for later solves
+# with the same zeta.  Below s = 1, where C = A + (s - 1 - 1/zeta) P cancels, the smooth Kummer factor
+# M = P / D with D = x^a e^-x / Gamma(a+1) is interpolated (D is A times a constant, already formed for
+# the first term of eq. 12); above s = 1, P itself.  Measured against mpmath: as accurate as scipy's P
+# (relative ~1e-13 in the far tail, 1e-14 near yield).  Pieces whose D underflows, and s > S_MAX, call
+# scipy directly.
+DEG = 12
+S_MAX = 10.0
+_FL_EMPTY, _FL_M, _FL_DIRECT, _FL_P = 0, 1, 2, 3
+
+
+def p_table(zeta: float):
+    """(coef, flag, n_unit) of an empty P table for zeta (pieces of width 1/n_unit; filled lazily by the kernels)."""
+    n_unit = max(16, int(math.ceil(2.0 * math.sqrt(zeta))))
+    n_piece = int(S_MAX * n_unit)
+    return np.zeros((n_piece, DEG + 1)), np.zeros(n_piece, dtype=np.int8), float(n_unit)
+
+
+def cheb_matrix() -> np.ndarray:
+    """T[k, j] = (2 - [k == 0]) / (DEG+1) cos(pi k (j + 1/2) / (DEG+1)): values at nodes -> coefficients."""
+    k = np.arange(DEG + 1)[:, None]
+    j = np.arange(DEG + 1)[None, :]
+    T = 2.0 / (DEG + 1) * np.cos(np.pi * k * (j + 0.5) / (DEG + 1))
+    T[0] *= 0.5
+    return T
+
+
+@njit(cache=True)
+def _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
+    nd = tcheb.shape[0]
+    lo = ip / n_unit
+    below = ip < n_unit
+    fvals = np.empty(nd)
+    for j in range(nd):
+        tj = math.cos(math.pi * (j + 0.5) / nd)
+        sj = lo + 0.5 * (tj + 1.0) / n_unit
+        P = gam(a1, z * sj)
+        if below:
+            ls = math.log(sj)
+            D = math.exp(z * (ls - sj + 1.0) + ls - lca) * kappa
+            if not (D > 1e-290 and P > 1e-290):
+                flag[ip] = _FL_DIRECT
+                return
+            fvals[j] = P / D
+        else:
+            fvals[j] = P
+    for k in range(nd):
+        acc = 0.0
+        for j in range(nd):
+            acc += tcheb[k, j] * fvals[j]
+        coef[ip, k] = acc
+    flag[ip] = _FL_M if below else _FL_P
+
+
+@njit(cache=True)
+def _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
+    """P(zeta+1, zeta a) for a = |s| > 0; D = A(a) kappa (see above) when a < 1."""
+    xa = a * n_unit
+    if not (xa < flag.size):   # beyond the table (or NaN in a rejected trial stage): scipy's P
+        return gam(a1, z * a)
+    ip = int(xa)
+    fl = flag[ip]
+    if fl == _FL_EMPTY:
+        _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+        fl = flag[ip]
+    if fl == _FL_DIRECT:
+        return gam(a1, z * a)
+    t = 2.0 * (a * n_unit - ip) - 1.0
+    # Clenshaw
+    b1 = 0.0
+    b2 = 0.0
+    t2 = 2.0 * t
+    for k in range(coef.shape[1] - 1, 0, -1):
+        b0 = coef[ip, k] + t2 * b1 - b2
+        b2 = b1
+        b1 = b0
+    v = coef[ip, 0] + t * b1 - b2
+    if fl == _FL_M:
+        return v * D
+    return v
 
 
 @njit(cache=True, fastmath=False)
-def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC):
+def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, flag, n_unit, tcheb):
     """f(y) into out, gamma lam C(s_i) into glC (eqs. 12, 15, 16, 19, 20; as CouetteSystem.rhs)."""
     s_in = y[0]
     if s_in == 0.0:
@@ -74,6 +162,10 @@ def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC):
         a1 = rc[_RC_A1]
         lS = (z + 1.0) * math.log(S)
         glc1 = gl * rc[_RC_C1]
+        use_tab = flag.size > 0
+        lca = rc[_RC_LCA]
+        kappa = rc[_RC_KAPPA]
+        kap_gl = kappa / gl
         for i in range(n):
             x = g[i] * (z * S)
             e = math.exp((lng[i] - x) + lS)
@@ -81,7 +173,11 @@ def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC):
             if e == 0.0 and S * g[i] < rc[_RC_C1]:
                 glC[i] = 0.0
                 continue
-            v = e + gam(a1, x) * (g[i] * (gl * S) - glc1)
+            if use_tab:
+                P = _P(gam, S * g[i], e * kap_gl, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+            else:
+                P = gam(a1, x)
+            v = e + P * (g[i] * (gl * S) - glc1)
             glC[i] = v if v > 0.0 else 0.0
     for i in range(n):
         m = y[1 + n + i]
@@ -93,7 +189,8 @@ def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC):
 
 
 @njit(cache=True)
-def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, Jsm, dm):
+def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, Jsm, dm, coef, flag, n_unit,
+             tcheb):
     """f(y) into out and the arrowhead Jacobian blocks (as CouetteSystem.rhs_and_jac); returns Jss."""
     s_in = y[0]
     sg = 1.0 if s_in > 0 else (-1.0 if s_in < 0 else 0.0)
@@ -104,6 +201,7 @@ def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, 
     c1 = rc[_RC_C1]
     lca = rc[_RC_LCA]
     csl = rc[_RC_CSL]
+    kappa = rc[_RC_KAPPA]
     acc_f = 0.0
     acc_j = 0.0
     for i in range(n):
@@ -123,7 +221,10 @@ def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, 
             a = S * gi
             la = math.log(a)
             Av = math.exp(z * (la - a + 1.0) + la - lca)
-            P = gam(a1, z * a)
+            if flag.size > 0:
+                P = _P(gam, a, Av * kappa, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+            else:
+                P = gam(a1, z * a)
             Cv = Av + (a - c1) * P
             if Cv < 0.0:
                 Cv = 0.0
@@ -165,7 +266,8 @@ def _lin_solve(r, k, n, q, iden, V, Dd, W):
 
 @njit(cache=True)
 def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
-             n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, info):
+             n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, info,
+             coef, flag, n_unit, tcheb):
     """Integrate one drive segment of sign d over tau in [0, length] from state y (updated in place).
 
     Dense output at t_out (sorted, in [0, length]) into out[j_out + j].  As stz.rodas._integrate_segment.
@@ -226,7 +328,8 @@ def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slac
             info[2] = n_rej
             info[3] = t
             return
-        Jss = _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, f0, Jes, Jem, Jms, Jmm, Jsm, dm)
+        Jss = _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, f0, Jes, Jem, Jms, Jmm, Jsm, dm,
+                       coef, flag, n_unit, tcheb)
         fs = 0.0
         for c in range(nn):
             fs += f0[c]
@@ -296,7 +399,7 @@ def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slac
                         else:
                             for c in range(nn):
                                 yst[c] += Kst[4, c]
-                        _rhs(gam, yst, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, f, glC)
+                        _rhs(gam, yst, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, f, glC, coef, flag, n_unit, tcheb)
                         for c in range(nn):
                             acc = 0.0
                             for j in range(st):
@@ -418,8 +521,10 @@ def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slac
 
 @njit(cache=True)
 def integrate_protocol(gam, y0, lengths, drive, tau_edges, tau, itol, atol, max_steps, m_slack,
-                       g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D):
+                       g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, coef, flag, n_unit, tcheb):
     """All segments of a protocol; returns (states at tau (n_tau, 2N+1), segment index of each tau, info).
+
+    coef, flag, n_unit: the P table of p_table(zeta) (flag of size 0: call scipy's P at every node).
 
     info = [status, n_steps, n_rejected, failing segment, tau at failure, error at failure, h of the last
     step].  A tau on a segment boundary belongs to the earlier segment (the state is continuous there).
@@ -452,7 +557,8 @@ def integrate_protocol(gam, y0, lengths, drive, tau_edges, tau, itol, atol, max_
             continue
         t_rel = tau[j0:j1] - lo
         _segment(gam, y, drive[i], L, t_rel, states, j0, itol, atol, max_steps, m_slack,
-                 n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, sinfo)
+                 n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, sinfo,
+                 coef, flag, n_unit, tcheb)
         n_steps += int(sinfo[1])
         n_rej += int(sinfo[2])
         if sinfo[0] != OK:

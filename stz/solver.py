@@ -278,20 +278,30 @@ def _jit():
         except ImportError as exc:  # pragma: no cover - numba is a core dependency
             raise ImportError(f"stz.solve(engine='numba') needs numba ({exc}); install it (pip install numba) "
                               "or pass engine='numpy' (the slower reference path)") from exc
-        _JIT = (rodas_jit, rodas_jit.coefficients())
+        _JIT = (rodas_jit, rodas_jit.coefficients() + (rodas_jit.cheb_matrix(),))
     return _JIT
+
+
+# the numba engine's tabulated P(zeta+1, x) (stz.rodas_jit); False: scipy's P at every node (for tests)
+_USE_P_TABLE = True
+_NO_TABLE = (np.zeros((0, 1)), np.zeros(0, dtype=np.int8), 1.0)
+
+
+@lru_cache(maxsize=32)
+def _p_table(zeta: float):
+    return _jit()[0].p_table(zeta)
 
 
 def _solve_numba(sys: CouetteSystem, seg, lengths, drive, tau_edges, tau, radii, y0, itol, atol, max_steps,
                  idx, bidx, info) -> Solution:
-    rj, (A, Cc, D) = _jit()
+    rj, (A, Cc, D, tcheb) = _jit()
     p, cell, grid = sys.p, sys.cell, sys.grid
     rt = sys.rate
     lng = sys._lng if not rt.inf else np.zeros(sys.n)
     states, segment_of, kinfo = rj.integrate_protocol(
         rj.gammainc_c, y0, lengths, drive, tau_edges, tau, itol, atol, int(max_steps), 1e-3,
         sys.g, lng, sys.wr2K, sys.g_neg_over_lam, sys.K, sys.gl, sys.gamma, sys.inv_lam, p.lam,
-        _rate_constants(rt), A, Cc, D)
+        _rate_constants(rt), A, Cc, D, *(_p_table(rt.zeta) if _USE_P_TABLE and not rt.inf else _NO_TABLE), tcheb)
     status = int(kinfo[0])
     if status != rj.OK:
         i = int(kinfo[3])
