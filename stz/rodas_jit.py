@@ -618,3 +618,19 @@ def coefficients():
     """RODAS4's (A, C, D) as contiguous float64 arrays for the kernels."""
     return (np.ascontiguousarray(_A, dtype=np.float64), np.ascontiguousarray(_Cc, dtype=np.float64),
             np.ascontiguousarray(_D, dtype=np.float64))
+
+
+@njit(cache=True)
+def p_values(gam, s, coef, flag, n_unit, tcheb, rc):
+    """P(zeta+1, zeta |s|) through the table, as the kernels evaluate it (for tests)."""
+    z = rc[_RC_ZETA]
+    a1 = rc[_RC_A1]
+    lca = rc[_RC_LCA]
+    kappa = rc[_RC_KAPPA]
+    out = np.empty(s.size)
+    for i in range(s.size):
+        a = abs(s[i])
+        la = math.log(a)
+        D = math.exp(z * (la - a + 1.0) + la - lca) * kappa
+        out[i] = _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+    return out
