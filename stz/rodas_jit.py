@@ -110,7 +110,7 @@ def _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     flag[ip] = _FL_M if below else _FL_P
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")   # inlined into the node loops: a call costs 2x the evaluation
 def _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     """P(zeta+1, zeta a) for a = |s| > 0; D = A(a) kappa (see above) when a < 1."""
     xa = a * n_unit
@@ -123,16 +123,26 @@ def _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
         fl = flag[ip]
     if fl == _FL_DIRECT:
         return gam(a1, z * a)
-    t = 2.0 * (a * n_unit - ip) - 1.0
-    # Clenshaw
-    b1 = 0.0
-    b2 = 0.0
-    t2 = 2.0 * t
-    for k in range(coef.shape[1] - 1, 0, -1):
-        b0 = coef[ip, k] + t2 * b1 - b2
-        b2 = b1
-        b1 = b0
-    v = coef[ip, 0] + t * b1 - b2
+    t = 2.0 * (xa - ip) - 1.0
+    # Clenshaw, split into two independent chains in u = T_2(t) = 2t^2 - 1 (half the latency):
+    # sum c_2k T_2k(t) = sum c_2k T_k(u);  sum c_2k+1 T_2k+1(t) = t sum c_2k+1 V_k(u), with V_0 = 1,
+    # V_1 = 2u - 1 and the same three-term recurrence V_k+1 = 2u V_k - V_k-1 (no row view: a view costs
+    # two reference-count updates, 3x the arithmetic)
+    u = 2.0 * t * t - 1.0
+    tu = 2.0 * u
+    e1 = 0.0
+    e2 = 0.0
+    o1 = 0.0
+    o2 = 0.0
+    for k in range(DEG // 2, 0, -1):
+        e0 = coef[ip, 2 * k] + tu * e1 - e2
+        e2 = e1
+        e1 = e0
+        if 2 * k + 1 <= DEG:
+            o0 = coef[ip, 2 * k + 1] + tu * o1 - o2
+            o2 = o1
+            o1 = o0
+    v = (coef[ip, 0] + u * e1 - e2) + t * (coef[ip, 1] + (tu - 1.0) * o1 - o2)
     if fl == _FL_M:
         return v * D
     return v
