@@ -5,8 +5,12 @@
 Case: the paper's 1 mm parameters (zeta 100, gamma 18000, lambda 0.04, mu/s_f 100, 1/r law), m0 = -1,
 one drive segment Theta in [0, 1], output at 101 tau and 7 radii.  Error = max of (relative error in s_in,
 error in u relative to max_r |u| at each tau, absolute error in m) against a converged reference (stz.solve,
-rtol 1e-10, 512 Simpson intervals; its own error is estimated against 256 intervals and printed).
-CPU time (time.process_time, best of several repeats for fast runs) in the same run for every solver.
+rtol 1e-10, 512 Simpson intervals, scipy's P at every node instead of the engine's P table; its own error is
+estimated against 256 intervals and printed).
+Solvers: stz.solve with engine="numba" (the default) and engine="numpy" (the reference path), scipy's RK45,
+DOP853, Radau, BDF, LSODA.  CPU time (time.process_time, best of several repeats for fast runs) in the same
+run for every solver; the numba engine's compile time (cold, in a fresh process with an empty cache) and its
+first-call time with a warm on-disk cache are measured once, separately.
 Writes DIR/stz.json, DIR/stz.md, DIR/stz_work_precision.png, DIR/stz_grid_convergence.png.
 """
 from __future__ import annotations
@@ -14,7 +18,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -69,8 +75,50 @@ def timed(fn, min_time=0.3, max_rep=20):
     return res, best
 
 
-def run_stz(rtol, n_int):
-    return stz.solve(P, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=rtol, n_intervals=n_int)
+def run_stz(rtol, n_int, engine="numba"):
+    return stz.solve(P, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=rtol, n_intervals=n_int, engine=engine)
+
+
+STZ_NUMBA = "stz numba (RODAS4)"
+STZ_NUMPY = "stz numpy (RODAS4)"
+OURS = (STZ_NUMBA, STZ_NUMPY)
+
+_FIRST_CALL = """
+import time
+t0 = time.perf_counter()
+import numpy as np, stz
+t1 = time.perf_counter()
+stz.solve(stz.Params(), stz.Cell(), -1.0, [0.5, -0.5], rtol=1e-3)
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def first_call_times():
+    """(import s, first solve s) in fresh processes: cold (empty numba cache: compiles) and warm (cache)."""
+    root = Path(__file__).resolve().parents[1]
+    res = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(root)}
+        for label in ("cold", "warm"):
+            out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True,
+                                 check=True, cwd=root)
+            t_imp, t_first = map(float, out.stdout.split())
+            res[label] = {"import": t_imp, "first_solve": t_first}
+    return res
+
+
+def call_overhead():
+    """Wall time of a solve that takes one step (a 1e-9 rad segment): the per-call Python + dispatch cost."""
+    f = lambda: stz.solve(P, CELL, -1.0, [1e-9], tau=TAU * 1e-9, radii=RADII, rtol=1e-3)  # noqa: E731
+    f()
+    best = np.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(200):
+            f()
+        best = min(best, (time.perf_counter() - t0) / 200)
+    return best
 
 
 class TooMuchWork(Exception):
@@ -137,9 +185,21 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
 
+    print("numba compile / first call ...", flush=True)
+    first = first_call_times()
+    print(f"  cold: import {first['cold']['import']:.2f} s, first solve {first['cold']['first_solve']:.2f} s; "
+          f"warm: import {first['warm']['import']:.2f} s, first solve {first['warm']['first_solve']:.2f} s",
+          flush=True)
+    run_stz(1e-3, None)  # compile/load in this process before any timing
+    overhead = call_overhead()
+    print(f"  per-call overhead (one-step solve): {overhead * 1e6:.0f} us", flush=True)
+
     print("reference ...", flush=True)
+    import stz.solver as stz_solver
+    stz_solver._USE_P_TABLE = False   # the reference uses scipy's P at every node
     ref = run_stz(1e-10, 512)
     ref_check = run_stz(1e-10, 256)
+    stz_solver._USE_P_TABLE = True
     ref_err = errors(ref_check, ref)
     print(f"  reference vs 256 intervals: {ref_err['max']:.2e}", flush=True)
 
@@ -157,15 +217,17 @@ def main() -> int:
     grids_stz = [None, 16, 24, 32, 48, 64, 80, 96, 128]
     if args.quick:
         rtols_stz, grids_stz = [1e-3, 1e-6], [None, 64]
-    for n_int in grids_stz:
-        for rtol in rtols_stz:
-            s, t = timed(lambda rtol=rtol, n_int=n_int: run_stz(rtol, n_int))
-            e = errors(s, ref)
-            points.append({"solver": "stz (RODAS4)", "rtol": rtol, "n_intervals": s.info["n_intervals"],
-                           "grid": "default" if n_int is None else n_int, "time": t, "err": e,
-                           "steps": s.n_steps})
-            print(f"  stz   n={s.info['n_intervals']:4d} rtol={rtol:.0e}  {t * 1e3:8.2f} ms  err {e['max']:.2e}",
-                  flush=True)
+    for engine, label in (("numba", STZ_NUMBA), ("numpy", STZ_NUMPY)):
+        for n_int in grids_stz:
+            for rtol in rtols_stz:
+                s, t = timed(lambda rtol=rtol, n_int=n_int: run_stz(rtol, n_int, engine),
+                             min_time=0.3 if engine == "numba" else 0.2)
+                e = errors(s, ref)
+                points.append({"solver": label, "rtol": rtol, "n_intervals": s.info["n_intervals"],
+                               "grid": "default" if n_int is None else n_int, "time": t, "err": e,
+                               "steps": s.n_steps})
+                print(f"  stz {engine} n={s.info['n_intervals']:4d} rtol={rtol:.0e}  {t * 1e3:8.2f} ms  "
+                      f"err {e['max']:.2e}", flush=True)
 
     scipy_plan = {
         "LSODA": ([1e-3, 3e-4, 1e-4, 1e-5, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8], [16, 24, 32, 48, 64, 80, 88, 128]),
@@ -195,12 +257,14 @@ def main() -> int:
                       flush=True)
 
     # -- fit-grade timing ----------------------------------------------------------------------------
-    s, t_fit = timed(lambda: run_stz(1e-3, None), min_time=1.0, max_rep=200)
-    fit = {"rtol": 1e-3, "time": t_fit, "err": errors(s, ref), "n_intervals": s.info["n_intervals"],
-           "steps": s.n_steps}
+    fit = {}
+    for engine in ("numba", "numpy"):
+        s, t_fit = timed(lambda: run_stz(1e-3, None, engine), min_time=1.0, max_rep=500)
+        fit[engine] = {"rtol": 1e-3, "time": t_fit, "err": errors(s, ref), "n_intervals": s.info["n_intervals"],
+                       "steps": s.n_steps}
 
     # -- summary ---------------------------------------------------------------------------------------
-    solvers = sorted({p["solver"] for p in points}, key=lambda x: (x != "stz (RODAS4)", x))
+    solvers = sorted({p["solver"] for p in points}, key=lambda x: (x not in OURS, OURS.index(x) if x in OURS else 0, x))
     targets = [1e-3, 1e-6]
     summary = {}
     for target in targets:
@@ -229,16 +293,27 @@ def main() -> int:
     lines.append("")
     ratio = {}
     for target in targets:
-        ours = summary[target].get("stz (RODAS4)")
-        others = [b for k, b in summary[target].items() if k != "stz (RODAS4)" and b is not None]
-        if ours and others:
-            best_scipy = min(others, key=lambda b: b["time"])
-            ratio[target] = {"scipy": best_scipy["solver"], "speedup": best_scipy["time"] / ours["time"]}
-            lines.append(f"- error <= {target:.0e}: stz is **{ratio[target]['speedup']:.1f}x** faster than the best "
-                         f"scipy setting ({best_scipy['solver']}, n={best_scipy['n_intervals']}, "
-                         f"rtol={best_scipy['rtol']:.0e}).")
-    lines.append(f"- fit-grade solve (rtol 1e-3, default grid n={fit['n_intervals']}): **{fit['time'] * 1e3:.2f} ms**, "
-                 f"error {fit['err']['max']:.1e} ({fit['steps']} steps).")
+        others = [b for k, b in summary[target].items() if k not in OURS and b is not None]
+        best_scipy = min(others, key=lambda b: b["time"]) if others else None
+        ratio[target] = {"scipy": best_scipy and {k: best_scipy[k] for k in ("solver", "rtol", "n_intervals", "time")}}
+        for label in OURS:
+            ours = summary[target].get(label)
+            if ours and best_scipy:
+                ratio[target][label] = best_scipy["time"] / ours["time"]
+        if best_scipy and summary[target].get(STZ_NUMBA):
+            lines.append(f"- error <= {target:.0e}: the numba engine is **{ratio[target][STZ_NUMBA]:.1f}x** faster "
+                         f"than the best scipy setting ({best_scipy['solver']}, n={best_scipy['n_intervals']}, "
+                         f"rtol={best_scipy['rtol']:.0e}, {best_scipy['time'] * 1e3:.1f} ms); the numpy engine "
+                         f"{ratio[target].get(STZ_NUMPY, float('nan')):.1f}x.")
+    for engine in ("numba", "numpy"):
+        fe = fit[engine]
+        lines.append(f"- fit-grade solve, {engine} engine (rtol 1e-3, default grid n={fe['n_intervals']}): "
+                     f"**{fe['time'] * 1e3:.2f} ms**, error {fe['err']['max']:.1e} ({fe['steps']} steps).")
+    lines.append(f"- numba engine, once per process: cold compile (empty cache) import "
+                 f"{first['cold']['import']:.2f} s + first solve {first['cold']['first_solve']:.2f} s; with the "
+                 f"on-disk cache import {first['warm']['import']:.2f} s + first solve "
+                 f"{first['warm']['first_solve']:.2f} s (wall time, fresh processes).")
+    lines.append(f"- per-call overhead of `stz.solve` (a one-step solve, wall time): {overhead * 1e6:.0f} us.")
     lines += ["", "## All runs", "", "| solver | n_intervals | rtol | CPU ms | err s_in | err u | err m | err max |",
               "|---|---|---|---|---|---|---|---|"]
     for p in sorted(points, key=lambda p: (solvers.index(p["solver"]), p["n_intervals"], -p["rtol"])):
@@ -262,6 +337,7 @@ def main() -> int:
         "reference_error": ref_err, "grid_convergence": grid_rows, "points": points, "failures": failures,
         "fastest": {str(k): {sv: b for sv, b in v.items()} for k, v in summary.items()},
         "speedup_vs_best_scipy": {str(k): v for k, v in ratio.items()}, "fit_grade": fit,
+        "first_call": first, "call_overhead": overhead,
     }, indent=1, default=float))
 
     try:
