@@ -586,42 +586,94 @@ def integrate_protocol(gam, y0, lengths, drive, tau_edges, tau, itol, atol, max_
     return states, seg_of, info
 
 
+# scal layout of solve_kernel (kept in this order by stz.solver)
+(SC_ITOL, SC_K, SC_GAMMA, SC_LAM, SC_MU, SC_MSLACK, SC_MAXSTEPS, SC_NUNIT) = range(8)
+_A_C, _Cc_C, _D_C = (np.ascontiguousarray(x, dtype=np.float64) for x in (_A, _Cc, _D))
+
+
 @njit(cache=True)
-def outputs(states, idx, bidx, g, r, tail, el_shape, radii):
-    """s_in, eps, m, s, phi, u at the output radii from the grid states (eq. 15 and the Simpson tails of
-    phi(r) = int_r^r_out 2 (eps + s/mu)/r' dr'; el_shape is the elastic part per unit s_in)."""
-    n_tau = states.shape[0]
-    n = g.size
-    n_r = idx.size
-    s_in = np.empty(n_tau)
-    eps = np.empty((n_tau, n_r))
-    m = np.empty((n_tau, n_r))
-    s = np.empty((n_tau, n_r))
-    phi = np.empty((n_tau, n_r))
-    u = np.empty((n_tau, n_r))
+def solve_kernel(gam, y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr):
+    """One whole solve in one call (the dispatcher's per-argument cost is ~1 us: few, packed arguments).
+
+    y0: initial state; seg: signed segment rotations (0 for a stop); tau: output points (sorted);
+    nodes (3, N): stress shape g = s/s_in, Simpson weights w, radii r; scal: see SC_*; rc: rate_constants;
+    coef, flag: the P table (flag of size 0: scipy's P at every node); outsel (2, n_r): node index and
+    break index of each output radius; tail: the grid's Simpson tails; outr (2, n_r): elastic phi per unit
+    s_in, and the output radii.
+    Returns (res, info): res (n_tau, 3 + 5 n_r) = [segment, theta, s_in, eps, m, s, phi, u blocks];
+    info = integrate_protocol's info, info[6] = 1 if every state is finite.
+    """
+    n = nodes.shape[1]
+    g = nodes[0]
+    w = nodes[1]
+    r = nodes[2]
+    nn = 2 * n + 1
+    itol = scal[SC_ITOL]
+    K = scal[SC_K]
+    gamma_ = scal[SC_GAMMA]
+    lam = scal[SC_LAM]
+    gl = gamma_ * lam
+    inv_lam = 1.0 / lam
+    # the constants of CouetteSystem, formed as it forms them
+    lng = np.zeros(n)
+    wr2K = np.empty(n)
+    gnl = np.empty(n)
+    z = rc[_RC_ZETA]
+    lconst = z - rc[_RC_LCA] + math.log(gl)
+    for i in range(n):
+        if rc[_RC_INF] == 0.0:
+            lng[i] = (z + 1.0) * math.log(g[i]) + lconst
+        wr2K[i] = 2.0 * K * w[i] / r[i]
+        gnl[i] = -g[i] / lam
+    atol = np.empty(nn)
+    atol[0] = itol
+    ae = itol * (lam + 1.0 / scal[SC_MU])
+    for i in range(n):
+        atol[1 + i] = ae
+        atol[1 + n + i] = itol
+    n_seg = seg.size
+    lengths = np.abs(seg)
+    drive = np.sign(seg)
+    tau_edges = np.zeros(n_seg + 1)
+    theta_edges = np.zeros(n_seg + 1)
+    for i in range(n_seg):
+        tau_edges[i + 1] = tau_edges[i] + lengths[i]
+        theta_edges[i + 1] = theta_edges[i] + seg[i]
+    states, seg_of, info = integrate_protocol(
+        gam, y0, lengths, drive, tau_edges, tau, itol, atol, int(scal[SC_MAXSTEPS]), scal[SC_MSLACK],
+        g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, _A_C, _Cc_C, _D_C, coef, flag, scal[SC_NUNIT], tcheb)
+    n_tau = tau.size
+    n_r = outsel.shape[1]
+    res = np.zeros((n_tau, 3 + 5 * n_r))
+    if info[0] != OK:
+        return res, info
     finite = True
     er = np.empty(n)
     for j in range(n_tau):
+        k0 = seg_of[j]
+        res[j, 0] = k0
+        res[j, 1] = theta_edges[k0] + drive[k0] * (tau[j] - tau_edges[k0])
         sj = states[j, 0]
-        s_in[j] = sj
+        res[j, 2] = sj
+        for c in range(nn):
+            if not math.isfinite(states[j, c]):
+                finite = False
         for i in range(n):
             er[i] = states[j, 1 + i] / r[i]
         for k in range(n_r):
-            ii = idx[k]
-            eps[j, k] = states[j, 1 + ii]
-            m[j, k] = states[j, 1 + n + ii]
-            s[j, k] = sj * g[ii]
-            row = tail[bidx[k]]
+            ii = outsel[0, k]
+            b = outsel[1, k]
             acc = 0.0
             for i in range(n):
-                acc += er[i] * row[i]
-            ph = 2.0 * acc + sj * el_shape[k]
-            phi[j, k] = ph
-            u[j, k] = ph * radii[k]
-        for c in range(states.shape[1]):
-            if not math.isfinite(states[j, c]):
-                finite = False
-    return s_in, eps, m, s, phi, u, finite
+                acc += er[i] * tail[b, i]
+            ph = 2.0 * acc + sj * outr[0, k]
+            res[j, 3 + k] = states[j, 1 + ii]              # eps
+            res[j, 3 + n_r + k] = states[j, 1 + n + ii]    # m
+            res[j, 3 + 2 * n_r + k] = sj * g[ii]           # s
+            res[j, 3 + 3 * n_r + k] = ph                   # phi
+            res[j, 3 + 4 * n_r + k] = ph * outr[1, k]      # u
+    info[6] = 1.0 if finite else 0.0
+    return res, info
 
 
 def coefficients():

@@ -9,7 +9,7 @@ import numpy as np
 
 from .couette import CouetteSystem
 from .grid import RadialGrid, make_grid
-from .model import Cell, Params, SolverError, elastic_phi
+from .model import Cell, Params, SolverError, elastic_phi, wall_stiffness
 from .rate import RateTable
 from .rodas import integrate_segment
 
@@ -187,34 +187,32 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
     if n_intervals < 2:
         raise ValueError("n_intervals must be >= 2")
 
-    uniq = np.unique(radii)
-    grid_kind = grid
-    if grid == "uniform":
-        rgrid = _grid_cached(cell.r_in, cell.r_out, tuple(uniq.tolist()), n_intervals)
-    elif grid == "adaptive":
-        rgrid = _grid_cached(cell.r_in, cell.r_out, tuple(uniq.tolist()), n_intervals, *_adaptive_zones(p, cell))
-    else:
-        raise ValueError(f"grid must be 'uniform' or 'adaptive', got {grid!r}")
-    grid = rgrid
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    grid_kind = grid
+    if grid == "uniform":
+        zones = (None, 0.0)
+    elif grid == "adaptive":
+        zones = _adaptive_zones(p, cell)
+    else:
+        raise ValueError(f"grid must be 'uniform' or 'adaptive', got {grid!r}")
+    info = {"n_intervals": n_intervals, "method": "rodas4", "rtol": rtol, "grid": grid_kind, "engine": engine}
+    itol = _ITOL * rtol
+    if engine == "numba":
+        return _solve_numba(p, cell, m0, seg, tau, radii, n_intervals, zones, itol, max_steps, info)
+
+    grid = _grid_cached(cell.r_in, cell.r_out, tuple(np.unique(radii).tolist()), n_intervals, *zones)
     sys = CouetteSystem(p, cell, grid, _rate_table(p.zeta, p.rate_form))
     n = grid.n
     y = np.zeros(2 * n + 1)
     y[1 + n:] = _initial_m(m0, grid.r, cell)
 
     # tolerances: s_in relative to its O(1) scale, eps to the strain scale, m absolute
-    itol = _ITOL * rtol
     atol = np.empty(2 * n + 1)
     atol[0] = itol
     atol[1:1 + n] = itol * (p.lam + 1.0 / p.mu_over_sf)
     atol[1 + n:] = itol
     idx, bidx = _output_index(grid, radii)
-    info = {"n_intervals": n_intervals, "method": "rodas4", "rtol": rtol, "grid": grid_kind, "engine": engine}
-    if engine == "numba":
-        return _solve_numba(sys, seg, lengths, drive, tau_edges, tau, radii, y, itol, atol, max_steps,
-                            idx, bidx, info)
-
     states = np.empty((tau.size, 2 * n + 1))
     segment_of = np.empty(tau.size, dtype=int)
     n_steps = n_rej = 0
@@ -278,7 +276,7 @@ def _jit():
         except ImportError as exc:  # pragma: no cover - numba is a core dependency
             raise ImportError(f"stz.solve(engine='numba') needs numba ({exc}); install it (pip install numba) "
                               "or pass engine='numpy' (the slower reference path)") from exc
-        _JIT = (rodas_jit, rodas_jit.coefficients() + (rodas_jit.cheb_matrix(),))
+        _JIT = (rodas_jit, rodas_jit.cheb_matrix())
     return _JIT
 
 
@@ -292,39 +290,64 @@ def _p_table(zeta: float):
     return _jit()[0].p_table(zeta)
 
 
-def _solve_numba(sys: CouetteSystem, seg, lengths, drive, tau_edges, tau, radii, y0, itol, atol, max_steps,
-                 idx, bidx, info) -> Solution:
-    rj, (A, Cc, D, tcheb) = _jit()
-    p, cell, grid = sys.p, sys.cell, sys.grid
-    rt = sys.rate
-    lng = sys._lng if not rt.inf else np.zeros(sys.n)
-    states, segment_of, kinfo = rj.integrate_protocol(
-        rj.gammainc_c, y0, lengths, drive, tau_edges, tau, itol, atol, int(max_steps), 1e-3,
-        sys.g, lng, sys.wr2K, sys.g_neg_over_lam, sys.K, sys.gl, sys.gamma, sys.inv_lam, p.lam,
-        _rate_constants(rt), A, Cc, D, *(_p_table(rt.zeta) if _USE_P_TABLE and not rt.inf else _NO_TABLE), tcheb)
+@lru_cache(maxsize=128)
+def _numba_layout(r_in: float, r_out: float, radii: tuple, n_intervals: int, r_f, width: float, law: str):
+    """Grid and the kernel's packed node/output arrays for one (cell, output radii, grid, stress law)."""
+    rad = np.array(radii)
+    grid = _grid_cached(r_in, r_out, tuple(np.unique(rad).tolist()), n_intervals, r_f, width)
+    cell = Cell(r_in, r_out)
+    g = cell.r_in / grid.r
+    if law != "1/r":
+        g = g * g
+    nodes = np.ascontiguousarray(np.vstack([g, grid.w, grid.r]))
+    idx, bidx = _output_index(grid, rad)
+    outsel = np.ascontiguousarray(np.vstack([idx, bidx]).astype(np.int64))
+    # elastic phi per unit s_in for mu = 1 (divided by mu per call), and the radii
+    if law == "1/r":
+        el1 = 2.0 * r_in * (1.0 / rad - 1.0 / r_out)
+    else:
+        el1 = r_in ** 2 * (1.0 / rad ** 2 - 1.0 / r_out ** 2)
+    return grid, nodes, outsel, el1, rad
+
+
+def _solve_numba(p: Params, cell: Cell, m0, seg, tau, radii, n_intervals, zones, itol, max_steps,
+                 info) -> Solution:
+    rj, tcheb = _jit()
+    grid, nodes, outsel, el1, rad = _numba_layout(cell.r_in, cell.r_out, tuple(radii.tolist()), n_intervals,
+                                                  zones[0], zones[1], p.stress_law)
+    n = grid.n
+    y0 = np.zeros(2 * n + 1)
+    if isinstance(m0, (float, int)) and not isinstance(m0, bool) and -1.0 <= m0 <= 1.0:
+        y0[1 + n:] = m0
+    else:
+        y0[1 + n:] = _initial_m(m0, grid.r, cell)
+    rt = _rate_table(p.zeta, p.rate_form)
+    coef, flag, n_unit = _p_table(rt.zeta) if _USE_P_TABLE and not rt.inf else _NO_TABLE
+    scal = np.array([itol, wall_stiffness(p, cell), p.gamma, p.lam, p.mu_over_sf, 1e-3, float(max_steps), n_unit])
+    outr = np.vstack([el1 / p.mu_over_sf, rad])
+    res, kinfo = rj.solve_kernel(rj.gammainc_c, y0, seg, tau, nodes, scal, _rate_constants(rt), coef, flag,
+                                 tcheb, outsel, grid.tail, outr)
     status = int(kinfo[0])
     if status != rj.OK:
         i = int(kinfo[3])
         where = f"segment {i} ({seg[i]:+g} rad)"
         t = kinfo[4]
-        rtol = info["rtol"]
         if status == rj.MAX_STEPS:
-            raise SolverError(f"{where}: more than {max_steps} steps at tau={t:.6g} of {lengths[i]:.6g}; "
-                              f"the case is too stiff for rtol={rtol * _ITOL:g} (try a looser rtol)")
+            raise SolverError(f"{where}: more than {max_steps} steps at tau={t:.6g} of {abs(seg[i]):.6g}; "
+                              f"the case is too stiff for rtol={itol:g} (try a looser rtol)")
         if status == rj.NONFINITE_RHS:
             raise SolverError(f"{where}: non-finite right-hand side at tau={t:.6g}")
         if status == rj.STEP_TOO_SMALL:
             raise SolverError(f"{where}: step size too small at tau={t:.6g} (error {kinfo[5]:.3g}); "
-                              f"the case cannot be solved at rtol={rtol * _ITOL:g}")
+                              f"the case cannot be solved at rtol={itol:g}")
         raise SolverError(f"{where}: more than {max_steps} steps at tau={t:.6g}")
-    el_shape = elastic_phi(p, cell, radii, 1.0)
-    s_in, eps, m, s, phi, u, finite = rj.outputs(states, idx, bidx, sys.g, grid.r, grid.tail, el_shape, radii)
-    if not finite:
+    if kinfo[6] != 1.0:
         raise SolverError("non-finite state in the output")
-    theta = _theta(seg, drive, tau_edges, tau, segment_of)
-    return Solution(tau=tau, theta=theta, radii=radii, s_in=s_in, eps=eps, m=m, s=s, phi=phi, u=u,
-                    segment=segment_of, n_grid=sys.n, n_steps=int(kinfo[1]), n_rejected=int(kinfo[2]),
-                    info=info)
+    nr = rad.size
+    b = [res[:, 3 + k * nr: 3 + (k + 1) * nr] for k in range(5)]
+    return Solution(tau=tau, theta=res[:, 1], radii=radii, s_in=res[:, 2], eps=b[0], m=b[1], s=b[2], phi=b[3],
+                    u=b[4], segment=res[:, 0].astype(int), n_grid=n, n_steps=int(kinfo[1]),
+                    n_rejected=int(kinfo[2]), info=info)
 
 
 @lru_cache(maxsize=64)
