@@ -649,6 +649,17 @@ def solve_kernel(gam, y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, 
         return res, info
     finite = True
     er = np.empty(n)
+    # phi at cut b = 2 sum over the Simpson pieces p >= b of int_piece eps/r (+ elastic part): the piece
+    # integrals once per tau (their weights are tail[p] - tail[p+1] on the piece's nodes), then suffix sums
+    n_b = tail.shape[0]
+    bnode = np.empty(n_b, dtype=np.int64)   # first node of the piece that starts at cut b
+    bnode[0] = 0
+    for b in range(1, n_b):
+        i = bnode[b - 1]
+        while i < n - 1 and tail[b, i] == 0.0:
+            i += 1
+        bnode[b] = i
+    suffix = np.zeros(n_b)
     for j in range(n_tau):
         k0 = seg_of[j]
         res[j, 0] = k0
@@ -660,13 +671,15 @@ def solve_kernel(gam, y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, 
                 finite = False
         for i in range(n):
             er[i] = states[j, 1 + i] / r[i]
+        suffix[n_b - 1] = 0.0
+        for b in range(n_b - 2, -1, -1):
+            acc = 0.0
+            for i in range(bnode[b], bnode[b + 1] + 1):
+                acc += (tail[b, i] - tail[b + 1, i]) * er[i]
+            suffix[b] = suffix[b + 1] + acc
         for k in range(n_r):
             ii = outsel[0, k]
-            b = outsel[1, k]
-            acc = 0.0
-            for i in range(n):
-                acc += er[i] * tail[b, i]
-            ph = 2.0 * acc + sj * outr[0, k]
+            ph = 2.0 * suffix[outsel[1, k]] + sj * outr[0, k]
             res[j, 3 + k] = states[j, 1 + ii]              # eps
             res[j, 3 + n_r + k] = states[j, 1 + n + ii]    # m
             res[j, 3 + 2 * n_r + k] = sj * g[ii]           # s
