@@ -22,6 +22,7 @@ CASE.toml::
     [solver]                    # optional
     rtol = 1e-6
     n_intervals = 96
+    engine = "numba"            # or "numpy" (the reference path)
 
 torque.csv: tau, theta, s_in.  profiles.csv: tau, theta, r, s, eps, m, phi, u (SI units, one row per
 (tau, r)).  Without --out the torque table goes to standard output.
@@ -47,7 +48,7 @@ SCHEMA = {
     "initial": {"m0": True},
     "protocol": {"segments": True},
     "output": {"tau": True, "radii": True},
-    "solver": {"rtol": False, "n_intervals": False},
+    "solver": {"rtol": False, "n_intervals": False, "engine": False},
 }
 OPTIONAL_TABLES = {"solver"}
 
@@ -167,6 +168,11 @@ def load_case(path: str | Path) -> dict:
         if isinstance(n, bool) or not isinstance(n, int) or n < 2:
             raise CaseError(f"{path}: [solver] n_intervals must be an integer >= 2, got {n!r}")
         out["n_intervals"] = n
+    if "engine" in sv:
+        from .solver import ENGINES
+        if sv["engine"] not in ENGINES:
+            raise CaseError(f"{path}: [solver] engine must be one of {ENGINES}, got {sv['engine']!r}")
+        out["engine"] = sv["engine"]
     return out
 
 

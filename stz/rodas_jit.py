@@ -59,10 +59,12 @@ def rate_constants(rate) -> np.ndarray:
 # A piece is built on first use from DEG+1 scipy values at its Chebyshev points and kept for later solves
 # with the same zeta.  Below s = 1, where C = A + (s - 1 - 1/zeta) P cancels, the smooth Kummer factor
 # M = P / D with D = x^a e^-x / Gamma(a+1) is interpolated (D is A times a constant, already formed for
-# the first term of eq. 12); above s = 1, P itself.  Measured against mpmath: as accurate as scipy's P
-# (relative ~1e-13 in the far tail, 1e-14 near yield).  Pieces whose D underflows, and s > S_MAX, call
-# scipy directly.
-DEG = 12
+# the first term of eq. 12); above s = 1, P itself.  Degree 10 on pieces of width 1/ceil(2 sqrt(zeta)):
+# within 3e-13 of scipy's P wherever P > 1e-30 (scipy's own error there, against mpmath, is up to 1e-13),
+# tested for zeta = 1..1e4.  In the kernels D is formed from the first term A of the same evaluation, so
+# that the rounding of A's exponent (~zeta eps) scales A and P alike and C = A + (s - 1 - 1/zeta) P is not
+# hurt by the cancellation below yield.  Pieces whose D underflows, and s > S_MAX, call scipy directly.
+DEG = 10
 S_MAX = 10.0
 _FL_EMPTY, _FL_M, _FL_DIRECT, _FL_P = 0, 1, 2, 3
 
@@ -94,8 +96,9 @@ def _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
         sj = lo + 0.5 * (tj + 1.0) / n_unit
         P = gam(a1, z * sj)
         if below:
+            # ln s + (1 - s), not (ln s - s) + 1: no rounding of O(1) terms that zeta would amplify
             ls = math.log(sj)
-            D = math.exp(z * (ls - sj + 1.0) + ls - lca) * kappa
+            D = math.exp(z * (ls + (1.0 - sj)) + ls - lca) * kappa
             if not (D > 1e-290 and P > 1e-290):
                 flag[ip] = _FL_DIRECT
                 return
@@ -706,6 +709,6 @@ def p_values(gam, s, coef, flag, n_unit, tcheb, rc):
     for i in range(s.size):
         a = abs(s[i])
         la = math.log(a)
-        D = math.exp(z * (la - a + 1.0) + la - lca) * kappa
+        D = math.exp(z * (la + (1.0 - a)) + la - lca) * kappa
         out[i] = _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
     return out

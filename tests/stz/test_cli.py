@@ -98,3 +98,17 @@ def test_solver_options_and_profile_m0(tmp_path):
     assert main(["solve", str(case), "--out", str(tmp_path / "t.csv")]) == 0
     _, t = _read(tmp_path / "t.csv")
     assert np.all(np.isfinite(t))
+
+
+def test_solver_engine_option(tmp_path, capsys):
+    outs = {}
+    for engine in ("numba", "numpy"):
+        case = tmp_path / f"{engine}.toml"
+        case.write_text(CASE + f'[solver]\nrtol = 1e-6\nengine = "{engine}"\n')
+        assert main(["solve", str(case), "--out", str(tmp_path / f"{engine}.csv")]) == 0
+        outs[engine] = _read(tmp_path / f"{engine}.csv")[1]
+    np.testing.assert_allclose(outs["numba"], outs["numpy"], rtol=1e-9, atol=1e-12)
+    case = tmp_path / "bad.toml"
+    case.write_text(CASE + '[solver]\nengine = "cuda"\n')
+    assert main(["solve", str(case)]) == 2
+    assert "[solver] engine must be one of" in capsys.readouterr().err

@@ -107,11 +107,8 @@ def test_tabulated_P_matches_scipy(zeta):
     rel = np.abs(got[ok] - ref[ok]) / ref[ok]
     # where C matters (P > 1e-30) as scipy to 3e-13; in the far tail scipy's own P is off by up to ~2e-12
     # (checked against mpmath at zeta = 1e3, s = 0.378: P = 4e-155)
-    # D = x^a e^-x / Gamma(a+1) carries zeta * eps from zeta (ln s - s + 1), as the first term of eq. 12 does
-    # in the reference path (stz.rate.RateTable): hence the zeta-proportional bound
     big = ref[ok] > 1e-30
-    bound = max(3e-13, 3e-16 * zeta)
-    assert rel[big].max() < bound, (rel[big].max(), s[ok][big][np.argmax(rel[big])])
+    assert rel[big].max() < 3e-13, (rel[big].max(), s[ok][big][np.argmax(rel[big])])
     assert rel.max() < 5e-12, (rel.max(), s[ok][np.argmax(rel)])
     # where P underflows the table says so too (no garbage)
     assert np.all(got[~ok] <= 1e-270)
