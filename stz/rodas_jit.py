@@ -532,63 +532,6 @@ def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slac
     info[2] = n_rej
 
 
-@njit(cache=True)
-def integrate_protocol(gam, y0, lengths, drive, tau_edges, tau, itol, atol, max_steps, m_slack,
-                       g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, coef, flag, n_unit, tcheb):
-    """All segments of a protocol; returns (states at tau (n_tau, 2N+1), segment index of each tau, info).
-
-    coef, flag, n_unit: the P table of p_table(zeta) (flag of size 0: call scipy's P at every node).
-
-    info = [status, n_steps, n_rejected, failing segment, tau at failure, error at failure, h of the last
-    step].  A tau on a segment boundary belongs to the earlier segment (the state is continuous there).
-    """
-    n = g.size
-    nn = 2 * n + 1
-    n_tau = tau.size
-    states = np.empty((n_tau, nn))
-    seg_of = np.zeros(n_tau, dtype=np.int64)
-    info = np.zeros(7)
-    sinfo = np.zeros(5)
-    work = np.zeros((25, nn))
-    y = y0.copy()
-    n_steps = 0
-    n_rej = 0
-    for i in range(lengths.size):
-        lo = tau_edges[i]
-        hi = tau_edges[i + 1]
-        j0 = 0
-        if i > 0:
-            j0 = np.searchsorted(tau, lo, side="right")
-        j1 = np.searchsorted(tau, hi, side="right")
-        for j in range(j0, j1):
-            seg_of[j] = i
-        L = lengths[i]
-        if L == 0.0:
-            for j in range(j0, j1):
-                for c in range(nn):
-                    states[j, c] = y[c]
-            continue
-        t_rel = tau[j0:j1] - lo
-        _segment(gam, y, drive[i], L, t_rel, states, j0, itol, atol, max_steps, m_slack,
-                 n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, sinfo,
-                 coef, flag, n_unit, tcheb)
-        n_steps += int(sinfo[1])
-        n_rej += int(sinfo[2])
-        if sinfo[0] != OK:
-            info[0] = sinfo[0]
-            info[3] = i
-            info[4] = sinfo[3]
-            info[5] = sinfo[4]
-            break
-        # clip the dense output's m to [-1, 1] (as the reference path)
-        for j in range(j0, j1):
-            for c in range(1 + n, nn):
-                states[j, c] = min(max(states[j, c], -1.0), 1.0)
-    info[1] = n_steps
-    info[2] = n_rej
-    return states, seg_of, info
-
-
 # scal layout of solve_kernel (kept in this order by stz.solver)
 (SC_ITOL, SC_K, SC_GAMMA, SC_LAM, SC_MU, SC_MSLACK, SC_MAXSTEPS, SC_NUNIT) = range(8)
 _A_C, _Cc_C, _D_C = (np.ascontiguousarray(x, dtype=np.float64) for x in (_A, _Cc, _D))
@@ -604,7 +547,8 @@ def solve_kernel(gam, y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, 
     break index of each output radius; tail: the grid's Simpson tails; outr (2, n_r): elastic phi per unit
     s_in, and the output radii.
     Returns (res, info): res (n_tau, 3 + 5 n_r) = [segment, theta, s_in, eps, m, s, phi, u blocks];
-    info = integrate_protocol's info, info[6] = 1 if every state is finite.
+    info = [status, n_steps, n_rejected, failing segment, tau at failure, error at failure, 1 if every state
+    is finite].
     """
     n = nodes.shape[1]
     g = nodes[0]
@@ -635,17 +579,74 @@ def solve_kernel(gam, y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, 
         atol[1 + i] = ae
         atol[1 + n + i] = itol
     n_seg = seg.size
-    lengths = np.abs(seg)
-    drive = np.sign(seg)
+    lengths = np.empty(n_seg)
+    drive = np.empty(n_seg)
     tau_edges = np.zeros(n_seg + 1)
     theta_edges = np.zeros(n_seg + 1)
     for i in range(n_seg):
+        lengths[i] = abs(seg[i])
+        drive[i] = 1.0 if seg[i] > 0 else (-1.0 if seg[i] < 0 else 0.0)
         tau_edges[i + 1] = tau_edges[i] + lengths[i]
         theta_edges[i + 1] = theta_edges[i] + seg[i]
-    states, seg_of, info = integrate_protocol(
-        gam, y0, lengths, drive, tau_edges, tau, itol, atol, int(scal[SC_MAXSTEPS]), scal[SC_MSLACK],
-        g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, _A_C, _Cc_C, _D_C, coef, flag, scal[SC_NUNIT], tcheb)
+    max_steps = int(scal[SC_MAXSTEPS])
+    m_slack = scal[SC_MSLACK]
+    n_unit = scal[SC_NUNIT]
+    A = _A_C
+    Cc = _Cc_C
+    D = _D_C
+
+    # -- the protocol: each segment separately; a tau on a boundary belongs to the earlier segment (the
+    # state is continuous there).  (Plain loops rather than np.searchsorted / array expressions, and one
+    # kernel rather than several: each adds seconds to the one-off compile.)
     n_tau = tau.size
+    states = np.empty((n_tau, nn))
+    seg_of = np.zeros(n_tau, dtype=np.int64)
+    info = np.zeros(7)
+    sinfo = np.zeros(5)
+    work = np.zeros((25, nn))
+    y = y0.copy()
+    n_steps = 0
+    n_rej = 0
+    for i in range(n_seg):
+        lo = tau_edges[i]
+        hi = tau_edges[i + 1]
+        j0 = 0
+        if i > 0:
+            while j0 < n_tau and tau[j0] <= lo:
+                j0 += 1
+        j1 = j0
+        while j1 < n_tau and tau[j1] <= hi:
+            j1 += 1
+        for j in range(j0, j1):
+            seg_of[j] = i
+        L = lengths[i]
+        if L == 0.0:
+            for j in range(j0, j1):
+                for c in range(nn):
+                    states[j, c] = y[c]
+            continue
+        t_rel = np.empty(j1 - j0)
+        for j in range(j0, j1):
+            t_rel[j - j0] = tau[j] - lo
+        _segment(gam, y, drive[i], L, t_rel, states, j0, itol, atol, max_steps, m_slack,
+                 n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, sinfo,
+                 coef, flag, n_unit, tcheb)
+        n_steps += int(sinfo[1])
+        n_rej += int(sinfo[2])
+        if sinfo[0] != OK:
+            info[0] = sinfo[0]
+            info[3] = i
+            info[4] = sinfo[3]
+            info[5] = sinfo[4]
+            break
+        # clip the dense output's m to [-1, 1] (as the reference path)
+        for j in range(j0, j1):
+            for c in range(1 + n, nn):
+                states[j, c] = min(max(states[j, c], -1.0), 1.0)
+    info[1] = n_steps
+    info[2] = n_rej
+
+    # -- outputs
     n_r = outsel.shape[1]
     res = np.zeros((n_tau, 3 + 5 * n_r))
     if info[0] != OK:
