@@ -402,22 +402,32 @@ def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slac
                         Dd[n + i] = dmiv[i]
                     iden = 1.0 / den
                     _lin_solve(f0, Kst[0], n, q, iden, V, Dd, W)
+                    # stage sums with the stage index outside (contiguous, vectorisable loops over the
+                    # state) and C/h formed once per stage, not per component
                     for st in range(1, 6):
                         if st < 5:
+                            a0 = A[st, 0]
                             for c in range(nn):
-                                acc = 0.0
-                                for j in range(st):
-                                    acc += A[st, j] * Kst[j, c]
-                                yst[c] = acc + y[c]
+                                yst[c] = a0 * Kst[0, c]
+                            for j in range(1, st):
+                                aj = A[st, j]
+                                for c in range(nn):
+                                    yst[c] += aj * Kst[j, c]
+                            for c in range(nn):
+                                yst[c] += y[c]
                         else:
                             for c in range(nn):
                                 yst[c] += Kst[4, c]
                         _rhs(gam, yst, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, f, glC, coef, flag, n_unit, tcheb)
+                        c0 = Cc[st, 0] / h
                         for c in range(nn):
-                            acc = 0.0
-                            for j in range(st):
-                                acc += (Cc[st, j] / h) * Kst[j, c]
-                            rhs[c] = acc + f[c]
+                            rhs[c] = c0 * Kst[0, c]
+                        for j in range(1, st):
+                            cj = Cc[st, j] / h
+                            for c in range(nn):
+                                rhs[c] += cj * Kst[j, c]
+                        for c in range(nn):
+                            rhs[c] += f[c]
                         _lin_solve(rhs, Kst[st], n, q, iden, V, Dd, W)
                     err = 0.0
                     for c in range(nn):
