@@ -234,7 +234,9 @@ def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, 
             a = S * gi
             la = math.log(a)
             Av = math.exp(z * (la - a + 1.0) + la - lca)
-            if flag.size > 0:
+            if Av == 0.0 and a < c1:
+                P = 0.0   # far below yield: P < 1e3 A underflows too (and C is clipped to 0)
+            elif flag.size > 0:
                 P = _P(gam, a, Av * kappa, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
             else:
                 P = gam(a1, z * a)

@@ -286,7 +286,8 @@ _NO_TABLE = (np.zeros((0, 1)), np.zeros(0, dtype=np.int8), 1.0)
 
 
 @lru_cache(maxsize=32)
-def _p_table(zeta: float):
+def _p_table(zeta: float, form: str):
+    """The numba engine's P table for one (zeta, rate form), kept across solves (filled lazily)."""
     return _jit()[0].p_table(zeta)
 
 
@@ -322,9 +323,11 @@ def _solve_numba(p: Params, cell: Cell, m0, seg, tau, radii, n_intervals, zones,
     else:
         y0[1 + n:] = _initial_m(m0, grid.r, cell)
     rt = _rate_table(p.zeta, p.rate_form)
-    coef, flag, n_unit = _p_table(rt.zeta) if _USE_P_TABLE and not rt.inf else _NO_TABLE
+    coef, flag, n_unit = _p_table(rt.zeta, rt.form) if _USE_P_TABLE and not rt.inf else _NO_TABLE
     scal = np.array([itol, wall_stiffness(p, cell), p.gamma, p.lam, p.mu_over_sf, 1e-3, float(max_steps), n_unit])
-    outr = np.vstack([el1 / p.mu_over_sf, rad])
+    outr = np.empty((2, rad.size))
+    outr[0] = el1 / p.mu_over_sf
+    outr[1] = rad
     res, kinfo = rj.solve_kernel(rj.gammainc_c, y0, seg, tau, nodes, scal, _rate_constants(rt), coef, flag,
                                  tcheb, outsel, grid.tail, outr)
     status = int(kinfo[0])
