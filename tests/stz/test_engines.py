@@ -133,3 +133,22 @@ def test_table_and_direct_P_give_the_same_solution(monkeypatch):
     monkeypatch.setattr(solver_mod, "_USE_P_TABLE", False)
     b = stz.solve(p, CELL, -1.0, SEGMENTS, **kw)
     assert_engines_agree(a, b, 1e-8)
+
+
+def test_cached_kernels_work_in_a_fresh_process():
+    # the kernels are cached on disk (numba cache=True) and scipy's P is passed as a run-time pointer: a new
+    # process (where scipy's library may load at another address) must load the cache and give the same
+    # answer, not call a stale address
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    stz.solve(stz.Params(**BASE), CELL, -1.0, [0.3], rtol=1e-4)   # compiled or loaded here: cache written
+    code = ("import json, stz; s = stz.solve(stz.Params(), stz.Cell(), -1.0, [0.5, -0.5], rtol=1e-6); "
+            "print(json.dumps(s.s_in.tolist()))")
+    root = Path(stz.__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, timeout=600)
+    assert r.returncode == 0, r.stderr
+    got = np.array(json.loads(r.stdout))
+    ref = stz.solve(stz.Params(), stz.Cell(), -1.0, [0.5, -0.5], rtol=1e-6, engine="numpy").s_in
+    np.testing.assert_allclose(got, ref, rtol=1e-9)
