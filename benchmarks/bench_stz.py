@@ -221,7 +221,7 @@ def main() -> int:
         for n_int in grids_stz:
             for rtol in rtols_stz:
                 s, t = timed(lambda rtol=rtol, n_int=n_int: run_stz(rtol, n_int, engine),
-                             min_time=0.3 if engine == "numba" else 0.2)
+                             min_time=0.4 if engine == "numba" else 0.2, max_rep=400)
                 e = errors(s, ref)
                 points.append({"solver": label, "rtol": rtol, "n_intervals": s.info["n_intervals"],
                                "grid": "default" if n_int is None else n_int, "time": t, "err": e,
@@ -257,6 +257,15 @@ def main() -> int:
                       flush=True)
 
     # -- fit-grade timing ----------------------------------------------------------------------------
+    # as in a fit, where zeta changes on every call and the numba engine's P table is rebuilt (lazily)
+    zcount = [0]
+
+    def fresh_zeta():
+        zcount[0] += 1
+        p = stz.Params(zeta=P.zeta * (1.0 + 1e-9 * zcount[0]), gamma=P.gamma, lam=P.lam, mu_over_sf=P.mu_over_sf)
+        return stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=1e-3)
+
+    _, t_fresh = timed(fresh_zeta, min_time=1.0, max_rep=500)
     fit = {}
     for engine in ("numba", "numpy"):
         s, t_fit = timed(lambda: run_stz(1e-3, None, engine), min_time=1.0, max_rep=500)
@@ -309,6 +318,8 @@ def main() -> int:
         fe = fit[engine]
         lines.append(f"- fit-grade solve, {engine} engine (rtol 1e-3, default grid n={fe['n_intervals']}): "
                      f"**{fe['time'] * 1e3:.2f} ms**, error {fe['err']['max']:.1e} ({fe['steps']} steps).")
+    lines.append(f"- fit-grade solve, numba engine, with a new zeta on every call (its P table rebuilt, as in a fit "
+                 f"over zeta): **{t_fresh * 1e3:.2f} ms**.")
     lines.append(f"- numba engine, once per process: cold compile (empty cache) import "
                  f"{first['cold']['import']:.2f} s + first solve {first['cold']['first_solve']:.2f} s; with the "
                  f"on-disk cache import {first['warm']['import']:.2f} s + first solve "
@@ -337,7 +348,7 @@ def main() -> int:
         "reference_error": ref_err, "grid_convergence": grid_rows, "points": points, "failures": failures,
         "fastest": {str(k): {sv: b for sv, b in v.items()} for k, v in summary.items()},
         "speedup_vs_best_scipy": {str(k): v for k, v in ratio.items()}, "fit_grade": fit,
-        "first_call": first, "call_overhead": overhead,
+        "first_call": first, "call_overhead": overhead, "fit_grade_fresh_zeta": t_fresh,
     }, indent=1, default=float))
 
     try:

@@ -147,9 +147,13 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
         sub-yield transition beyond r_f; needed for rtol-level accuracy when the band is narrow
         (gamma lam >~ 1e4) or C is sharp (zeta >~ 1e3); changes at isolated parameter values).
     max_steps: RODAS4 steps allowed per segment (then SolverError).
-    engine: "numba" (default: the compiled kernels of ``stz.rodas_jit``, one call per solve) or "numpy"
-        (the reference implementation, ``stz.rodas`` + ``stz.couette``).  Same scheme, formulas and step
-        control; they agree to rounding error amplified by the step-size control (well inside rtol).
+    engine: "numba" (default: the compiled kernels of ``stz.rodas_jit``, one call per solve, ~15x faster than
+        scipy's best solve_ivp setting) or "numpy" (the reference implementation, ``stz.rodas`` +
+        ``stz.couette``).  Same scheme, formulas and step control; the numba engine takes P(a, x) of eq. 12
+        from a table of scipy's values (within 3e-13 of them, see ``stz.rodas_jit``).  The engines agree to
+        rounding error amplified by the step-size control (tested: far inside rtol).  The first solve in a
+        process loads the compiled kernels from numba's on-disk cache (~0.4 s); the very first one after
+        installing or changing stz compiles them (~10 s).
     """
     if not isinstance(p, Params) or not isinstance(cell, Cell):
         raise TypeError("solve(p, cell, ...): p must be stz.Params and cell stz.Cell")
