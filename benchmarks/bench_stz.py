@@ -220,7 +220,7 @@ def main() -> int:
     for engine, label in (("numba", STZ_NUMBA), ("numpy", STZ_NUMPY)):
         for n_int in grids_stz:
             for rtol in rtols_stz:
-                s, t = timed(lambda rtol=rtol, n_int=n_int: run_stz(rtol, n_int, engine),
+                s, t = timed(lambda rtol=rtol, n_int=n_int, engine=engine: run_stz(rtol, n_int, engine),
                              min_time=0.4 if engine == "numba" else 0.2, max_rep=400)
                 e = errors(s, ref)
                 points.append({"solver": label, "rtol": rtol, "n_intervals": s.info["n_intervals"],
@@ -268,7 +268,7 @@ def main() -> int:
     _, t_fresh = timed(fresh_zeta, min_time=1.0, max_rep=500)
     fit = {}
     for engine in ("numba", "numpy"):
-        s, t_fit = timed(lambda: run_stz(1e-3, None, engine), min_time=1.0, max_rep=500)
+        s, t_fit = timed(lambda engine=engine: run_stz(1e-3, None, engine), min_time=1.0, max_rep=500)
         fit[engine] = {"rtol": 1e-3, "time": t_fit, "err": errors(s, ref), "n_intervals": s.info["n_intervals"],
                        "steps": s.n_steps}
 

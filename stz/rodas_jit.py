@@ -85,7 +85,7 @@ def cheb_matrix() -> np.ndarray:
     return T
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     nd = tcheb.shape[0]
     lo = ip / n_unit
@@ -113,7 +113,7 @@ def _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     flag[ip] = _FL_M if below else _FL_P
 
 
-@njit(cache=True, inline="always")   # inlined into the node loops: a call costs 2x the evaluation
+@njit(cache=True, error_model="numpy", inline="always")   # inlined into the node loops: a call costs 2x the evaluation
 def _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     """P(zeta+1, zeta a) for a = |s| > 0; D = A(a) kappa (see above) when a < 1."""
     xa = a * n_unit
@@ -151,7 +151,7 @@ def _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     return v
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, error_model="numpy")
 def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, flag, n_unit, tcheb):
     """f(y) into out, gamma lam C(s_i) into glC (eqs. 12, 15, 16, 19, 20; as CouetteSystem.rhs)."""
     s_in = y[0]
@@ -201,7 +201,7 @@ def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, fl
     out[0] = K * d - acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, Jsm, dm, coef, flag, n_unit,
              tcheb):
     """f(y) into out and the arrowhead Jacobian blocks (as CouetteSystem.rhs_and_jac); returns Jss."""
@@ -266,7 +266,7 @@ def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, 
     return -acc_j
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lin_solve(r, k, n, q, iden, V, Dd, W):
     """k = (I/(h gamma) - J)^-1 r by block elimination of s_in (the rank-one coupling; stz.rodas._solve)."""
     acc = 0.0
@@ -279,7 +279,7 @@ def _lin_solve(r, k, n, q, iden, V, Dd, W):
         k[1 + n + i] = Dd[n + i] * r[1 + n + i] + V[n + i] * ks
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
              n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, info,
              coef, flag, n_unit, tcheb):
@@ -549,7 +549,7 @@ def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slac
 _A_C, _Cc_C, _D_C = (np.ascontiguousarray(x, dtype=np.float64) for x in (_A, _Cc, _D))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_kernel(gam, y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr):
     """One whole solve in one call (the dispatcher's per-argument cost is ~1 us: few, packed arguments).
 
@@ -711,7 +711,7 @@ def coefficients():
             np.ascontiguousarray(_D, dtype=np.float64))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def p_values(gam, s, coef, flag, n_unit, tcheb, rc):
     """P(zeta+1, zeta |s|) through the table, as the kernels evaluate it (for tests)."""
     z = rc[_RC_ZETA]
