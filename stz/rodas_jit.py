@@ -10,9 +10,10 @@ costs, most of it in P(a, x).
 
 P(a, x), the regularized lower incomplete gamma function of eq. 12, is scipy's own C implementation
 (``scipy.special.cython_special.gammainc``, bit-identical to ``scipy.special.gammainc``), reached through
-its C-API address as a ctypes function.  It is passed to the kernels as an argument (not a global) so that
-numba can cache the compiled kernels on disk (``cache=True``): the pointer is unboxed at run time, never
-baked into the cached machine code.
+its Cython C-API address, registered with LLVM under a symbol name and declared to numba as an external
+function.  The name is resolved when the kernels are linked in each process, also when they are loaded
+from numba's on-disk cache (``cache=True``), so no process-specific address is baked into cached code.
+Most calls go to a table of its values instead (see "P(a, x) for the fixed a" below).
 
 Kernels report failures as status codes; ``stz.solver`` turns them into ``SolverError`` messages.
 """
@@ -22,13 +23,18 @@ import ctypes
 import math
 
 import numpy as np
-from numba import njit
+import llvmlite.binding as llvm
+from numba import njit, types
 from numba.extending import get_cython_function_address
 
 from .rodas import A as _A, Cc as _Cc, D as _D, GAMMA
 
 _gammainc_addr = get_cython_function_address("scipy.special.cython_special", "gammainc")
-#: P(a, x) as a ctypes function (scipy's C implementation); an argument of the kernels below.
+# P(a, x) for the kernels: scipy's C function bound by symbol name, resolved in each process when the kernels
+# are linked (also when they come from numba's on-disk cache), so no address is baked into cached code
+llvm.add_symbol("stz_scipy_gammainc", _gammainc_addr)
+_gammainc = types.ExternalFunction("stz_scipy_gammainc", types.float64(types.float64, types.float64))
+#: the same function as a ctypes object (for checks from Python)
 gammainc_c = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_double, ctypes.c_double)(_gammainc_addr)
 
 # status codes of integrate_protocol
@@ -86,7 +92,7 @@ def cheb_matrix() -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
+def _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     nd = tcheb.shape[0]
     lo = ip / n_unit
     below = ip < n_unit
@@ -94,7 +100,7 @@ def _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     for j in range(nd):
         tj = math.cos(math.pi * (j + 0.5) / nd)
         sj = lo + 0.5 * (tj + 1.0) / n_unit
-        P = gam(a1, z * sj)
+        P = _gammainc(a1, z * sj)
         if below:
             # ln s + (1 - s), not (ln s - s) + 1: no rounding of O(1) terms that zeta would amplify
             ls = math.log(sj)
@@ -114,18 +120,18 @@ def _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
 
 
 @njit(cache=True, error_model="numpy", inline="always")   # inlined into the node loops: a call costs 2x the evaluation
-def _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
+def _P(a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     """P(zeta+1, zeta a) for a = |s| > 0; D = A(a) kappa (see above) when a < 1."""
     xa = a * n_unit
     if not (xa < flag.size):   # beyond the table (or NaN in a rejected trial stage): scipy's P
-        return gam(a1, z * a)
+        return _gammainc(a1, z * a)
     ip = int(xa)
     fl = flag[ip]
     if fl == _FL_EMPTY:
-        _build_piece(gam, ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+        _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
         fl = flag[ip]
     if fl == _FL_DIRECT:
-        return gam(a1, z * a)
+        return _gammainc(a1, z * a)
     t = 2.0 * (xa - ip) - 1.0
     # Clenshaw, split into two independent chains in u = T_2(t) = 2t^2 - 1 (half the latency):
     # sum c_2k T_2k(t) = sum c_2k T_k(u);  sum c_2k+1 T_2k+1(t) = t sum c_2k+1 V_k(u), with V_0 = 1,
@@ -152,7 +158,7 @@ def _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
 
 
 @njit(cache=True, error_model="numpy")
-def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, flag, n_unit, tcheb):
+def _rhs(y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, flag, n_unit, tcheb):
     """f(y) into out, gamma lam C(s_i) into glC (eqs. 12, 15, 16, 19, 20; as CouetteSystem.rhs)."""
     s_in = y[0]
     if s_in == 0.0:
@@ -187,9 +193,9 @@ def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, fl
                 glC[i] = 0.0
                 continue
             if use_tab:
-                P = _P(gam, S * g[i], e * kap_gl, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+                P = _P(S * g[i], e * kap_gl, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
             else:
-                P = gam(a1, x)
+                P = _gammainc(a1, x)
             v = e + P * (g[i] * (gl * S) - glc1)
             glC[i] = v if v > 0.0 else 0.0
     for i in range(n):
@@ -202,7 +208,7 @@ def _rhs(gam, y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, fl
 
 
 @njit(cache=True, error_model="numpy")
-def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, Jsm, dm, coef, flag, n_unit,
+def _rhs_jac(y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, Jsm, dm, coef, flag, n_unit,
              tcheb):
     """f(y) into out and the arrowhead Jacobian blocks (as CouetteSystem.rhs_and_jac); returns Jss."""
     s_in = y[0]
@@ -237,9 +243,9 @@ def _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, 
             if Av == 0.0 and a < c1:
                 P = 0.0   # far below yield: P < 1e3 A underflows too (and C is clipped to 0)
             elif flag.size > 0:
-                P = _P(gam, a, Av * kappa, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+                P = _P(a, Av * kappa, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
             else:
-                P = gam(a1, z * a)
+                P = _gammainc(a1, z * a)
             Cv = Av + (a - c1) * P
             if Cv < 0.0:
                 Cv = 0.0
@@ -280,7 +286,7 @@ def _lin_solve(r, k, n, q, iden, V, Dd, W):
 
 
 @njit(cache=True, error_model="numpy")
-def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
+def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
              n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, info,
              coef, flag, n_unit, tcheb):
     """Integrate one drive segment of sign d over tau in [0, length] from state y (updated in place).
@@ -343,7 +349,7 @@ def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slac
             info[2] = n_rej
             info[3] = t
             return
-        Jss = _rhs_jac(gam, y, d, n, g, wr2K, K, gl, gamma_, rc, f0, Jes, Jem, Jms, Jmm, Jsm, dm,
+        Jss = _rhs_jac(y, d, n, g, wr2K, K, gl, gamma_, rc, f0, Jes, Jem, Jms, Jmm, Jsm, dm,
                        coef, flag, n_unit, tcheb)
         fs = 0.0
         for c in range(nn):
@@ -420,7 +426,7 @@ def _segment(gam, y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slac
                         else:
                             for c in range(nn):
                                 yst[c] += Kst[4, c]
-                        _rhs(gam, yst, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, f, glC, coef, flag, n_unit, tcheb)
+                        _rhs(yst, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, f, glC, coef, flag, n_unit, tcheb)
                         c0 = Cc[st, 0] / h
                         for c in range(nn):
                             rhs[c] = c0 * Kst[0, c]
@@ -550,7 +556,7 @@ _A_C, _Cc_C, _D_C = (np.ascontiguousarray(x, dtype=np.float64) for x in (_A, _Cc
 
 
 @njit(cache=True, error_model="numpy")
-def solve_kernel(gam, y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr):
+def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr):
     """One whole solve in one call (the dispatcher's per-argument cost is ~1 us: few, packed arguments).
 
     y0: initial state; seg: signed segment rotations (0 for a stop); tau: output points (sorted);
@@ -640,7 +646,7 @@ def solve_kernel(gam, y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, 
         t_rel = np.empty(j1 - j0)
         for j in range(j0, j1):
             t_rel[j - j0] = tau[j] - lo
-        _segment(gam, y, drive[i], L, t_rel, states, j0, itol, atol, max_steps, m_slack,
+        _segment(y, drive[i], L, t_rel, states, j0, itol, atol, max_steps, m_slack,
                  n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, sinfo,
                  coef, flag, n_unit, tcheb)
         n_steps += int(sinfo[1])
@@ -712,7 +718,7 @@ def coefficients():
 
 
 @njit(cache=True, error_model="numpy")
-def p_values(gam, s, coef, flag, n_unit, tcheb, rc):
+def p_values(s, coef, flag, n_unit, tcheb, rc):
     """P(zeta+1, zeta |s|) through the table, as the kernels evaluate it (for tests)."""
     z = rc[_RC_ZETA]
     a1 = rc[_RC_A1]
@@ -723,5 +729,5 @@ def p_values(gam, s, coef, flag, n_unit, tcheb, rc):
         a = abs(s[i])
         la = math.log(a)
         D = math.exp(z * (la + (1.0 - a)) + la - lca) * kappa
-        out[i] = _P(gam, a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+        out[i] = _P(a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
     return out

@@ -332,7 +332,7 @@ def _solve_numba(p: Params, cell: Cell, m0, seg, tau, radii, n_intervals, zones,
     outr = np.empty((2, rad.size))
     outr[0] = el1 / p.mu_over_sf
     outr[1] = rad
-    res, kinfo = rj.solve_kernel(rj.gammainc_c, y0, seg, tau, nodes, scal, _rate_constants(rt), coef, flag,
+    res, kinfo = rj.solve_kernel(y0, seg, tau, nodes, scal, _rate_constants(rt), coef, flag,
                                  tcheb, outsel, grid.tail, outr)
     status = int(kinfo[0])
     if status != rj.OK:

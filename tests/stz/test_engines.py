@@ -101,7 +101,7 @@ def test_tabulated_P_matches_scipy(zeta):
     rt = RateTable(zeta, "paper")
     rc = rodas_jit.rate_constants(rt)
     coef, flag, n_unit = rodas_jit.p_table(zeta)
-    got = rodas_jit.p_values(rodas_jit.gammainc_c, s, coef, flag, n_unit, rodas_jit.cheb_matrix(), rc)
+    got = rodas_jit.p_values(s, coef, flag, n_unit, rodas_jit.cheb_matrix(), rc)
     ref = gammainc(zeta + 1.0, zeta * s)
     ok = ref > 1e-280
     rel = np.abs(got[ok] - ref[ok]) / ref[ok]
@@ -120,7 +120,7 @@ def test_tabulated_P_matches_mpmath_near_yield():
     s = np.array([0.9, 0.97, 0.99, 0.999, 1.0, 1.001, 1.01, 1.05])
     rc = rodas_jit.rate_constants(RateTable(zeta, "exact"))
     coef, flag, n_unit = rodas_jit.p_table(zeta)
-    got = rodas_jit.p_values(rodas_jit.gammainc_c, s, coef, flag, n_unit, rodas_jit.cheb_matrix(), rc)
+    got = rodas_jit.p_values(s, coef, flag, n_unit, rodas_jit.cheb_matrix(), rc)
     mp.mp.dps = 30
     ref = np.array([float(mp.gammainc(zeta + 1, 0, zeta * v, regularized=True)) for v in s])
     np.testing.assert_allclose(got, ref, rtol=1e-13)
