@@ -136,9 +136,9 @@ def test_table_and_direct_P_give_the_same_solution(monkeypatch):
 
 
 def test_cached_kernels_work_in_a_fresh_process():
-    # the kernels are cached on disk (numba cache=True) and scipy's P is passed as a run-time pointer: a new
-    # process (where scipy's library may load at another address) must load the cache and give the same
-    # answer, not call a stale address
+    # the kernels are cached on disk (numba cache=True) and call scipy's P by a symbol name resolved in each
+    # process: a new process (where scipy's library may load at another address) must load the cache and
+    # give the same answer, not call a stale address
     import json
     import subprocess
     import sys
