@@ -286,7 +286,9 @@ def main() -> int:
     def fmt_best(b):
         if b is None:
             return "not reached"
-        return f"{b['time'] * 1e3:.1f} ms (n={b['n_intervals']}, rtol={b['rtol']:.0e}, err {b['err']['max']:.1e})"
+        ms = b["time"] * 1e3
+        return (f"{ms:.{2 if ms < 10 else 1}f} ms (n={b['n_intervals']}, rtol={b['rtol']:.0e}, "
+                f"err {b['err']['max']:.1e})")
 
     lines = ["# STZ Couette solver: work-precision", "",
              "Case: paper's 1 mm parameters, m0 = -1, Theta in [0, 1], 101 output tau, 7 radii. "
