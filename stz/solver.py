@@ -170,21 +170,26 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
     tau = np.asarray(tau, dtype=float).ravel()
     if tau.size == 0:
         raise ValueError("tau: at least one output point is needed")
-    if not np.all(np.isfinite(tau)) or np.any(np.diff(tau) < 0):
+    # (cheap checks, the fit calls this thousands of times: finite ends and non-negative steps imply finite
+    # values, since a NaN or an inf inside makes a step NaN)
+    t_lo, t_hi = float(tau[0]), float(tau[-1])
+    if not (math.isfinite(t_lo) and math.isfinite(t_hi) and bool((np.diff(tau) >= 0).all())):
         raise ValueError("tau must be finite and sorted (non-decreasing)")
     slack = 1e-12 * max(total, 1.0)
-    if tau[0] < -slack or tau[-1] > total + slack:
+    if t_lo < -slack or t_hi > total + slack:
         raise ValueError(f"tau must lie in [0, {total:g}] (the protocol's accumulated |Theta|); "
-                         f"got [{tau[0]:g}, {tau[-1]:g}]")
-    tau = np.clip(tau, 0.0, total)
+                         f"got [{t_lo:g}, {t_hi:g}]")
+    if t_lo < 0.0 or t_hi > total:
+        tau = np.clip(tau, 0.0, total)
     if radii is None:
         radii = np.array([cell.r_in, 0.5 * (cell.r_in + cell.r_out), cell.r_out])
     radii = np.asarray(radii, dtype=float).ravel()
     rs = 1e-12 * cell.r_out
-    if (radii.size == 0 or not np.all(np.isfinite(radii))
-            or radii.min() < cell.r_in - rs or radii.max() > cell.r_out + rs):
+    r_lo, r_hi = (float(radii.min()), float(radii.max())) if radii.size else (math.nan, math.nan)
+    if not (math.isfinite(r_lo) and math.isfinite(r_hi)) or r_lo < cell.r_in - rs or r_hi > cell.r_out + rs:
         raise ValueError(f"radii must lie in the cell [{cell.r_in:g}, {cell.r_out:g}] m")
-    radii = np.clip(radii, cell.r_in, cell.r_out)
+    if r_lo < cell.r_in or r_hi > cell.r_out:
+        radii = np.clip(radii, cell.r_in, cell.r_out)
     if n_intervals is None:
         n_intervals = default_intervals(rtol)
     n_intervals = int(n_intervals)
