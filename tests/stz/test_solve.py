@@ -60,9 +60,10 @@ def test_eq16_is_kept_by_the_integrator():
     assert grid.n == sol.n_grid
 
 
+@pytest.mark.parametrize("engine", ["numba", "numpy"])
 @pytest.mark.parametrize("rtol,tol", [(1e-6, 1e-6), (1e-3, 1e-3)])
-def test_accuracy_against_converged_reference(reference, rtol, tol):
-    sol = stz.solve(P, CELL, m0=-1.0, segments=[1.0], tau=TAU, radii=RADII, rtol=rtol)
+def test_accuracy_against_converged_reference(reference, rtol, tol, engine):
+    sol = stz.solve(P, CELL, m0=-1.0, segments=[1.0], tau=TAU, radii=RADII, rtol=rtol, engine=engine)
     es, eu, em = errors(sol, reference)
     assert es <= tol and eu <= tol and em <= tol, (es, eu, em)
 
