@@ -552,18 +552,18 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
 
 # scal layout of solve_kernel (kept in this order by stz.solver)
 (SC_ITOL, SC_K, SC_GAMMA, SC_LAM, SC_MU, SC_MSLACK, SC_MAXSTEPS, SC_NUNIT) = range(8)
-_A_C, _Cc_C, _D_C = (np.ascontiguousarray(x, dtype=np.float64) for x in (_A, _Cc, _D))
 
 
 @njit(cache=True, error_model="numpy")
-def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr):
+def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr, A, Cc, D):
     """One whole solve in one call (the dispatcher's per-argument cost is ~1 us: few, packed arguments).
 
     y0: initial state; seg: signed segment rotations (0 for a stop); tau: output points (sorted);
     nodes (3, N): stress shape g = s/s_in, Simpson weights w, radii r; scal: see SC_*; rc: rate_constants;
     coef, flag: the P table (flag of size 0: scipy's P at every node); outsel (2, n_r): node index and
     break index of each output radius; tail: the grid's Simpson tails; outr (2, n_r): elastic phi per unit
-    s_in, and the output radii.
+    s_in, and the output radii; A, Cc, D: RODAS4's coefficients (coefficients(); arguments, not globals,
+    because numba's cache would not notice a change in stz.rodas).
     Returns (res, info): res (n_tau, 3 + 5 n_r) = [segment, theta, s_in, eps, m, s, phi, u blocks];
     info = [status, n_steps, n_rejected, failing segment, tau at failure, error at failure, 1 if every state
     is finite].
@@ -609,9 +609,6 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
     max_steps = int(scal[SC_MAXSTEPS])
     m_slack = scal[SC_MSLACK]
     n_unit = scal[SC_NUNIT]
-    A = _A_C
-    Cc = _Cc_C
-    D = _D_C
 
     # -- the protocol: each segment separately; a tau on a boundary belongs to the earlier segment (the
     # state is continuous there).  (Plain loops rather than np.searchsorted / array expressions, and one

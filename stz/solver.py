@@ -285,7 +285,7 @@ def _jit():
         except ImportError as exc:  # pragma: no cover - numba is a core dependency
             raise ImportError(f"stz.solve(engine='numba') needs numba ({exc}); install it (pip install numba) "
                               "or pass engine='numpy' (the slower reference path)") from exc
-        _JIT = (rodas_jit, rodas_jit.cheb_matrix())
+        _JIT = (rodas_jit, rodas_jit.cheb_matrix(), rodas_jit.coefficients())
     return _JIT
 
 
@@ -322,7 +322,7 @@ def _numba_layout(r_in: float, r_out: float, radii: tuple, n_intervals: int, r_f
 
 def _solve_numba(p: Params, cell: Cell, m0, seg, tau, radii, n_intervals, zones, itol, max_steps,
                  info) -> Solution:
-    rj, tcheb = _jit()
+    rj, tcheb, rk = _jit()
     grid, nodes, outsel, el1, rad = _numba_layout(cell.r_in, cell.r_out, tuple(radii.tolist()), n_intervals,
                                                   zones[0], zones[1], p.stress_law)
     n = grid.n
@@ -338,7 +338,7 @@ def _solve_numba(p: Params, cell: Cell, m0, seg, tau, radii, n_intervals, zones,
     outr[0] = el1 / p.mu_over_sf
     outr[1] = rad
     res, kinfo = rj.solve_kernel(y0, seg, tau, nodes, scal, _rate_constants(rt), coef, flag,
-                                 tcheb, outsel, grid.tail, outr)
+                                 tcheb, outsel, grid.tail, outr, *rk)
     status = int(kinfo[0])
     if status != rj.OK:
         i = int(kinfo[3])
