@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -207,6 +208,8 @@ def solve(p: Params, cell: Cell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
         raise ValueError(f"grid must be 'uniform' or 'adaptive', got {grid!r}")
     info = {"n_intervals": n_intervals, "method": "rodas4", "rtol": rtol, "grid": grid_kind, "engine": engine}
     itol = _ITOL * rtol
+    if engine == "numba" and _jit() is None:
+        engine = info["engine"] = "numpy"   # numba missing: warned once in _jit()
     if engine == "numba":
         return _solve_numba(p, cell, m0, seg, tau, radii, n_intervals, zones, itol, max_steps, info)
 
@@ -274,17 +277,23 @@ def _theta(seg, drive, tau_edges, tau, segment_of):
 
 
 _JIT = None
+_JIT_ERROR = None
 
 
 def _jit():
-    """The compiled engine (imported on first use: numba's import and the kernels' cache load take ~0.5 s)."""
-    global _JIT
-    if _JIT is None:
+    """The compiled engine (imported on first use: numba's import and the kernels' cache load take ~0.4 s),
+    or None if numba cannot be imported."""
+    global _JIT, _JIT_ERROR
+    if _JIT is None and _JIT_ERROR is None:
         try:
             from . import rodas_jit
-        except ImportError as exc:  # pragma: no cover - numba is a core dependency
-            raise ImportError(f"stz.solve(engine='numba') needs numba ({exc}); install it (pip install numba) "
-                              "or pass engine='numpy' (the slower reference path)") from exc
+        except ImportError as exc:
+            _JIT_ERROR = exc
+            # loud, once per process: the answers are the same, but ~20x slower
+            warnings.warn(f"stz: numba cannot be imported ({exc}); stz.solve falls back to engine='numpy', the "
+                          "reference path (same answers, ~20x slower). numba is a core dependency: pip install "
+                          "numba", RuntimeWarning, stacklevel=3)
+            return None
         _JIT = (rodas_jit, rodas_jit.cheb_matrix(), rodas_jit.coefficients())
     return _JIT
 

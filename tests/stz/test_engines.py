@@ -8,8 +8,12 @@ from scipy.special import gammainc
 
 import stz
 import stz.solver as solver_mod
-from stz import rodas_jit
 from stz.rate import RateTable
+
+# numba is a core dependency; without it stz.solve falls back to the numpy engine (with a warning, tested
+# below in a subprocess) and there is no numba engine to compare
+pytest.importorskip("numba", reason="numba is not installed: the numba engine cannot be tested")
+from stz import rodas_jit  # noqa: E402
 
 BASE = dict(zeta=100.0, gamma=18000.0, lam=0.04, mu_over_sf=100.0)
 CELL = stz.Cell(0.102, 0.146)
@@ -152,3 +156,24 @@ def test_cached_kernels_work_in_a_fresh_process():
     got = np.array(json.loads(r.stdout))
     ref = stz.solve(stz.Params(), stz.Cell(), -1.0, [0.5, -0.5], rtol=1e-6, engine="numpy").s_in
     np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
+def test_without_numba_solve_falls_back_to_numpy_with_a_warning():
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    code = ("import sys, json, warnings; sys.modules['numba'] = None\n"
+            "import stz\n"
+            "with warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n"
+            "    s = stz.solve(stz.Params(), stz.Cell(), -1.0, [0.5], rtol=1e-4)\n"
+            "print(json.dumps([s.info['engine'], [str(x.message) for x in w], s.s_in.tolist()]))")
+    root = Path(stz.__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, timeout=600)
+    assert r.returncode == 0, r.stderr
+    engine, msgs, s_in = json.loads(r.stdout)
+    assert engine == "numpy"
+    assert any("numba cannot be imported" in m and "engine='numpy'" in m for m in msgs)
+    ref = stz.solve(stz.Params(), stz.Cell(), -1.0, [0.5], rtol=1e-4).s_in
+    np.testing.assert_allclose(s_in, ref, rtol=1e-9)
