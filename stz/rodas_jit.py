@@ -292,7 +292,7 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
     """Integrate one drive segment of sign d over tau in [0, length] from state y (updated in place).
 
     Dense output at t_out (sorted, in [0, length]) into out[j_out + j].  As stz.rodas._integrate_segment.
-    info <- [status, n_steps, n_rejected, tau at failure, error at failure].  Returns nothing.
+    info <- [status, n_steps, n_rejected, tau at failure, error at failure, step at failure].
     """
     nn = 2 * n + 1
     n_t = t_out.size
@@ -505,6 +505,7 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
                 info[2] = n_rej
                 info[3] = t
                 info[4] = err
+                info[5] = h
                 return
             if n_steps >= max_steps:
                 info[0] = MAX_STEPS_REJECT
@@ -566,7 +567,7 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
     because numba's cache would not notice a change in stz.rodas).
     Returns (res, info): res (n_tau, 3 + 5 n_r) = [segment, theta, s_in, eps, m, s, phi, u blocks];
     info = [status, n_steps, n_rejected, failing segment, tau at failure, error at failure, 1 if every state
-    is finite].
+    is finite, step size at failure].
     """
     n = nodes.shape[1]
     g = nodes[0]
@@ -616,8 +617,8 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
     n_tau = tau.size
     states = np.empty((n_tau, nn))
     seg_of = np.zeros(n_tau, dtype=np.int64)
-    info = np.zeros(7)
-    sinfo = np.zeros(5)
+    info = np.zeros(8)
+    sinfo = np.zeros(6)
     work = np.zeros((25, nn))
     y = y0.copy()
     n_steps = 0
@@ -653,6 +654,7 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
             info[3] = i
             info[4] = sinfo[3]
             info[5] = sinfo[4]
+            info[7] = sinfo[5]
             break
         # clip the dense output's m to [-1, 1] (as the reference path)
         for j in range(j0, j1):

@@ -359,7 +359,7 @@ def _solve_numba(p: Params, cell: Cell, m0, seg, tau, radii, n_intervals, zones,
         if status == rj.NONFINITE_RHS:
             raise SolverError(f"{where}: non-finite right-hand side at tau={t:.6g}")
         if status == rj.STEP_TOO_SMALL:
-            raise SolverError(f"{where}: step size too small at tau={t:.6g} (error {kinfo[5]:.3g}); "
+            raise SolverError(f"{where}: step size {kinfo[7]:.3g} too small at tau={t:.6g} (error {kinfo[5]:.3g}); "
                               f"the case cannot be solved at rtol={itol:g}")
         raise SolverError(f"{where}: more than {max_steps} steps at tau={t:.6g}")
     if kinfo[6] != 1.0:
