@@ -19,7 +19,6 @@ Kernels report failures as status codes; ``stz.solver`` turns them into ``Solver
 """
 from __future__ import annotations
 
-import ctypes
 import math
 
 import numpy as np
@@ -34,8 +33,6 @@ _gammainc_addr = get_cython_function_address("scipy.special.cython_special", "ga
 # are linked (also when they come from numba's on-disk cache), so no address is baked into cached code
 llvm.add_symbol("stz_scipy_gammainc", _gammainc_addr)
 _gammainc = types.ExternalFunction("stz_scipy_gammainc", types.float64(types.float64, types.float64))
-#: the same function as a ctypes object (for checks from Python)
-gammainc_c = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_double, ctypes.c_double)(_gammainc_addr)
 
 # status codes of integrate_protocol
 OK = 0
