@@ -1,0 +1,729 @@
+"""The compiled engine: the whole protocol integration of ``stz.rodas`` / ``stz.couette`` as numba kernels.
+
+Same scheme, formulas and step-size rules as the numpy reference path (``stz.rodas._integrate_segment``,
+``stz.couette.CouetteSystem``), written as loops over the nodes so that one call integrates every drive
+segment of a protocol (eqs. 15-20 with RODAS4, its dense output at the requested tau, the analytic arrowhead
+Jacobian, the O(N) block elimination of the s_in unknown, the max-norm error, the predictive step control and
+the rules near |m| = 1) and forms the outputs (eq. 15's local stress, the Simpson tails of phi).  The numpy
+path spends its time in per-call overhead on arrays of 16..130 nodes; here a step costs what its arithmetic
+costs, most of it in P(a, x).
+
+P(a, x), the regularized lower incomplete gamma function of eq. 12, is scipy's own C implementation
+(``scipy.special.cython_special.gammainc``, bit-identical to ``scipy.special.gammainc``), reached through
+its Cython C-API address, registered with LLVM under a symbol name and declared to numba as an external
+function.  The name is resolved when the kernels are linked in each process, also when they are loaded
+from numba's on-disk cache (``cache=True``), so no process-specific address is baked into cached code.
+Most calls go to a table of its values instead (see "P(a, x) for the fixed a" below).
+
+Kernels report failures as status codes; ``stz.solver`` turns them into ``SolverError`` messages.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import llvmlite.binding as llvm
+from numba import njit, types
+from numba.extending import get_cython_function_address
+
+from .rodas import A as _A, Cc as _Cc, D as _D, GAMMA
+
+_gammainc_addr = get_cython_function_address("scipy.special.cython_special", "gammainc")
+# P(a, x) for the kernels: scipy's C function bound by symbol name, resolved in each process when the kernels
+# are linked (also when they come from numba's on-disk cache), so no address is baked into cached code
+llvm.add_symbol("stz_scipy_gammainc", _gammainc_addr)
+_gammainc = types.ExternalFunction("stz_scipy_gammainc", types.float64(types.float64, types.float64))
+
+# status codes of integrate_protocol
+OK = 0
+MAX_STEPS = 1          # more than max_steps steps (at the start of a step)
+NONFINITE_RHS = 2      # non-finite right-hand side at an accepted state
+STEP_TOO_SMALL = 3     # step size below 1e-13 of the segment length after a rejection
+MAX_STEPS_REJECT = 4   # max_steps reached while rejecting
+
+# rate constants, packed in a float64 array (kept in this order by rate_constants())
+_RC_INF, _RC_ZETA, _RC_A1, _RC_C1, _RC_LCA, _RC_CSL, _RC_KAPPA = range(7)
+
+
+def rate_constants(rate) -> np.ndarray:
+    """[inf, zeta, a1 = zeta+1, c1 = 1+1/zeta, lconst_A, c/(1+c), kappa] of a ``stz.rate.RateTable``.
+
+    kappa = D/A: D = x^a1 e^-x / Gamma(a1+1) (x = zeta |s|) over A, the first term of eq. 12 in the
+    table's form (D = B zeta/(zeta+1), A = B e^delta for the paper's form, A = B for the exact one)."""
+    if rate.inf:
+        return np.array([1.0, np.inf, 0.0, 0.0, 0.0, 0.0, 0.0])
+    csl = rate.c / (1.0 + rate.c) if rate.c else 0.0
+    kappa = math.exp(rate.lconst_A - rate.lconst - math.log1p(1.0 / rate.zeta))
+    return np.array([0.0, rate.zeta, rate.a1, rate.c1, rate.lconst_A, csl, kappa])
+
+# --- P(a, x) for the fixed a = zeta + 1 of a solve: piecewise Chebyshev interpolation of scipy's values ------
+# One solve calls P ~1e5 times at 170 ns each (87 % of the run time at rtol 1e-6).  The s = x/zeta axis
+# [0, S_MAX] is cut into pieces of width 1/ceil(2 sqrt(zeta)) (the width of C's knee), s = 1 being a cut.
+# A piece is built on first use from DEG+1 scipy values at its Chebyshev points and kept for later solves
+# with the same zeta.  Below s = 1, where C = A + (s - 1 - 1/zeta) P cancels, the smooth Kummer factor
+# M = P / D with D = x^a e^-x / Gamma(a+1) is interpolated (D is A times a constant, already formed for
+# the first term of eq. 12); above s = 1, P itself.  Degree 10 on pieces of width 1/ceil(2 sqrt(zeta)):
+# within 3e-13 of scipy's P wherever P > 1e-30 (scipy's own error there, against mpmath, is up to 1e-13),
+# tested for zeta = 1..1e4.  In the kernels D is formed from the first term A of the same evaluation, so
+# that the rounding of A's exponent (~zeta eps) scales A and P alike and C = A + (s - 1 - 1/zeta) P is not
+# hurt by the cancellation below yield.  Pieces whose D underflows, and s > S_MAX, call scipy directly.
+DEG = 10
+S_MAX = 10.0
+_FL_EMPTY, _FL_M, _FL_DIRECT, _FL_P = 0, 1, 2, 3
+
+
+def p_table(zeta: float):
+    """(coef, flag, n_unit) of an empty P table for zeta (pieces of width 1/n_unit; filled lazily by the kernels)."""
+    n_unit = max(16, int(math.ceil(2.0 * math.sqrt(zeta))))
+    n_piece = int(S_MAX * n_unit)
+    return np.zeros((n_piece, DEG + 1)), np.zeros(n_piece, dtype=np.int8), float(n_unit)
+
+
+def cheb_matrix() -> np.ndarray:
+    """T[k, j] = (2 - [k == 0]) / (DEG+1) cos(pi k (j + 1/2) / (DEG+1)): values at nodes -> coefficients."""
+    k = np.arange(DEG + 1)[:, None]
+    j = np.arange(DEG + 1)[None, :]
+    T = 2.0 / (DEG + 1) * np.cos(np.pi * k * (j + 0.5) / (DEG + 1))
+    T[0] *= 0.5
+    return T
+
+
+@njit(cache=True, error_model="numpy")
+def _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
+    nd = tcheb.shape[0]
+    lo = ip / n_unit
+    below = ip < n_unit
+    fvals = np.empty(nd)
+    for j in range(nd):
+        tj = math.cos(math.pi * (j + 0.5) / nd)
+        sj = lo + 0.5 * (tj + 1.0) / n_unit
+        P = _gammainc(a1, z * sj)
+        if below:
+            # ln s + (1 - s), not (ln s - s) + 1: no rounding of O(1) terms that zeta would amplify
+            ls = math.log(sj)
+            D = math.exp(z * (ls + (1.0 - sj)) + ls - lca) * kappa
+            if not (D > 1e-290 and P > 1e-290):
+                flag[ip] = _FL_DIRECT
+                return
+            fvals[j] = P / D
+        else:
+            fvals[j] = P
+    for k in range(nd):
+        acc = 0.0
+        for j in range(nd):
+            acc += tcheb[k, j] * fvals[j]
+        coef[ip, k] = acc
+    flag[ip] = _FL_M if below else _FL_P
+
+
+@njit(cache=True, error_model="numpy", inline="always")   # inlined into the node loops: a call costs 2x the evaluation
+def _P(a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
+    """P(zeta+1, zeta a) for a = |s| > 0; D = A(a) kappa (see above) when a < 1."""
+    xa = a * n_unit
+    if not (xa < flag.size):   # beyond the table (or NaN in a rejected trial stage): scipy's P
+        return _gammainc(a1, z * a)
+    ip = int(xa)
+    fl = flag[ip]
+    if fl == _FL_EMPTY:
+        _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+        fl = flag[ip]
+    if fl == _FL_DIRECT:
+        return _gammainc(a1, z * a)
+    t = 2.0 * (xa - ip) - 1.0
+    # Clenshaw, split into two independent chains in u = T_2(t) = 2t^2 - 1 (half the latency):
+    # sum c_2k T_2k(t) = sum c_2k T_k(u);  sum c_2k+1 T_2k+1(t) = t sum c_2k+1 V_k(u), with V_0 = 1,
+    # V_1 = 2u - 1 and the same three-term recurrence V_k+1 = 2u V_k - V_k-1 (no row view: a view costs
+    # two reference-count updates, 3x the arithmetic)
+    u = 2.0 * t * t - 1.0
+    tu = 2.0 * u
+    e1 = 0.0
+    e2 = 0.0
+    o1 = 0.0
+    o2 = 0.0
+    for k in range(DEG // 2, 0, -1):
+        e0 = coef[ip, 2 * k] + tu * e1 - e2
+        e2 = e1
+        e1 = e0
+        if 2 * k + 1 <= DEG:
+            o0 = coef[ip, 2 * k + 1] + tu * o1 - o2
+            o2 = o1
+            o1 = o0
+    v = (coef[ip, 0] + u * e1 - e2) + t * (coef[ip, 1] + (tu - 1.0) * o1 - o2)
+    if fl == _FL_M:
+        return v * D
+    return v
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs(y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, flag, n_unit, tcheb):
+    """f(y) into out, gamma lam C(s_i) into glC (eqs. 12, 15, 16, 19, 20; as CouetteSystem.rhs)."""
+    s_in = y[0]
+    if s_in == 0.0:
+        # no stress: C(0) = 0, no plastic flow
+        for i in range(n):
+            out[1 + i] = 0.0
+            out[1 + n + i] = 0.0
+            glC[i] = 0.0
+        out[0] = K * d
+        return
+    sg = 1.0 if s_in > 0 else -1.0
+    S = abs(s_in)
+    acc = 0.0
+    if rc[_RC_INF] != 0.0:
+        for i in range(n):
+            v = gl * max(S * g[i] - 1.0, 0.0)
+            glC[i] = v
+    else:
+        z = rc[_RC_ZETA]
+        a1 = rc[_RC_A1]
+        lS = (z + 1.0) * math.log(S)
+        glc1 = gl * rc[_RC_C1]
+        use_tab = flag.size > 0
+        lca = rc[_RC_LCA]
+        kappa = rc[_RC_KAPPA]
+        kap_gl = kappa / gl
+        for i in range(n):
+            x = g[i] * (z * S)
+            e = math.exp((lng[i] - x) + lS)
+            # far below yield exp underflows to 0 and the (negative) P term is clipped: skip P
+            if e == 0.0 and S * g[i] < rc[_RC_C1]:
+                glC[i] = 0.0
+                continue
+            if use_tab:
+                P = _P(S * g[i], e * kap_gl, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+            else:
+                P = _gammainc(a1, x)
+            v = e + P * (g[i] * (gl * S) - glc1)
+            glC[i] = v if v > 0.0 else 0.0
+    for i in range(n):
+        m = y[1 + n + i]
+        fe = (sg - m) * glC[i]
+        out[1 + i] = fe
+        out[1 + n + i] = (gnl[i] * s_in * m + inv_lam) * fe
+        acc += wr2K[i] * fe
+    out[0] = K * d - acc
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_jac(y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, Jsm, dm, coef, flag, n_unit,
+             tcheb):
+    """f(y) into out and the arrowhead Jacobian blocks (as CouetteSystem.rhs_and_jac); returns Jss."""
+    s_in = y[0]
+    sg = 1.0 if s_in > 0 else (-1.0 if s_in < 0 else 0.0)
+    S = abs(s_in)
+    inf = rc[_RC_INF] != 0.0
+    z = rc[_RC_ZETA]
+    a1 = rc[_RC_A1]
+    c1 = rc[_RC_C1]
+    lca = rc[_RC_LCA]
+    csl = rc[_RC_CSL]
+    kappa = rc[_RC_KAPPA]
+    acc_f = 0.0
+    acc_j = 0.0
+    for i in range(n):
+        m = y[1 + n + i]
+        gi = g[i]
+        s = s_in * gi
+        dmi = sg - m
+        dm[i] = dmi
+        if s_in == 0.0:
+            Cv = 0.0
+            Cp = 0.0
+        elif inf:
+            a = S * gi
+            Cv = max(a - 1.0, 0.0)
+            Cp = 1.0 if a > 1.0 else 0.0
+        else:
+            a = S * gi
+            la = math.log(a)
+            Av = math.exp(z * (la - a + 1.0) + la - lca)
+            if Av == 0.0 and a < c1:
+                P = 0.0   # far below yield: P < 1e3 A underflows too (and C is clipped to 0)
+            elif flag.size > 0:
+                P = _P(a, Av * kappa, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+            else:
+                P = _gammainc(a1, z * a)
+            Cv = Av + (a - c1) * P
+            if Cv < 0.0:
+                Cv = 0.0
+            if csl != 0.0:
+                Cp = P + Av * csl * ((z + 1.0) / a - z)
+            else:
+                Cp = P
+        one_sm = 1.0 - s * m
+        gC = gamma_ * Cv
+        fe = Cv * dmi * gl
+        out[1 + i] = fe
+        out[1 + n + i] = gC * dmi * one_sm
+        acc_f += wr2K[i] * fe
+        CpD = Cp * (sg * dmi) * gi
+        jes = gl * CpD
+        Jes[i] = jes
+        jem = -gl * Cv
+        Jem[i] = jem
+        Jms[i] = gamma_ * CpD * one_sm - gC * dmi * gi * m
+        Jmm[i] = -gC * (one_sm + s * dmi)
+        Jsm[i] = -wr2K[i] * jem
+        acc_j += wr2K[i] * jes
+    out[0] = K * d - acc_f
+    return -acc_j
+
+
+@njit(cache=True, error_model="numpy")
+def _lin_solve(r, k, n, q, iden, V, Dd, W):
+    """k = (I/(h gamma) - J)^-1 r by block elimination of s_in (the rank-one coupling; stz.rodas._solve)."""
+    acc = 0.0
+    for i in range(n):
+        acc += q[i] * r[1 + n + i]
+    ks = (r[0] + acc) * iden
+    k[0] = ks
+    for i in range(n):
+        k[1 + i] = Dd[i] * r[1 + i] + W[i] * r[1 + n + i] + V[i] * ks
+        k[1 + n + i] = Dd[n + i] * r[1 + n + i] + V[n + i] * ks
+
+
+@njit(cache=True, error_model="numpy")
+def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
+             n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, info,
+             coef, flag, n_unit, tcheb):
+    """Integrate one drive segment of sign d over tau in [0, length] from state y (updated in place).
+
+    Dense output at t_out (sorted, in [0, length]) into out[j_out + j].  As stz.rodas._integrate_segment.
+    info <- [status, n_steps, n_rejected, tau at failure, error at failure, step at failure].
+    """
+    nn = 2 * n + 1
+    n_t = t_out.size
+    jo = 0
+    while jo < n_t and t_out[jo] <= 0.0:
+        for c in range(nn):
+            out[j_out + jo, c] = y[c]
+        jo += 1
+    info[0] = OK
+    info[1] = 0.0
+    info[2] = 0.0
+    if length <= 0.0:
+        while jo < n_t:
+            for c in range(nn):
+                out[j_out + jo, c] = y[c]
+            jo += 1
+        return
+    Kst = work[0:6]
+    f0 = work[6]
+    f = work[7]
+    rhs = work[8]
+    yst = work[9]
+    ynew = work[10]
+    V = work[11, :2 * n]
+    Dd = work[12, :2 * n]
+    Jes = work[13, :n]
+    Jem = work[14, :n]
+    Jms = work[15, :n]
+    Jmm = work[16, :n]
+    Jsm = work[17, :n]
+    dm = work[18, :n]
+    q = work[19, :n]
+    W = work[20, :n]
+    dmiv = work[21, :n]
+    glC = work[22, :n]
+    c23 = work[23:25]
+
+    t = 0.0
+    hmin = 1e-13 * length
+    h = min(length, 0.05 / max(K, 1.0))
+    n_steps = 0
+    n_rej = 0
+    hacc = -1.0
+    erracc = 1.0
+    reject = False
+    m_lim = 1.0 + m_slack
+    hnew = h
+    err = 0.0
+    fac_h = 1.0
+    while True:
+        if n_steps >= max_steps:
+            info[0] = MAX_STEPS
+            info[1] = n_steps
+            info[2] = n_rej
+            info[3] = t
+            return
+        Jss = _rhs_jac(y, d, n, g, wr2K, K, gl, gamma_, rc, f0, Jes, Jem, Jms, Jmm, Jsm, dm,
+                       coef, flag, n_unit, tcheb)
+        fs = 0.0
+        for c in range(nn):
+            fs += f0[c]
+        if not math.isfinite(fs):
+            info[0] = NONFINITE_RHS
+            info[1] = n_steps
+            info[2] = n_rej
+            info[3] = t
+            return
+        # resolve locally unstable m modes (m exponentially close to the wrong fixed point at s > 1): an
+        # L-stable method would otherwise damp their physical growth away, below the error control
+        jmax = 0.0
+        has_unst = False
+        unst_watch = False
+        for i in range(n):
+            if dm[i] != 0.0:
+                if Jmm[i] > 0.0:
+                    if not has_unst or Jmm[i] > jmax:
+                        jmax = Jmm[i]
+                    has_unst = True
+                if abs(dm[i]) < 1e-3:
+                    unst_watch = True   # within 1e-3 of |m| = 1, possibly near the unstable fixed point
+        if has_unst:
+            h = min(h, 0.5 / jmax)
+        h_force = -1.0
+        last = False
+        if t + h >= length * (1.0 - 1e-13):
+            h = length - t
+            last = True
+        m_over = False
+        while True:
+            fac = 1.0 / (h * GAMMA)
+            ifac = h * GAMMA
+            err = np.inf
+            m_over = False
+            dmin = np.inf
+            for i in range(n):
+                v = abs(fac - Jmm[i])
+                if v < dmin:
+                    dmin = v
+            if dmin > 1e-12 * fac:
+                qJ = 0.0
+                for i in range(n):
+                    dmi = 1.0 / (fac - Jmm[i])
+                    dmiv[i] = dmi
+                    q[i] = Jsm[i] * dmi
+                    qJ += q[i] * Jms[i]
+                den = fac - Jss - qJ
+                if abs(den) > 1e-12 * fac:
+                    # factors of the O(N) solve
+                    for i in range(n):
+                        u = Jms[i] * dmiv[i]
+                        W[i] = Jem[i] * (ifac * dmiv[i])
+                        V[i] = (Jem[i] * u + Jes[i]) * ifac
+                        V[n + i] = u
+                        Dd[i] = ifac
+                        Dd[n + i] = dmiv[i]
+                    iden = 1.0 / den
+                    _lin_solve(f0, Kst[0], n, q, iden, V, Dd, W)
+                    # stage sums with the stage index outside (contiguous, vectorisable loops over the
+                    # state) and C/h formed once per stage, not per component
+                    for st in range(1, 6):
+                        if st < 5:
+                            a0 = A[st, 0]
+                            for c in range(nn):
+                                yst[c] = a0 * Kst[0, c]
+                            for j in range(1, st):
+                                aj = A[st, j]
+                                for c in range(nn):
+                                    yst[c] += aj * Kst[j, c]
+                            for c in range(nn):
+                                yst[c] += y[c]
+                        else:
+                            for c in range(nn):
+                                yst[c] += Kst[4, c]
+                        _rhs(yst, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, f, glC, coef, flag, n_unit, tcheb)
+                        c0 = Cc[st, 0] / h
+                        for c in range(nn):
+                            rhs[c] = c0 * Kst[0, c]
+                        for j in range(1, st):
+                            cj = Cc[st, j] / h
+                            for c in range(nn):
+                                rhs[c] += cj * Kst[j, c]
+                        for c in range(nn):
+                            rhs[c] += f[c]
+                        _lin_solve(rhs, Kst[st], n, q, iden, V, Dd, W)
+                    err = 0.0
+                    for c in range(nn):
+                        yn = yst[c] + Kst[5, c]
+                        ynew[c] = yn
+                        sk = max(abs(y[c]), abs(yn)) * itol + atol[c]
+                        e = abs(Kst[5, c]) / sk
+                        if not (e <= err):   # also catches NaN
+                            err = e
+                    if not math.isfinite(err):
+                        err = np.inf
+                    else:
+                        mmax = 0.0
+                        for i in range(n):
+                            v = abs(ynew[1 + n + i])
+                            if v > mmax:
+                                mmax = v
+                        m_over = mmax > 1.0
+                        if m_over:
+                            if mmax > m_lim:
+                                err = max(err, 10.0)
+                            else:
+                                # |m| <= 1 is invariant.  An overshoot is clipped (rounding level) unless it
+                                # jumped a node from inside onto the unstable side (|s| > 1, m of the sign of
+                                # s): clipping would pin it at the fixed point |m| = 1 for ever
+                                for i in range(n):
+                                    mn = ynew[1 + n + i]
+                                    sn = ynew[0] * g[i]
+                                    if (abs(mn) > 1.0 and abs(y[1 + n + i]) < 1.0 and abs(sn) > 1.0
+                                            and mn * sn > 0):
+                                        err = max(err, 10.0)
+                                        break
+                        if err <= 1.0 and unst_watch:
+                            # the growth rate of near-fixed-point m modes at the step's end must have been
+                            # resolved too (it can jump when s crosses 1 within the step)
+                            jm = -np.inf
+                            for i in range(n):
+                                if abs(dm[i]) < 1e-3 and dm[i] != 0.0:
+                                    s = yst[0] * g[i]
+                                    m = yst[1 + n + i]
+                                    sgs = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
+                                    v = -(glC[i] / lam) * ((1.0 - s * m) + s * (sgs - m))
+                                    if v > jm:
+                                        jm = v
+                            h_lim = 0.5 / jm if jm > 0 else np.inf
+                            if h > h_lim:
+                                err = 10.0
+                                h_force = h_lim
+            n_steps += 1
+            if not math.isfinite(err):
+                fac_h = 4.0
+            else:
+                fac_h = max(1 / 6, min(5.0, err ** 0.25 / 0.9))
+            hnew = h / fac_h
+            if err <= 1.0:
+                break
+            if h_force >= 0.0:
+                hnew = min(hnew, h_force)
+                h_force = -1.0
+            n_rej += 1
+            reject = True
+            last = False
+            h = hnew
+            if h < hmin:
+                info[0] = STEP_TOO_SMALL
+                info[1] = n_steps
+                info[2] = n_rej
+                info[3] = t
+                info[4] = err
+                info[5] = h
+                return
+            if n_steps >= max_steps:
+                info[0] = MAX_STEPS_REJECT
+                info[1] = n_steps
+                info[2] = n_rej
+                info[3] = t
+                return
+        # accepted: predictive (Gustafsson) step size controller
+        if hacc > 0.0:
+            facgus = (hacc / h) * (err * err / erracc) ** 0.25 / 0.9
+            fac_h = max(fac_h, max(1 / 6, min(5.0, facgus)))
+            hnew = h / fac_h
+        hacc = h
+        erracc = max(1e-2, err)
+        if m_over:
+            # clip rounding-level excursions of m beyond +-1 (|m| <= 1 is invariant for the exact flow)
+            for i in range(n):
+                v = ynew[1 + n + i]
+                ynew[1 + n + i] = min(max(v, -1.0), 1.0)
+        t_new = length if last else t + h
+        if jo < n_t and (last or t_out[jo] <= t_new):
+            for r in range(2):
+                for c in range(nn):
+                    acc = 0.0
+                    for j in range(5):
+                        acc += D[r, j] * Kst[j, c]
+                    c23[r, c] = acc
+            while jo < n_t and (last or t_out[jo] <= t_new):
+                th = (t_out[jo] - t) / h
+                for c in range(nn):
+                    out[j_out + jo, c] = (1 - th) * y[c] + th * (ynew[c] + (1 - th) * (c23[0, c] + th * c23[1, c]))
+                jo += 1
+        for c in range(nn):
+            y[c] = ynew[c]
+        t = t_new
+        if last:
+            break
+        if reject:
+            hnew = min(hnew, h)
+        reject = False
+        h = hnew
+    info[1] = n_steps
+    info[2] = n_rej
+
+
+# scal layout of solve_kernel (kept in this order by stz.solver)
+(SC_ITOL, SC_K, SC_GAMMA, SC_LAM, SC_MU, SC_MSLACK, SC_MAXSTEPS, SC_NUNIT) = range(8)
+
+
+@njit(cache=True, error_model="numpy")
+def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr, A, Cc, D):
+    """One whole solve in one call (the dispatcher's per-argument cost is ~1 us: few, packed arguments).
+
+    y0: initial state; seg: signed segment rotations (0 for a stop); tau: output points (sorted);
+    nodes (3, N): stress shape g = s/s_in, Simpson weights w, radii r; scal: see SC_*; rc: rate_constants;
+    coef, flag: the P table (flag of size 0: scipy's P at every node); outsel (2, n_r): node index and
+    break index of each output radius; tail: the grid's Simpson tails; outr (2, n_r): elastic phi per unit
+    s_in, and the output radii; A, Cc, D: RODAS4's coefficients (coefficients(); arguments, not globals,
+    because numba's cache would not notice a change in stz.rodas).
+    Returns (res, info): res (n_tau, 3 + 5 n_r) = [segment, theta, s_in, eps, m, s, phi, u blocks];
+    info = [status, n_steps, n_rejected, failing segment, tau at failure, error at failure, 1 if every state
+    is finite, step size at failure].
+    """
+    n = nodes.shape[1]
+    g = nodes[0]
+    w = nodes[1]
+    r = nodes[2]
+    nn = 2 * n + 1
+    itol = scal[SC_ITOL]
+    K = scal[SC_K]
+    gamma_ = scal[SC_GAMMA]
+    lam = scal[SC_LAM]
+    gl = gamma_ * lam
+    inv_lam = 1.0 / lam
+    # the constants of CouetteSystem, formed as it forms them
+    lng = np.zeros(n)
+    wr2K = np.empty(n)
+    gnl = np.empty(n)
+    z = rc[_RC_ZETA]
+    lconst = z - rc[_RC_LCA] + math.log(gl)
+    for i in range(n):
+        if rc[_RC_INF] == 0.0:
+            lng[i] = (z + 1.0) * math.log(g[i]) + lconst
+        wr2K[i] = 2.0 * K * w[i] / r[i]
+        gnl[i] = -g[i] / lam
+    atol = np.empty(nn)
+    atol[0] = itol
+    ae = itol * (lam + 1.0 / scal[SC_MU])
+    for i in range(n):
+        atol[1 + i] = ae
+        atol[1 + n + i] = itol
+    n_seg = seg.size
+    lengths = np.empty(n_seg)
+    drive = np.empty(n_seg)
+    tau_edges = np.zeros(n_seg + 1)
+    theta_edges = np.zeros(n_seg + 1)
+    for i in range(n_seg):
+        lengths[i] = abs(seg[i])
+        drive[i] = 1.0 if seg[i] > 0 else (-1.0 if seg[i] < 0 else 0.0)
+        tau_edges[i + 1] = tau_edges[i] + lengths[i]
+        theta_edges[i + 1] = theta_edges[i] + seg[i]
+    max_steps = int(scal[SC_MAXSTEPS])
+    m_slack = scal[SC_MSLACK]
+    n_unit = scal[SC_NUNIT]
+
+    # -- the protocol: each segment separately; a tau on a boundary belongs to the earlier segment (the
+    # state is continuous there).  (Plain loops rather than np.searchsorted / array expressions, and one
+    # kernel rather than several: each adds seconds to the one-off compile.)
+    n_tau = tau.size
+    states = np.empty((n_tau, nn))
+    seg_of = np.zeros(n_tau, dtype=np.int64)
+    info = np.zeros(8)
+    sinfo = np.zeros(6)
+    work = np.zeros((25, nn))
+    y = y0.copy()
+    n_steps = 0
+    n_rej = 0
+    for i in range(n_seg):
+        lo = tau_edges[i]
+        hi = tau_edges[i + 1]
+        j0 = 0
+        if i > 0:
+            while j0 < n_tau and tau[j0] <= lo:
+                j0 += 1
+        j1 = j0
+        while j1 < n_tau and tau[j1] <= hi:
+            j1 += 1
+        for j in range(j0, j1):
+            seg_of[j] = i
+        L = lengths[i]
+        if L == 0.0:
+            for j in range(j0, j1):
+                for c in range(nn):
+                    states[j, c] = y[c]
+            continue
+        t_rel = np.empty(j1 - j0)
+        for j in range(j0, j1):
+            t_rel[j - j0] = tau[j] - lo
+        _segment(y, drive[i], L, t_rel, states, j0, itol, atol, max_steps, m_slack,
+                 n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, sinfo,
+                 coef, flag, n_unit, tcheb)
+        n_steps += int(sinfo[1])
+        n_rej += int(sinfo[2])
+        if sinfo[0] != OK:
+            info[0] = sinfo[0]
+            info[3] = i
+            info[4] = sinfo[3]
+            info[5] = sinfo[4]
+            info[7] = sinfo[5]
+            break
+        # clip the dense output's m to [-1, 1] (as the reference path)
+        for j in range(j0, j1):
+            for c in range(1 + n, nn):
+                states[j, c] = min(max(states[j, c], -1.0), 1.0)
+    info[1] = n_steps
+    info[2] = n_rej
+
+    # -- outputs
+    n_r = outsel.shape[1]
+    res = np.zeros((n_tau, 3 + 5 * n_r))
+    if info[0] != OK:
+        return res, info
+    finite = True
+    er = np.empty(n)
+    # phi at cut b = 2 sum over the Simpson pieces p >= b of int_piece eps/r (+ elastic part): the piece
+    # integrals once per tau (their weights are tail[p] - tail[p+1] on the piece's nodes), then suffix sums
+    n_b = tail.shape[0]
+    bnode = np.empty(n_b, dtype=np.int64)   # first node of the piece that starts at cut b
+    bnode[0] = 0
+    for b in range(1, n_b):
+        i = bnode[b - 1]
+        while i < n - 1 and tail[b, i] == 0.0:
+            i += 1
+        bnode[b] = i
+    suffix = np.zeros(n_b)
+    for j in range(n_tau):
+        k0 = seg_of[j]
+        res[j, 0] = k0
+        res[j, 1] = theta_edges[k0] + drive[k0] * (tau[j] - tau_edges[k0])
+        sj = states[j, 0]
+        res[j, 2] = sj
+        for c in range(nn):
+            if not math.isfinite(states[j, c]):
+                finite = False
+        for i in range(n):
+            er[i] = states[j, 1 + i] / r[i]
+        suffix[n_b - 1] = 0.0
+        for b in range(n_b - 2, -1, -1):
+            acc = 0.0
+            for i in range(bnode[b], bnode[b + 1] + 1):
+                acc += (tail[b, i] - tail[b + 1, i]) * er[i]
+            suffix[b] = suffix[b + 1] + acc
+        for k in range(n_r):
+            ii = outsel[0, k]
+            ph = 2.0 * suffix[outsel[1, k]] + sj * outr[0, k]
+            res[j, 3 + k] = states[j, 1 + ii]              # eps
+            res[j, 3 + n_r + k] = states[j, 1 + n + ii]    # m
+            res[j, 3 + 2 * n_r + k] = sj * g[ii]           # s
+            res[j, 3 + 3 * n_r + k] = ph                   # phi
+            res[j, 3 + 4 * n_r + k] = ph * outr[1, k]      # u
+    info[6] = 1.0 if finite else 0.0
+    return res, info
+
+
+def coefficients():
+    """RODAS4's (A, C, D) as contiguous float64 arrays for the kernels."""
+    return (np.ascontiguousarray(_A, dtype=np.float64), np.ascontiguousarray(_Cc, dtype=np.float64),
+            np.ascontiguousarray(_D, dtype=np.float64))
+
+
+@njit(cache=True, error_model="numpy")
+def p_values(s, coef, flag, n_unit, tcheb, rc):
+    """P(zeta+1, zeta |s|) through the table, as the kernels evaluate it (for tests)."""
+    z = rc[_RC_ZETA]
+    a1 = rc[_RC_A1]
+    lca = rc[_RC_LCA]
+    kappa = rc[_RC_KAPPA]
+    out = np.empty(s.size)
+    for i in range(s.size):
+        a = abs(s[i])
+        la = math.log(a)
+        D = math.exp(z * (la + (1.0 - a)) + la - lca) * kappa
+        out[i] = _P(a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+    return out
