@@ -49,7 +49,7 @@ def _shade_phases(ax, ra: RunAnalysis, x0_step: float, x_per_step: float):
 
 def fig_ring_omega(runs: list[RunAnalysis]):
     """Fig. 1: ring angular velocities through stop, restart and reverse (linear, and |omega| on a log scale)."""
-    fig, axes = plt.subplots(len(runs), 2, figsize=(9.0, 2.7 * len(runs)), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(len(runs), 2, figsize=(10.0, 2.7 * len(runs)), squeeze=False, layout="constrained")
     for (ax, axl), ra in zip(axes, runs):
         dt = ra.meta["timestep"]
         t_first = ra.proto.phases[0]["step_start"] * dt
@@ -69,7 +69,7 @@ def fig_ring_omega(runs: list[RunAnalysis]):
         axl.set_ylabel(r"$|\omega_{ring}|/\omega_{wall}$")
         axl.set_ylim(1e-5, 2)
         ax.set_title(ra.label, loc="left", pad=12)
-        ax.legend(ncol=3, loc="upper left", fontsize=6, framealpha=0.9)
+        axl.legend(*ax.get_legend_handles_labels(), loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=6)
     return fig
 
 
