@@ -5,6 +5,7 @@ import base64
 import html
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -260,7 +261,8 @@ def _section_error_cost(doc: Doc, x: _Inputs):
         doc.p(f"Benchmarks (make bench, results in {bench_dir}):")
         for b in bench:
             doc.h(3, b.stem)
-            doc.pre(b.read_text())
+            # nest the benchmark's own headings under this section
+            doc.pre(re.sub(r"^(#+) ", lambda m: "#" * (len(m.group(1)) + 2) + " ", b.read_text(), flags=re.M))
             for png in sorted(b.parent.glob(f"{b.stem}*.png")):
                 doc.img(png, f"make bench: {png.stem}")
     else:
