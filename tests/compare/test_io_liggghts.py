@@ -76,7 +76,7 @@ run 300
 def engine_run(tmp_path_factory):
     exe = shutil.which("liggghts")
     if exe is None:
-        pytest.skip("liggghts is not installed (make setup installs it from Debian)")
+        pytest.fail("liggghts is not installed: run `make setup` (it installs LIGGGHTS from Debian)")
     d = tmp_path_factory.mktemp("liggghts")
     ranks = 2 if shutil.which("mpirun") else 1
     entries = " ".join(f"c_cpg[{i}]" for i in range(1, 17))

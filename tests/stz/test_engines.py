@@ -12,7 +12,7 @@ from stz.rate import RateTable
 
 # numba is a core dependency; without it stz.solve falls back to the numpy engine (with a warning, tested
 # below in a subprocess) and there is no numba engine to compare
-pytest.importorskip("numba", reason="numba is not installed: the numba engine cannot be tested")
+import numba  # noqa: E402,F401  (a core dependency: a missing numba must fail the suite, not skip it)
 from stz import rodas_jit  # noqa: E402
 
 BASE = dict(zeta=100.0, gamma=18000.0, lam=0.04, mu_over_sf=100.0)
