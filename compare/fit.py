@@ -127,6 +127,16 @@ class FitResult:
     wall_time_s: float
     message: str
 
+    @classmethod
+    def from_dict(cls, d: dict) -> FitResult:
+        """The inverse of `as_dict` (a cached fit.json)."""
+        return cls(values={k: d[k] for k in PARAMS}, stderr={k: d[f"{k}_stderr"] for k in d["free"]},
+                   corr=np.array(d["correlation"]["matrix"]), free=tuple(d["free"]), fixed=d["fixed"],
+                   cost=d["cost"], n_data=d["n_data"], sigma_u=d["sigma_u"], sigma_torque=d["sigma_torque"],
+                   ring_rms=np.array(d["ring_rms_u"]), torque_rms=d["torque_rms"], r_f=d["r_f"],
+                   r_f_stderr=d["r_f_stderr"], starts=d["starts"], nfev=d["nfev"], wall_time_s=d["wall_time_s"],
+                   message=d["message"])
+
     def as_dict(self) -> dict:
         return {
             **{k: float(v) for k, v in self.values.items()},

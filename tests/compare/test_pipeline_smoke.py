@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from compare import figures
-from compare.pipeline import Timer, analyse_run, build_report, dem_error_cost, solver_error_cost
+from compare.error_cost import dem_error_cost, solver_error_cost
+from compare.pipeline import Timer, analyse_run, build_report
 from compare.run import open_run
 
 
@@ -50,7 +51,7 @@ def test_fit_on_smoke_gives_finite_parameters_and_errors(smoke_analysis):
 
 
 def test_report_files(smoke_run, tmp_path):
-    md = build_report([smoke_run], "smoke", tmp_path / "report")
+    md = build_report([smoke_run], "smoke", tmp_path / "report", bench_dir=tmp_path / "no-bench")
     html = md.with_suffix(".html")
     text = md.read_text()
     assert "Fitted STZ parameters" in text and "Does m track the contact anisotropy?" in text

@@ -1,0 +1,113 @@
+"""Error against run time for the numerical stages: the STZ solver's work-precision, the DEM observables'
+error against the cost of averaging, and the change of everything under a halved DEM timestep (no I/O)."""
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import pandas as pd
+
+import stz
+
+from . import analysis
+
+
+def dem_error_cost(ra) -> pd.DataFrame:
+    """Error of a steady observable averaged over a window against the DEM cost of that window.
+
+    The error of a window of L frames is the scatter (standard deviation) of the means of the independent
+    windows of L frames that fit in the steady state, relative to the overall mean; the cost is the CPU
+    time LIGGGHTS spends on those steps (grains x steps / grain-steps per second of the run).
+    """
+    perf = ra.meta.get("performance", {})
+    n = ra.meta["grains"]["n_mobile"]          # grain-steps/s of the runner count mobile grains
+    gsps = perf.get("grain_steps_per_s")
+    rows = []
+    series = {}
+    if ra.torque is not None:
+        t = ra.torque[analysis.steady_mask(ra.torque["step"], ra.proto)]
+        series["torque"] = (t["step"].to_numpy(), t["torque"].to_numpy())
+    inner = ra.rings[(ra.rings["ring"] == 0) & analysis.steady_mask(ra.rings["step"], ra.proto)]
+    series["omega ring 1"] = (inner["step"].to_numpy(), inner["omega"].to_numpy())
+    for obs, (steps, x) in series.items():
+        if len(x) < 4:
+            continue
+        dstep = np.median(np.diff(steps)) if len(steps) > 1 else 1
+        mean = abs(np.mean(x))
+        for n_win in (16, 8, 4, 2):
+            L = len(x) // n_win
+            if L < 1:
+                continue
+            means = x[: L * n_win].reshape(n_win, L).mean(axis=1)
+            cost = L * dstep * n / gsps if gsps else float(L * dstep)
+            rows.append({"run": ra.label, "observable": obs, "frames": L, "windows": n_win, "cost_s": cost,
+                         "sem_rel": float(np.std(means, ddof=1) / mean)})
+    return pd.DataFrame(rows)
+
+
+def solver_error_cost(rtols=(1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)) -> pd.DataFrame:
+    """Work-precision of stz.solve on the paper's 1 mm case (prepared negative, reversed), in this run."""
+    p = stz.Params(zeta=100.0, gamma=18000.0, lam=0.04, mu_over_sf=100.0)
+    cell = stz.Cell(r_in=0.102, r_out=0.146)
+    tau = np.linspace(0, 2.0, 41)
+    radii = np.linspace(0.102, 0.146, 7)
+    ref = stz.solve(p, cell, m0=0.0, segments=[-1.0, 1.0], tau=tau, radii=radii, rtol=1e-10)
+    rows = []
+    for rtol in rtols:
+        reps, t0 = 0, time.process_time()
+        while True:
+            s = stz.solve(p, cell, m0=0.0, segments=[-1.0, 1.0], tau=tau, radii=radii, rtol=rtol)
+            reps += 1
+            if time.process_time() - t0 > 0.2:
+                break
+        dt = (time.process_time() - t0) / reps
+        err = max(np.max(np.abs(s.s_in - ref.s_in)) / np.max(np.abs(ref.s_in)),
+                  np.max(np.abs(s.u - ref.u)) / np.max(np.abs(ref.u)), np.max(np.abs(s.m - ref.m)))
+        rows.append({"method": "stz.solve", "rtol": rtol, "time_s": dt, "error": err})
+    return pd.DataFrame(rows)
+
+
+def _run_cost(ra) -> float:
+    return float(ra.meta.get("performance", {}).get("loop_time_s") or ra.meta["performance"]["wall_time_s"])
+
+
+def convergence_table(runs: list, twins: list) -> pd.DataFrame:
+    """How the observables and fitted parameters of a run change in its convergence twin (e.g. dt/2).
+
+    Each change is set against the base run's own standard error, so that a change within the noise reads as
+    such; the cost is LIGGGHTS' loop time of each run.
+    """
+    by_name = {ra.name: ra for ra in runs}
+    rows = []
+    for tw in twins:
+        base = by_name.get(tw.meta["scene"]["convergence_of"])
+        if base is None:
+            warnings.warn(f"{tw.name}: its base scene {tw.meta['scene']['convergence_of']!r} is not in this set",
+                          stacklevel=2)
+            continue
+        what = f"dt {base.meta['timestep']:.3g} -> {tw.meta['timestep']:.3g} s"
+
+        def quantities(ra):
+            q = {"steady torque (N m)": (abs(ra.obs.get("torque_steady", np.nan)), None),
+                 "torque after reversal / steady (first d)": (ra.obs.get("torque_after_reversal_over_steady"), None),
+                 "steady omega ring 1 / wall": (ra.steady["omega_norm"].iloc[0], ra.steady["omega_norm_sem"].iloc[0]),
+                 "steady omega ring 2 / wall": (ra.steady["omega_norm"].iloc[1], ra.steady["omega_norm_sem"].iloc[1]),
+                 "r_f (m)": (ra.fit.r_f, ra.fit.r_f_stderr)}
+            for k in ("lam", "gamma", "zeta", "mu_over_sf"):
+                q[k] = (ra.fit.values[k], ra.fit.stderr.get(k))
+            if ra.m_track:
+                q["m-fabric Pearson r"] = (ra.m_track["agreement"]["pearson_r"], None)
+            return q
+
+        qb, qt = quantities(base), quantities(tw)
+        if base.torque is not None:
+            t = base.torque[analysis.steady_mask(base.torque["step"], base.proto)]
+            qb["steady torque (N m)"] = (qb["steady torque (N m)"][0], analysis.batch_sem(t["torque"].to_numpy()))
+        for k, (vb, se) in qb.items():
+            vt = qt[k][0]
+            rows.append({"run": base.label, "change": what, "quantity": k, "base": vb, "twin": vt,
+                         "rel_change": (vt - vb) / abs(vb) if vb else np.nan,
+                         "change_over_se": (vt - vb) / se if se else np.nan,
+                         "cost_base_s": _run_cost(base), "cost_twin_s": _run_cost(tw)})
+    return pd.DataFrame(rows)
