@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from compare.io import _cparse
-from compare.io.errors import DumpFormatError
+from compare.io.errors import DumpFormatError, is_number
 
 _TIMESTEP = b"ITEM: TIMESTEP"
 
@@ -442,7 +442,7 @@ def _diagnose(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
         try:
             vals = [float(t) for t in toks]
         except ValueError:
-            bad = next(t for t in toks if not _isfloat(t))
+            bad = next(t for t in toks if not is_number(t))
             raise DumpFormatError(path, f"non-numeric field {bad.decode('latin-1')!r}", frame=info.index,
                                   step=info.step, line=line, hint="the file is damaged") from None
         if not all(math.isfinite(v) for v in vals):
@@ -461,10 +461,3 @@ def _diagnose(path, block: bytes, info: FrameInfo, ncol: int) -> np.ndarray:
                               hint="the frame is truncated or its header is wrong")
     return np.array(rows, dtype=np.float64).reshape(len(rows), ncol)
 
-
-def _isfloat(t: bytes) -> bool:
-    try:
-        float(t)
-        return True
-    except ValueError:
-        return False

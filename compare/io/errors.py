@@ -27,3 +27,12 @@ class DumpFormatError(ValueError):
         if hint:
             msg += " -- " + hint
         super().__init__(msg)
+
+
+def is_number(token: bytes) -> bool:
+    """Whether a dump field parses as a number (used to name the first bad field in an error)."""
+    try:
+        float(token)
+        return True
+    except ValueError:
+        return False

@@ -13,7 +13,7 @@ import os
 import numpy as np
 import pandas as pd
 
-from compare.io.errors import DumpFormatError
+from compare.io.errors import DumpFormatError, is_number
 
 __all__ = ["read_fix_print"]
 
@@ -46,7 +46,7 @@ def read_fix_print(path, columns=None, allow_truncated: bool = False) -> pd.Data
         try:
             vals = [float(t) for t in toks]
         except ValueError:
-            bad = next(t for t in toks if not _isfloat(t)).decode("latin-1")
+            bad = next(t for t in toks if not is_number(t)).decode("latin-1")
             if last_line and not ends_nl and allow_truncated and rows:
                 break
             raise DumpFormatError(path, f"non-numeric field {bad!r} in {s[:80].decode('latin-1')!r}", line=j,
@@ -83,10 +83,3 @@ def read_fix_print(path, columns=None, allow_truncated: bool = False) -> pd.Data
         df["step"] = df["step"].round().astype(np.int64)
     return df
 
-
-def _isfloat(t: bytes) -> bool:
-    try:
-        float(t)
-        return True
-    except ValueError:
-        return False
