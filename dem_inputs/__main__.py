@@ -22,7 +22,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--runs", default="runs", help="runs root (default: runs)")
     r.add_argument("--ranks", type=int, default=None, help="MPI ranks per scene (default: the scene's)")
     r.add_argument("--launcher", default=None,
-                   help='launcher template, e.g. "mpirun -np {ranks}" (default) or "srun -n {ranks}"; "" = none')
+                   help='launcher template, e.g. "mpirun --bind-to none -np {ranks}" (default) or '
+                        '"srun -n {ranks}"; "" = none')
     r.add_argument("--jobs", type=int, default=None, help="scenes run at once (default: min(scenes, cores))")
     r.add_argument("--binary", default=None, help="LIGGGHTS executable (default: $DEM_LIGGGHTS or liggghts)")
     r.add_argument("--replicas", type=int, default=None,

@@ -46,7 +46,10 @@ from .resume import prepare as prepare_resume
 from .resume import prune as prune_restarts
 from .scene import expand_replicas, load_scene, resolve, scene_hash, scene_path, set_replicas
 
-DEFAULT_LAUNCHER = "mpirun -np {ranks}"
+# --bind-to none: OpenMPI binds the ranks of every mpirun from core 0 on, so replicas launched side by side by
+# separate mpiruns would all share core 0 (measured: three single-rank replicas on one of two cores, half the
+# machine idle); unbound, the kernel spreads them. A cluster template (srun) does its own placement.
+DEFAULT_LAUNCHER = "mpirun --bind-to none -np {ranks}"
 DEFAULT_BINARY = "liggghts"
 DECK_NAME = "in.couette"
 RESUME_DECK_NAME = "in.resume"   # written when a killed run is resumed (dem_inputs.resume)
