@@ -53,7 +53,11 @@ def ring_rect_area(r_lo: float, r_hi: float, x0: float, x1: float, y0: float, y1
 
 
 def glued_positions(layer: dict) -> np.ndarray:
-    """(n, 2) plan-view centres of a glued layer (the deck's loop: phi = 2 pi (i + row/2 mod 1) / n_phi)."""
+    """(n, 2) plan-view centres of a glued layer: the random layer's own angles (deck.random_layer), or the
+    lattice's loop (phi = 2 pi (i + row/2 mod 1) / n_phi)."""
+    if layer.get("model") == "random_glued_grains":
+        phi = np.asarray(layer["phi"], float)
+        return np.column_stack([layer["r"] * np.cos(phi), layer["r"] * np.sin(phi)])
     n_phi, n_rows = layer["n_phi"], layer["n_rows"]
     i = np.arange(n_phi * n_rows)
     row = i // n_phi

@@ -135,3 +135,19 @@ def test_prediction_against_liggghts_counts_at_4_ranks(tmp_path):
     assert ave == pytest.approx(pred["mean"], rel=1e-5)           # every grain counted once (quadrature 1e-6)
     assert np.all(np.abs(strips - pred["counts"].ravel()) / pred["mean"] < 0.02), (strips, pred["counts"])  # (b)
     assert pred["imbalance"] > 1.05 and mx / ave > 1.05        # strips over a ring: the middle ones hold more
+
+
+def test_random_glued_walls_are_counted_where_the_deck_puts_them():
+    # the default cell's walls are a seeded random deposit: the layout reads its grains' own angles (a plan at
+    # 2 ranks once failed on the lattice's n_phi key)
+    sc = load_scene("default_1mm")
+    sc["run"]["ranks"] = 2
+    p = plan(sc)
+    assert p["inner_layer"]["model"] == "random_glued_grains" and p["processors"][:2] in ([2, 1], [1, 2])
+    xy = layout.glued_positions(p["inner_layer"])
+    assert xy.shape == (p["inner_layer"]["n"], 2)
+    assert np.allclose(np.hypot(xy[:, 0], xy[:, 1]), p["inner_layer"]["r"])
+    lo, hi = layout.box_xy(p)
+    c = layout.rank_counts(p, layout.uniform_cuts(lo, hi, 2), layout.uniform_cuts(lo, hi, 2))
+    total = p["n_mobile_target"] + p["inner_layer"]["n"] + p["outer_layer"]["n"]
+    assert c.sum() == pytest.approx(total, rel=1e-5) and np.ptp(c) / c.mean() < 0.1   # four balanced quadrants
