@@ -21,7 +21,7 @@ from .observables.fabric import branch_vectors, contact_points
 from .observables.rings import ring_omega
 from .observables.stress import ring_stress
 from .run import Run
-from .stationarity import StationarityError, preparation_stationarity
+from .stationarity import StationarityError, preparation_stationarity, set_verdict
 
 
 def inertial_number(shear_rate: float, d: float, pressure: float, density: float) -> float:
@@ -229,8 +229,9 @@ REPLICA_KEYS = ("inertial_number_wall", "max_overlap_over_d_after_settle", "torq
 
 def replica_table(metas: list[dict], checks: list[dict], keys=REPLICA_KEYS) -> pd.DataFrame:
     """One row per run (replica) with grains, steps, wall time, grain-steps/s, the steady ring profile, the
-    stationarity verdict and `keys` of its checks; then rows "mean" and "scatter" (sample standard deviation)
-    per base scene. Pure: meta.json dicts and checks dicts in."""
+    stationarity verdict (the run's within-run test) and `keys` of its checks; then rows "mean" and "scatter"
+    (sample standard deviation) per base scene, the "mean" row's stationarity the set's verdict
+    (`stationarity.set_verdict`: the test over replicas). Pure: meta.json dicts and checks dicts in."""
 
     rows = []
     for m, c in zip(metas, checks):
@@ -245,16 +246,17 @@ def replica_table(metas: list[dict], checks: list[dict], keys=REPLICA_KEYS) -> p
             row[f"omega_ring{i + 1}_over_wall"] = v
         st = c.get("stationarity", {})
         row["stationary"] = st["verdict"]["stationary"] if "verdict" in st else None
+        row["_stationarity"] = st
         rows.append(row)
     tab = pd.DataFrame(rows)
     out = []
     for base, grp in tab.groupby("base", sort=False):
-        out.append(grp)
-        num = grp.drop(columns=["base", "run", "replica", "stationary"]).apply(pd.to_numeric, errors="coerce")
+        out.append(grp.drop(columns="_stationarity"))
+        num = grp.drop(columns=["base", "run", "replica", "stationary", "_stationarity"]).apply(pd.to_numeric,
+                                                                                                errors="coerce")
         mean, sd = num.mean(), num.std(ddof=1) if len(grp) > 1 else num.mean() * float("nan")
-        known = grp["stationary"].notna().all()
         out.append(pd.DataFrame([{"base": base, "run": "mean", **mean.to_dict(),
-                                  "stationary": bool(grp["stationary"].all()) if known else None},
+                                  "stationary": set_verdict(list(grp["_stationarity"]))["stationary"]},
                                  {"base": base, "run": "scatter", **sd.to_dict()}]))
     return pd.concat(out, ignore_index=True)
 

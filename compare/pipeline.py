@@ -29,7 +29,7 @@ from .sensitivity import sensitivity_table
 from .stress_law import stress_law_check
 from .tracking import m_tracking
 
-CHECKS_VERSION = 2   # bump when compare.checks / compare.stationarity change what they compute
+CHECKS_VERSION = 6   # bump when compare.checks / compare.stationarity change what they compute
 FIT_VERSION = 2   # 2: lmfit, grid held fixed, joint fits
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from . import ensemble, nulls
 from .analysis import RunAnalysis
 from .fit import PARAMS
+from .stationarity import set_verdict
 
 
 def scene_of(ra: RunAnalysis) -> str:
@@ -75,14 +76,10 @@ def group_runs(analysed: list[RunAnalysis]) -> list[Group]:
 
 
 def stationarity(g: Group) -> dict:
-    """The preparation's stationarity over the replicas (compare.stationarity via the checks): stationary
-    only if every replica's test passed; the failing (ring, quantity) pairs per replica."""
-    per = [(ra.checks or {}).get("stationarity", {}) for ra in g.runs]
-    verdicts = [p.get("verdict") for p in per]
-    if any(v is None for v in verdicts):
-        return {"stationary": None, "why": "no stationarity test for some replica (no particle or contact dumps)"}
-    failing = {ra.meta["scene"]["name"]: v["failing"] for ra, v in zip(g.runs, verdicts) if not v["stationary"]}
-    return {"stationary": not failing, "failing": failing, "rule": verdicts[0].get("rule")}
+    """The preparation's stationarity over the replicas (`compare.stationarity.set_verdict` on the checks):
+    the test over replicas from two, the within-run test for one; each replica's own failures beside."""
+    return set_verdict([(ra.checks or {}).get("stationarity", {}) for ra in g.runs],
+                       [ra.meta["scene"]["name"] for ra in g.runs])
 
 
 def replica_numbers(ra: RunAnalysis) -> dict[str, float]:

@@ -12,8 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from . import replicas
+from .checks import replica_table
 from .fit import PAPER
 from .sensitivity import conclusion, quoted_interval, side
+from .stationarity import PROFILE
 
 
 def _f(x, fmt=".3g"):
@@ -147,16 +149,51 @@ def _beats(res, n_rep: int) -> str:
     return {1: "better", -1: "worse", 0: "not distinguishable"}[side(quoted_interval(res, n_rep))]
 
 
+def _failing(f) -> str:
+    return ", ".join(f"{_ring(r)} {q}" for r, q in f)
+
+
+def _ring(r) -> str:
+    """Rings are numbered from 1 at the inner wall in the report; PROFILE rows test the whole profile."""
+    return "profile" if int(r) == PROFILE else f"ring {int(r) + 1}"
+
+
+def _profile_drift(st) -> str:
+    names = {"omega_beyond_ring1": "the flow beyond ring 1", "a_rt_ring_mean": "the ring-mean fabric a_rt"}
+    return "; ".join(f"{names.get(q, q)} {100 * lo:+.0f} % to {100 * hi:+.0f} %"
+                     for q, (lo, hi) in st.get("profile_drift", {}).items())
+
+
 def _stationarity_warning(g) -> str | None:
+    """Red: the preparation's drift test failed (the state is not called steady)."""
     st = replicas.stationarity(g)
     if st.get("stationary") is not False:
         return None
-    fails = "; ".join(f"{name}: " + ", ".join(f"ring {r + 1} {q}" for r, q in f)
-                      for name, f in st["failing"].items())
-    return (f"{g.label}: the preparation did not reach a measured steady state ({fails}; test: {st['rule']}). "
-            "The 'steady state' below is the second half of the same-drive shear before the reversal, not a "
-            "state shown to be stationary; numbers that rest on it (the steady profile, a*, m before the reversal) "
-            "carry that caveat.")
+    where = "over the replicas" if st["test"] == "replicas" else "in the single run"
+    return (f"{g.label}: the preparation did not reach a measured steady state {where} "
+            f"({_failing(st['failing'])}; test: {st['rule']}). The 'steady state' below is the second half of "
+            "the same-drive shear before the reversal, not a state shown to be stationary; numbers that rest on "
+            "it (the steady profile, a*, m before the reversal) carry that caveat.")
+
+
+def _stationarity_sentence(g) -> str:
+    """What the stationarity tests show, for the Verdict: the drift test and how small a drift it excludes."""
+    st = replicas.stationarity(g)
+    if st.get("stationary") is None:
+        return f"The preparation was not tested for a steady state ({st.get('why')})."
+    if st["stationary"] is False:
+        return "The preparation did not reach a measured steady state (the warning above)."
+    how = "over the replicas" if st["test"] == "replicas" else "in the single run, within-run test only"
+    s = (f"The preparation is steady as far as the test sees ({how}: no ring and neither profile measure drifts "
+         "between its last two quarters)")
+    if st.get("within_margin") is None:
+        return s + "."
+    drift = _profile_drift(st)
+    if st["within_margin"]:
+        return s + f", and steady within {100 * st['margin']:.0f} % per quarter ({drift}; 90 % intervals)."
+    return (s + f"; steady within {100 * st['margin']:.0f} % per quarter is not shown ({drift}; 90 % intervals "
+            "from quarter 3 to 4): a drift of that size is not excluded, and the intervals narrow as "
+            "1/sqrt(replicas).")
 
 
 def _section_verdict(doc: Doc, x: _Inputs):
@@ -195,7 +232,7 @@ def _section_verdict(doc: Doc, x: _Inputs):
                                if r.get("delta_aic") not in (None, 0))
             s3 += f"; of the STZ fits with 1/r, 1/r^2 and the measured law, the AIC prefers {best[0]['law']} ({others})"
         s3 += "."
-        doc.p(" ".join([s1, s2, s3]))
+        doc.p(" ".join([s1, s2, s3, _stationarity_sentence(g)]))
         doc.p(f"What the numbers rest on: {_method(g)}. What would change them: more replicas narrow the "
               "intervals (they scale as 1/sqrt(n)); a longer reversal phase gives the relax null and the model more "
               "frames to separate; the sensitivity table below shows whether the m verdict depends on the ring "
@@ -216,22 +253,70 @@ def _section_dem_runs(doc: Doc, x: _Inputs):
     doc.table(["scene", "run", "replica", "mobile grains", "dt (s)", "ranks", "wall time (s)", "grain-steps/s",
                "max overlap / d", "inertial number (inner)"], rows)
     for g in x.groups:
-        st = replicas.stationarity(g)
-        if st.get("stationary") is None:
-            continue
-        doc.p(f"Stationarity of the preparation, {g.label} (per ring, omega and the fabric a_rt, last two quarters "
-              f"of the preparation: {st['rule']}): " + ("stationary in every replica." if st["stationary"] else
-                                                         "NOT stationary, see the warning above."))
-        rows = []
-        for ra in g.runs:
-            for r in (ra.checks or {}).get("stationarity", {}).get("table", []):
-                rows.append([ra.meta["scene"]["name"], int(r["ring"]) + 1, r["quantity"],
-                             _pm(r["mean_q3"], r["sem_q3"]), _pm(r["mean_q4"], r["sem_q4"]),
-                             f"{_f(abs(r['diff']), '.2g')} / {_f(r['tol'], '.2g')}",
-                             ("ok" if r["stationary"] else "FAILS") if r["flowing"] else "not flowing"])
-        if rows:
-            doc.table(["run", "ring", "quantity", "Q3 mean ± se", "Q4 mean ± se", "|Q4 - Q3| / allowed", "test"],
-                      rows)
+        _replica_checks(doc, g)
+        _stationarity_tables(doc, g)
+
+
+def _replica_checks(doc: Doc, g):
+    """Per replica, then mean and scatter: what the DEM cell is (checks.replica_table) and its stress exponent."""
+    if g.n < 2:
+        return
+    tab = replica_table([ra.meta for ra in g.runs], [ra.checks or {} for ra in g.runs])
+    k = [ra.stress_law["k"] if ra.stress_law else np.nan for ra in g.runs]
+    tab["stress exponent k"] = k + [np.nanmean(k), np.nanstd(k, ddof=1) if len(k) > 1 else np.nan]
+    rings = sorted(c for c in tab.columns if c.startswith("omega_ring"))
+    cols = [("n_mobile", "mobile grains", ".0f"), ("steps", "steps", ".0f"),
+            ("wall_time_s", "wall time (s)", ".0f"), ("grain_steps_per_s", "grain-steps/s", ".3g"),
+            ("max_overlap_over_d_after_settle", "max overlap / d", ".2g"),
+            ("inertial_number_wall", "I at the wall", ".2g")] + \
+           [(c, "ring " + c[len("omega_ring"):-len("_over_wall")], ".2g") for c in rings] + \
+           [("stress exponent k", "k", ".3g"), ("torque_end_of_reversal_over_steady", "torque end / steady", ".3g"),
+            ("travel_d_to_95pct_of_steady", "travel to 95 % (d)", ".2g")]
+    doc.p(f"{g.label}, per replica with mean and scatter (sample sd): the cell's checks; rings give the steady "
+          "omega / omega_wall (ring 1 is the slip at the wall layer); 'torque end / steady' is the torque at the "
+          "end of the reversal over the steady one; k from the contact stress.")
+    doc.table(["run"] + [c[1] for c in cols],
+              [[r["run"]] + [_f(r.get(c[0]), c[2]) for c in cols] for r in tab.to_dict(orient="records")])
+
+
+def _stationarity_tables(doc: Doc, g):
+    st = replicas.stationarity(g)
+    if st.get("stationary") is None:
+        doc.p(f"Stationarity of the preparation, {g.label}: not tested ({st.get('why')}).")
+        return
+    verdict = "stationary" if st["stationary"] else "NOT stationary, see the warning above"
+    if st["test"] == "replicas":
+        within = ("not tested (no profile rows)" if st["within_margin"] is None else
+                  ("yes" if st["within_margin"] else "NO") + f" ({_profile_drift(st)}, 90 % intervals)")
+        doc.p(f"Stationarity of the preparation, {g.label}, per ring (omega / omega_wall and the fabric a_rt) and "
+              f"for the profile as a whole (the flow beyond ring 1, the ring-mean fabric; {st['rule']}): "
+              f"{verdict}. Steady within {100 * st['margin']:.0f} % per quarter: {within}. 'resolves' is the "
+              "95 % half-width of the drift, the smallest drift the test sees; 'error / batch error' above 1 "
+              "means the within-run batch errors are too small there (a slow wander), which this test does not "
+              "rely on.")
+        doc.table(["ring", "quantity", "drift Q4 - Q3 ± se", "resolves", "error / batch error", "p (Holm)", "test"],
+                  [[_ring(r["ring"]), r["quantity"], _pm(r["diff"], r["se_diff"], ".2g"), _f(r["tol"], ".2g"),
+                    _f(r["scatter_over_se"], ".2g"), _f(r["p_holm"], ".2g"),
+                    ("ok" if r["stationary"] else "FAILS") if r["flowing"] else "not flowing"] for r in st["table"]])
+        rf = st["replica_failing"]
+        doc.p("Within-run test of each replica (" + st["within_rule"] + "): " +
+              ("passes in every replica." if not rf else
+               "flags " + "; ".join(f"{n}: {_failing(f)}" for n, f in rf.items()) +
+               " (a diagnostic: its batch errors miss a wander slower than a batch, so it flags stationary "
+               "rings too often; the verdict is the test over replicas)."))
+    else:
+        doc.p(f"Stationarity of the preparation, {g.label} (one replica, so the within-run test only: {st['rule']}; "
+              f"its batch errors miss a wander slower than a batch): {verdict}.")
+    rows = []
+    for ra in g.runs:
+        for r in (ra.checks or {}).get("stationarity", {}).get("table", []):
+            rows.append([ra.meta["scene"]["name"], _ring(r["ring"]), r["quantity"],
+                         _pm(r["mean_q3"], r["sem_q3"]), _pm(r["mean_q4"], r["sem_q4"]),
+                         _f(r["tol"], ".2g"), _f(r.get("p_holm"), ".2g"),
+                         ("ok" if r["stationary"] else "FAILS") if r["flowing"] else "not flowing"])
+    if rows:
+        doc.table(["run", "ring", "quantity", "Q3 mean ± se", "Q4 mean ± se", "resolves", "p (Holm)",
+                   "within-run test"], rows)
 
 
 def _section_fit(doc: Doc, x: _Inputs):

@@ -104,13 +104,16 @@ def test_replica_table_pools_replicas_by_base():
     metas = [{"scene": {"name": f"a_r{k}", "base": "a", "replica": k}, "grains": {"n_mobile": 100 + k},
               "total_steps": 1000, "performance": {"wall_time_s": 10.0 * k, "grain_steps_per_s": 1e6}}
              for k in (1, 2, 3)]
+    from test_replica_groups import _prep_checks
     checks = [{"inertial_number_wall": v, "steady_ring_omega_over_wall": [0.5, v],
-               "stationarity": {"verdict": {"stationary": k != 3}}} for k, v in ((1, 0.1), (2, 0.2), (3, 0.3))]
+               **_prep_checks(-0.2 if k == 3 else 0.0, k)} for k, v in ((1, 0.1), (2, 0.2), (3, 0.3))]
     tab = replica_table(metas, checks).set_index("run")
     assert tab.loc["mean", "inertial_number_wall"] == pytest.approx(0.2)
     assert tab.loc["scatter", "inertial_number_wall"] == pytest.approx(0.1)
     assert tab.loc["mean", "omega_ring2_over_wall"] == pytest.approx(0.2) and tab.loc["mean", "n_mobile"] == 102
-    assert not tab.loc["mean", "stationary"] and tab.loc["a_r1", "stationary"]
+    assert tab.loc["a_r1", "stationary"] and not tab.loc["a_r3", "stationary"]    # each run's own test
+    # the set's test asks for a drift common to the replicas: one replica's own drift counts as their scatter
+    assert tab.loc["mean", "stationary"] is True
 
 
 def test_replica_table_does_not_call_an_untested_ensemble_stationary():

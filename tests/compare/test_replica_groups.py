@@ -24,16 +24,41 @@ def test_scale_parameters_get_a_multiplicative_interval_that_stays_positive():
     assert lin.mean == pytest.approx(0.25) and lin.method == "student-t"
 
 
-def test_stationarity_of_a_group_fails_if_any_replica_fails():
-    ok = {"stationarity": {"verdict": {"stationary": True, "failing": [], "rule": "r"}}}
-    bad = {"stationarity": {"verdict": {"stationary": False, "failing": [[1, "a_rt"]], "rule": "r"}}}
-    g = replicas.Group("x", "x", [_ra(checks=ok), _ra(checks=ok)])
-    assert replicas.stationarity(g)["stationary"] is True
-    g.runs.append(_ra(checks=bad))
+def _prep_checks(drift: float, seed: int, fail_within: bool = False) -> dict:
+    """A replica's checks["stationarity"]: the within-run test of a synthetic preparation whose ring 0 drifts."""
+    import pandas as pd
+    from compare.stationarity import stationarity
+    rng = np.random.default_rng(seed)
+    steps = np.arange(80) * 10 + 5
+    t = steps / 800
+    rings = pd.DataFrame({"step": np.tile(steps, 2), "ring": np.repeat([0, 1], 80),
+                          "r_mid": np.repeat([0.02, 0.021], 80),
+                          "omega": -np.concatenate([0.3 + drift * t, 0.1 + 0 * t]) - 0.003 * rng.normal(size=160)})
+    table, verdict = stationarity(rings, None, 0, 800, -1.0)
+    if fail_within:
+        verdict = {**verdict, "stationary": False, "failing": [[1, "omega_over_wall"]]}
+    return {"stationarity": {"verdict": verdict, "table": table.to_dict(orient="records")}}
+
+
+def test_stationarity_of_a_group_is_the_test_over_replicas():
+    g = replicas.Group("x", "x", [_ra(checks=_prep_checks(0.0, k)) for k in range(3)])
     st = replicas.stationarity(g)
-    assert st["stationary"] is False and st["failing"] == {"x_r1": [[1, "a_rt"]]}
+    assert st["stationary"] is True and st["test"] == "replicas" and st["replica_failing"] == {}
+    # one replica's within-run test flags a ring: kept as a diagnostic, the set's verdict stays with the replicas
+    g.runs[2] = _ra(checks=_prep_checks(0.0, 2, fail_within=True))
+    st = replicas.stationarity(g)
+    assert st["stationary"] is True and st["replica_failing"] == {"x_r1": [(1, "omega_over_wall")]}
+    # ring 0 drifts in every replica: the set is not stationary, and says where
+    g = replicas.Group("x", "x", [_ra(checks=_prep_checks(-0.2, k)) for k in range(3)])
+    st = replicas.stationarity(g)
+    assert st["stationary"] is False and st["failing"] == [(0, "omega_over_wall")]
     g.runs.append(_ra())
     assert replicas.stationarity(g)["stationary"] is None
+
+
+def test_a_single_replica_falls_back_to_its_within_run_test():
+    st = replicas.stationarity(replicas.Group("x", "x", [_ra(checks=_prep_checks(-0.2, 0))]))
+    assert st["test"] == "within-run" and st["stationary"] is False and st["failing"] == [(0, "omega_over_wall")]
 
 
 def test_convergence_says_changed_only_beyond_the_scatter():
