@@ -9,8 +9,9 @@ fastest of --repeat each (a shared machine's load moves single timings by tens o
 (b) LIGGGHTS' own "Outpt time" of the full-output run over the rest of its loop time (same process, so
 immune to load; it holds the dump writing and the contact compute that only dumps invoke).
 
-Replicas at once: k 1-rank runs of the same short scene (different seeds) started together; throughput =
-sum of grain-steps / the longest shear loop time. Skin: the 1-rank no-output run at numerics.skin_d values.
+Replicas at once: k 1-rank runs of the same short scene (different seeds) started together; their summed
+shear grain-steps over the wall-clock span of their shear phases (LIGGGHTS' finish-time stamps, 1 s).
+Skin: the 1-rank no-output run at numerics.skin_d values.
 
     python benchmarks/bench_dem.py --out DIR [--scenes default_1mm] [--repeat 2] [--at-once 2 3]
 
@@ -20,8 +21,10 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import datetime
 import json
 import os
+import re
 import sys
 import tempfile
 import time
@@ -63,16 +66,34 @@ def short_scene(name: str, outputs: bool, ranks: int, rep: int = 0, replica: int
     return sc
 
 
+FINISH = re.compile(r"^Loop time of .* finish time (.+)$", re.M)
+
+
+def shear_window(run_dir: Path, phases: list[dict]) -> tuple[float, float]:
+    """Wall-clock (start, end) of a run's shear phases, from LIGGGHTS' "finish time" stamps (1 s resolution):
+    start = the end of the phase before the first shear, end = the end of the last shear phase."""
+    stamps = [datetime.datetime.strptime(s.strip(), "%a %b %d %H:%M:%S %Y").timestamp()
+              for s in FINISH.findall((run_dir / "log.liggghts").read_text())]
+    if len(stamps) != len(phases):
+        raise RuntimeError(f"{run_dir}: {len(stamps)} finish times for {len(phases)} phases")
+    shear = [i for i, p in enumerate(phases) if p["kind"] == "shear"]
+    return stamps[shear[0] - 1], stamps[shear[-1]]
+
+
 def at_once(name: str, k: int, root: Path, rep: int) -> dict:
-    """k 1-rank replicas of the short scene started together: summed grain-steps over the longest loop time."""
+    """k 1-rank replicas of the short scene started together: their summed shear grain-steps over the wall-clock
+    span from the first run's shear start to the last one's shear end. (Summing each run's shear loop over the
+    longest one counted shear phases that did not overlap in time, and came out above two cores' worth; whole
+    runs carry start-up and insertion that overlap differently.)"""
     scenes = [short_scene(name, True, 1, rep, replica=i) for i in range(1, k + 1)]
     for i, sc in enumerate(scenes, 1):
         sc["name"] = f"bench_{name}_r{i}"
     with concurrent.futures.ThreadPoolExecutor(max_workers=k) as ex:
         res = list(ex.map(lambda sc: timed(sc, root, 1), scenes))
-    loop = max(r["shear_loop_s"] for r in res)
-    return {"k": k, "runs": res, "shear_loop_s": loop,
-            "grain_steps_per_s": sum(r["n_mobile"] * r["shear_steps"] for r in res) / loop}
+    win = [shear_window(Path(r["run_dir"]), r["phases"]) for r in res]
+    span = max(e for _, e in win) - min(s for s, _ in win)
+    return {"k": k, "runs": res, "shear_span_s": span, "shear_loop_s": max(r["shear_loop_s"] for r in res),
+            "grain_steps_per_s": sum(r["n_mobile"] * r["shear_steps"] for r in res) / span}
 
 
 def predicted_make_dem(set_name: str, throughput: float) -> dict:
@@ -98,7 +119,8 @@ def timed(scene: dict, root: Path, ranks: int) -> dict:
     steps = sum(p["step_end"] - p["step_start"] for p in shear)
     n = m["grains"]["n_mobile"]
     return {"ranks": ranks, "n_mobile": n, "shear_steps": steps, "shear_loop_s": loop, "shear_outpt_s": outpt,
-            "grain_steps_per_s": n * steps / loop, "total_wall_s": wall,
+            "grain_steps_per_s": n * steps / loop, "total_wall_s": wall, "run_dir": str(run),
+            "phases": [{"name": p["name"], "kind": p["kind"]} for p in m["phases"]],
             "dump_bytes": sum(f.stat().st_size for f in run.rglob("*") if f.is_file() and
                               (f.parent.name == "dump" or f.name == "torque.txt"))}
 
@@ -168,7 +190,9 @@ def main() -> int:
     for name, r in results["scenes"].items():
         for k, v in r.items():
             if k.startswith(("no_outputs_1rank_skin", "at_once_")):
-                lines.append(f"| {name} | {k} | {v['grain_steps_per_s']:.3g} |")
+                ratio = (f" ({v['grain_steps_per_s'] / r['outputs_1rank']['grain_steps_per_s']:.2f} x 1 rank alone)"
+                         if k.startswith("at_once_") else "")
+                lines.append(f"| {name} | {k} | {v['grain_steps_per_s']:.3g}{ratio} |")
     if "make_dem_prediction" in results:
         mp = results["make_dem_prediction"]
         lines.append("")
@@ -177,7 +201,8 @@ def main() -> int:
                      f"{mp['dem_wall_s'] / 60:.1f} min (fill and settle counted at the shear rate).")
     lines.append("")
     lines.append(f"{results['protocol']}; timed: {results['timed']}; fastest of {args.repeat} interleaved runs. "
-                 "Goal: output overhead <= 10 %. "
+                 "Goal: output overhead <= 10 %. At once: a lower bound, the batch's shear phases overlap only "
+                 "partly in so short a protocol (the report's DEM table gives the default set's real runs). "
                  f"Load average at start {results['load_average_start'][0]:.2f} on {os.cpu_count()} cores "
                  "(the 2-rank numbers suffer most from other jobs).")
     (out / "dem.md").write_text("\n".join(lines) + "\n")
