@@ -1,6 +1,6 @@
 """The compiled row kernel: bit-identical to Python's float() (correct rounding), strict on bad rows.
 
-Fails (not skips) when the kernel cannot load: see parse_paths.require_kernel.
+Fails (never skips) when the kernel cannot load: see parse_paths.require_kernel.
 """
 from decimal import Decimal, getcontext
 
@@ -13,8 +13,8 @@ from compare.io.dump_custom import DumpCustomText
 
 
 @pytest.fixture(autouse=True)
-def kernel():
-    require_kernel()
+def kernel(monkeypatch):
+    require_kernel(monkeypatch)
     return _rowparse._kernel
 
 

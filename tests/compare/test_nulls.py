@@ -220,7 +220,14 @@ def test_block_length_and_effective_sample_size_follow_the_memory():
     assert blockboot.effective_sample_size(white) > 700
     b5 = np.median([blockboot.block_length(ar1(rng, 1000, 0.5, 1.0)) for _ in range(20)])
     b9 = np.median([blockboot.block_length(ar1(rng, 1000, 0.9, 1.0)) for _ in range(20)])
-    assert 1.0 < b5 < b9 <= 3.0 * np.sqrt(1000)
+    # Politis-White for AR(1): b = (1.5 G^2 / g0^2)^(1/3) n^(1/3), g0 = (1 + phi) / (1 - phi), G = 2 phi / (1 - phi)^2
+    # (circular blocks): 13.9 for phi = 0.5, 51.2 for phi = 0.9 at n = 1000; the lag-window estimates land within
+    # a factor 1.5 (medians of 20), and the long memory stays below the 3 sqrt(n) = 94.9 cap that would hide it
+    def theory(phi):
+        g0, big_g = (1 + phi) / (1 - phi), 2 * phi / (1 - phi) ** 2
+        return (1.5 * big_g ** 2 / g0 ** 2) ** (1 / 3) * 1000 ** (1 / 3)
+    assert theory(0.5) / 1.5 < b5 < theory(0.5) * 1.5
+    assert theory(0.9) / 1.5 < b9 < min(theory(0.9) * 1.5, 3.0 * np.sqrt(1000))
     # n_eff for AR(1) is n (1 - phi) / (1 + phi): 333 for phi = 0.5
     ne = np.median([blockboot.effective_sample_size(ar1(rng, 1000, 0.5, 1.0)) for _ in range(20)])
     assert 200 < ne < 500

@@ -82,6 +82,8 @@ def _slurm_missing() -> str | None:
 @pytest.fixture(scope="module")
 def slurm():
     """A private one-node Slurm cluster: its own munge socket, config, state and ports; stopped at the end."""
+    if _slurm_missing():
+        pytest.fail(f"CI: {_slurm_missing()}")
     # munged wants every directory on its socket's path world-executable: pytest's tmp dirs are 0700
     d = Path(tempfile.mkdtemp(prefix="dem-slurm-", dir="/tmp"))
     d.chmod(0o755)
@@ -142,7 +144,9 @@ PartitionName=debug Nodes={host} Default=YES MaxTime=INFINITE State=UP OverSubsc
         shutil.rmtree(d, ignore_errors=True)
 
 
-@pytest.mark.skipif(_slurm_missing() is not None, reason=str(_slurm_missing()))
+# Skipped only off CI, where Slurm (a system package that needs root) may be missing and the reason names it;
+# in CI `make setup` installs it, and a missing Slurm fails in the fixture instead.
+@pytest.mark.skipif(_slurm_missing() is not None and not os.environ.get("CI"), reason=str(_slurm_missing()))
 def test_smoke_with_two_replicas_through_a_real_slurm(slurm, tmp_path, monkeypatch):
     from dem_inputs.runner import is_finished
     for k, v in slurm.items():
