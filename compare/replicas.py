@@ -54,6 +54,7 @@ class Group:
         return len(self.runs)
 
     m_track: dict | None = None                  # m tracking of the joint fit, for the figures (None: replicas')
+    preparation: dict | None = None              # stationarity(g), once: the report reads it in three sections
 
 
 def group_runs(analysed: list[RunAnalysis]) -> list[Group]:
@@ -78,8 +79,10 @@ def group_runs(analysed: list[RunAnalysis]) -> list[Group]:
 def stationarity(g: Group) -> dict:
     """The preparation's stationarity over the replicas (`compare.stationarity.set_verdict` on the checks):
     the test over replicas from two, the within-run test for one; each replica's own failures beside."""
-    return set_verdict([(ra.checks or {}).get("stationarity", {}) for ra in g.runs],
-                       [ra.meta["scene"]["name"] for ra in g.runs])
+    if g.preparation is None:
+        g.preparation = set_verdict([(ra.checks or {}).get("stationarity", {}) for ra in g.runs],
+                                    [ra.meta["scene"]["name"] for ra in g.runs])
+    return g.preparation
 
 
 def replica_numbers(ra: RunAnalysis) -> dict[str, float]:

@@ -71,6 +71,21 @@ def mobile_ring(p: dict) -> tuple[float, float]:
     return g["r_mobile_lo"] + p["d_mean"] / 2, g["r_mobile_hi"] - p["d_mean"] / 2
 
 
+def _mobile_in_rects(p: dict, cx: np.ndarray, cy: np.ndarray, n_mobile: int | None, pad: float = 0.0) -> np.ndarray:
+    """Expected mobile grains in each rectangle of the cuts, grown by `pad` on every side (clipped to the box),
+    at the uniform density of the mobile ring: shape (len(cx) - 1, len(cy) - 1)."""
+    n_mobile = p["n_mobile_target"] if n_mobile is None else n_mobile
+    r_lo, r_hi = mobile_ring(p)
+    density = n_mobile / (math.pi * (r_hi**2 - r_lo**2))
+    out = np.zeros((len(cx) - 1, len(cy) - 1))
+    for i in range(len(cx) - 1):
+        for j in range(len(cy) - 1):
+            x0, x1 = max(cx[i] - pad, cx[0]), min(cx[i + 1] + pad, cx[-1])
+            y0, y1 = max(cy[j] - pad, cy[0]), min(cy[j + 1] + pad, cy[-1])
+            out[i, j] = density * ring_rect_area(r_lo, r_hi, x0, x1, y0, y1)
+    return out
+
+
 def rank_counts(p: dict, cuts_x, cuts_y, n_mobile: int | None = None) -> np.ndarray:
     """Expected grains (mobile + glued) owned by each rank, shape (Px, Py), for cuts along x and y.
 
@@ -81,13 +96,7 @@ def rank_counts(p: dict, cuts_x, cuts_y, n_mobile: int | None = None) -> np.ndar
     if cx.ndim != 1 or cy.ndim != 1 or len(cx) < 2 or len(cy) < 2 or np.any(np.diff(cx) <= 0) or \
             np.any(np.diff(cy) <= 0):
         raise ValueError(f"cuts must be increasing and include both box faces: x {cx.tolist()}, y {cy.tolist()}")
-    n_mobile = p["n_mobile_target"] if n_mobile is None else n_mobile
-    r_lo, r_hi = mobile_ring(p)
-    density = n_mobile / (math.pi * (r_hi**2 - r_lo**2))
-    out = np.zeros((len(cx) - 1, len(cy) - 1))
-    for i in range(len(cx) - 1):
-        for j in range(len(cy) - 1):
-            out[i, j] = density * ring_rect_area(r_lo, r_hi, cx[i], cx[i + 1], cy[j], cy[j + 1])
+    out = _mobile_in_rects(p, cx, cy, n_mobile)
     glued = np.vstack([glued_positions(p["inner_layer"]), glued_positions(p["outer_layer"])])
     ix = np.clip(np.searchsorted(cx, glued[:, 0], side="right") - 1, 0, len(cx) - 2)
     iy = np.clip(np.searchsorted(cy, glued[:, 1], side="right") - 1, 0, len(cy) - 2)
@@ -101,18 +110,7 @@ def ghost_counts(p: dict, cuts_x, cuts_y, cutoff: float, n_mobile: int | None = 
     Mobile grains only (the glued layers are a small share); the halo is clipped to the box.
     """
     cx, cy = np.asarray(cuts_x, float), np.asarray(cuts_y, float)
-    n_mobile = p["n_mobile_target"] if n_mobile is None else n_mobile
-    r_lo, r_hi = mobile_ring(p)
-    density = n_mobile / (math.pi * (r_hi**2 - r_lo**2))
-    out = np.zeros((len(cx) - 1, len(cy) - 1))
-    for i in range(len(cx) - 1):
-        for j in range(len(cy) - 1):
-            x0, x1 = max(cx[i] - cutoff, cx[0]), min(cx[i + 1] + cutoff, cx[-1])
-            y0, y1 = max(cy[j] - cutoff, cy[0]), min(cy[j + 1] + cutoff, cy[-1])
-            big = ring_rect_area(r_lo, r_hi, x0, x1, y0, y1)
-            own = ring_rect_area(r_lo, r_hi, cx[i], cx[i + 1], cy[j], cy[j + 1])
-            out[i, j] = density * (big - own)
-    return out
+    return _mobile_in_rects(p, cx, cy, n_mobile, pad=cutoff) - _mobile_in_rects(p, cx, cy, n_mobile)
 
 
 def imbalance(counts: np.ndarray) -> float:

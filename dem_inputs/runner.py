@@ -307,22 +307,19 @@ def _ensure_locked(sc, scene, run_dir, h, p, deck, set_name, version, exe, launc
     (run_dir / "scene.toml").write_text(_scene_text(sc, scene))
     (run_dir / "scene.json").write_text(json.dumps(sc, indent=2, sort_keys=True) + "\n")
     (run_dir / DECK_NAME).write_text(deck)
-    prefix = shlex.split(launcher.format(ranks=ranks)) if launcher.strip() else []
-    stdbuf = shutil.which("stdbuf")
-    # stdbuf: without it LIGGGHTS' error messages can be lost when its output goes to a pipe (docs/liggghts.md).
-    command = ([stdbuf, "-o0", "-e0"] if stdbuf else []) + prefix + [exe, "-in", DECK_NAME]
+    command = _command(launcher, ranks, exe, DECK_NAME)
     meta = _meta(sc, p, h, set_name, version, exe, command, ranks)
     _write_json(run_dir / "meta.json", meta)
 
-    limit = sc["numerics"]["max_timestep_warnings"] if max_timestep_warnings is None else max_timestep_warnings
     st = LogState(source=str(run_dir / "screen.txt"))
-    return _launch(sc, run_dir, p, meta, command, launcher, st, limit, say, "w")
+    return _launch(sc, run_dir, p, meta, command, launcher, st, max_timestep_warnings, say, "w")
 
 
-def _launch(sc, run_dir: Path, p: dict, meta: dict, command: list[str], launcher: str, st: LogState, limit: int,
-            say, mode: str) -> Path:
+def _launch(sc, run_dir: Path, p: dict, meta: dict, command: list[str], launcher: str, st: LogState,
+            max_timestep_warnings: int | None, say, mode: str) -> Path:
     """Run LIGGGHTS in run_dir, following its output into screen.txt (mode "w" new, "a" resumed) and ``st``;
     raise RunError on a failure, else finish the run directory (meta.json, DONE)."""
+    limit = sc["numerics"]["max_timestep_warnings"] if max_timestep_warnings is None else max_timestep_warnings
     t0 = time.monotonic()
     phase_t: dict[str, list[float]] = {}
     failure: str | None = None
@@ -385,6 +382,14 @@ def _launch(sc, run_dir: Path, p: dict, meta: dict, command: list[str], launcher
     return _finish(run_dir, meta, p, st, phase_t, wall)
 
 
+def _command(launcher: str, ranks: int, exe: str, deck: str, *extra: str) -> list[str]:
+    """The launch command: stdbuf (without it LIGGGHTS' error messages can be lost when its output goes to a
+    pipe, docs/liggghts.md), the launcher template for `ranks`, LIGGGHTS on `deck`."""
+    prefix = shlex.split(launcher.format(ranks=ranks)) if launcher.strip() else []
+    stdbuf = shutil.which("stdbuf")
+    return ([stdbuf, "-o0", "-e0"] if stdbuf else []) + prefix + [exe, "-in", deck, *extra]
+
+
 def _processes_in(run_dir: Path) -> list[int]:
     """Ids of processes whose working directory is run_dir (Linux /proc; elsewhere none are seen)."""
     out, target = [], os.path.realpath(run_dir)
@@ -426,19 +431,16 @@ def _resume(sc, run_dir: Path, h: str, p: dict, deck: str, exe: str, launcher: s
         say(f"[{sc['name']}] cannot resume {run_dir}: {e}")
         return None                 # moved aside and redone from step 0
     (run_dir / RESUME_DECK_NAME).write_text(resume_deck(deck, p, step))
-    prefix = shlex.split(launcher.format(ranks=ranks)) if launcher.strip() else []
-    stdbuf = shutil.which("stdbuf")
-    command = ([stdbuf, "-o0", "-e0"] if stdbuf else []) + prefix + [exe, "-in", RESUME_DECK_NAME, "-log", "none"]
+    command = _command(launcher, ranks, exe, RESUME_DECK_NAME, "-log", "none")
     meta.setdefault("resumed", []).append({"from_step": step, "last_logged_step": old.last_step,
                                            "command": command, "kept": kept})
     _write_json(meta_path, meta)
     say(f"[{sc['name']}] resuming {run_dir} from the restart at step {step} (log reached step {old.last_step})")
     with open(screen_path, "a") as fh:
         fh.write(f"\n# dem_inputs: resumed from the restart at step {step}\n")
-    limit = sc["numerics"]["max_timestep_warnings"] if max_timestep_warnings is None else max_timestep_warnings
     st = read_log(screen_path)
     st.source = str(screen_path)
-    return _launch(sc, run_dir, p, meta, command, launcher, st, limit, say, "a")
+    return _launch(sc, run_dir, p, meta, command, launcher, st, max_timestep_warnings, say, "a")
 
 
 def _finish(run_dir: Path, meta: dict, p: dict, st: LogState, phase_t: dict, wall: float) -> Path:

@@ -45,15 +45,14 @@ def test_stationarity_of_a_group_is_the_test_over_replicas():
     st = replicas.stationarity(g)
     assert st["stationary"] is True and st["test"] == "replicas" and st["replica_failing"] == {}
     # one replica's within-run test flags a ring: kept as a diagnostic, the set's verdict stays with the replicas
-    g.runs[2] = _ra(checks=_prep_checks(0.0, 2, fail_within=True))
+    g = replicas.Group("x", "x", g.runs[:2] + [_ra(checks=_prep_checks(0.0, 2, fail_within=True))])
     st = replicas.stationarity(g)
     assert st["stationary"] is True and st["replica_failing"] == {"x_r1": [(1, "omega_over_wall")]}
     # ring 0 drifts in every replica: the set is not stationary, and says where
     g = replicas.Group("x", "x", [_ra(checks=_prep_checks(-0.2, k)) for k in range(3)])
     st = replicas.stationarity(g)
     assert st["stationary"] is False and st["failing"] == [(0, "omega_over_wall")]
-    g.runs.append(_ra())
-    assert replicas.stationarity(g)["stationary"] is None
+    assert replicas.stationarity(replicas.Group("x", "x", g.runs + [_ra()]))["stationary"] is None
 
 
 def test_a_single_replica_falls_back_to_its_within_run_test():
