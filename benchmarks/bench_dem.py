@@ -33,10 +33,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dem_inputs.log import read_log
 from dem_inputs import ensure_run
-from dem_inputs.runner import plan_runs
 from dem_inputs.deck import plan
+from dem_inputs.log import read_log
+from dem_inputs.runner import plan_runs
 from dem_inputs.scene import SCENES_DIR, replica_seeds, validate
 
 SHORT = [("fill", "fill", 0, 0.3), ("settle", "settle", 0, 0.1), ("prepare", "shear", -1, 0.3),

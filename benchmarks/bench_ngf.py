@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import ngf  # noqa: E402
-from compare.ngf_fit import fit_ngf, predict_steady  # noqa: E402
+from compare.models.ngf_fit import fit_ngf, predict_steady  # noqa: E402
 
 PRM = ngf.Params(d=1e-3, rho=2500.0)
 CELL = ngf.Cell(0.013, 0.027)

@@ -238,9 +238,9 @@ def kernel_compile(tmp: Path, repeat: int) -> dict:
 def cache_ratio(path: Path, tmp: Path, repeat: int) -> dict:
     """A rings table built by parsing the text dump vs re-reading its columnar cache."""
     sys.path.insert(0, str(ROOT))
-    from compare import tables
     from compare.geometry import Cell
     from compare.io import open_particles
+    from compare.runs import tables
     cell = Cell((0.0, 0.0), 0.005, 0.03)
     rg = cell.rings(6)
     t0 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Benchmark of the sensitivity table (compare.sensitivity) on the smoke run.
+"""Benchmark of the sensitivity table (compare.study.sensitivity) on the smoke run.
 
 Times, in one process on a copy of the smoke run whose table cache is empty:
 - baseline: one ``nulls.skill_scores`` on the primary m series (the bootstrap of one row);
@@ -24,9 +24,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from compare import nulls, sensitivity
 from compare.pipeline import Timer, analyse_run
-from compare.run import open_run
+from compare.runs.run import open_run
+from compare.stats import nulls
+from compare.study import sensitivity
 from dem_inputs import ensure_run
 
 REPO = Path(__file__).resolve().parents[1]

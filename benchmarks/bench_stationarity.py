@@ -20,7 +20,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from compare.stationarity import ensemble_stationarity, stationarity  # noqa: E402
+from compare.stats.stationarity import ensemble_stationarity, stationarity  # noqa: E402
 
 OMEGA_WALL = -0.1
 N_RINGS, FRAMES_PER_QUARTER, N_REP = 6, 30, 3

@@ -1,17 +1,15 @@
 """Analysis of LIGGGHTS Couette runs against the STZ model.
 
-Layout (the pipeline, left to right):
+Layers, bottom to top; a module imports only from its own layer and the ones above it in this list
+(tests/test_layering.py enforces the order):
     compare.io           one reader module per LIGGGHTS format (the only code that opens dumps)
     compare.geometry     the cell: centre, radii, rings, cylindrical basis
-    compare.run          a finished run directory (meta.json) as the analysis sees it
     compare.observables  pure functions on arrays: ring kinematics, torque, fabric, stress
-    compare.tables       tidy tables per run, cached
-    compare.analysis     protocol, steady state, fit data and the paper's observations from the tables
-    compare.estimates    the paper's section-IV steady-state estimates
-    compare.fit          the STZ fit (model, data, minimiser, result)
-    compare.fabric_to_m, compare.tracking   m_DEM = a_rt / a* and how well m follows it
-    compare.stress_law, compare.error_cost  sigma_rtheta(r) against eq. 15; error against run time
-    compare.figures, compare.report         paper-style figures; Markdown and HTML report
+    compare.stats        statistics on arrays: ensemble intervals, block bootstrap, null models, stationarity
+    compare.runs         one run directory: run + metadata, tidy tables (cached), protocol and windows, checks
+    compare.models       STZ fit, section-IV estimates, NGF fit, STZ vs NGF, stress law, fabric-to-m, m tracking
+    compare.study        one run's analysis, groups of replicas, sensitivity, error against run time
+    compare.report       figures and the Markdown/HTML report
     compare.pipeline     the one place that orchestrates stages and caches
     compare.commands     the command line, one module per subcommand
 """

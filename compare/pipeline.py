@@ -4,7 +4,7 @@ The stages' computations live in their own modules (analysis, fit, tracking, str
 figures, report); this module only sequences them, caches and times them.
 
 Each stage's result is cached by its inputs: DEM runs by scene hash (dem_inputs), tables by dump files and
-options (compare.tables), the fit by a hash of its data and options (here). Figures and the report are
+options (compare.runs.tables), the fit by a hash of its data and options (here). Figures and the report are
 cheap and always redrawn. Stage wall times go into the report.
 """
 from __future__ import annotations
@@ -19,17 +19,21 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import analysis, figures, models, replicas, report
-from .analysis import RunAnalysis
-from .checks import run_checks
+from compare.models import contest as models
+from compare.models.stress_law import stress_law_check
+from compare.models.stz_fit import FitError, FitResult, chi2, fit, initial_estimates
+from compare.models.tracking import m_tracking
+from compare.report import document as report
+from compare.report import figures
+from compare.runs import protocol
+from compare.runs.checks import run_checks
+from compare.study import analysis, replicas
+from compare.study.analysis import RunAnalysis
+from compare.study.error_cost import dem_error_cost, solver_error_cost
+from compare.study.sensitivity import sensitivity_table
 from dem_inputs.meta import atomic_write_text
-from .error_cost import dem_error_cost, solver_error_cost
-from .fit import FitError, FitResult, chi2, fit, initial_estimates
-from .sensitivity import sensitivity_table
-from .stress_law import stress_law_check
-from .tracking import m_tracking
 
-CHECKS_VERSION = 6   # bump when compare.checks / compare.stationarity change what they compute
+CHECKS_VERSION = 6   # bump when compare.runs.checks / compare.stats.stationarity change what they compute
 FIT_VERSION = 2   # 2: lmfit, grid held fixed, joint fits
 
 
@@ -54,8 +58,8 @@ def _label(meta: dict) -> str:
     return f"d = {d * 1e3:g} mm, gap {(g['r_out'] - g['r_in']) / d:.0f} d"
 
 
-def load_tables(run, n_rings: int, proto: analysis.Protocol) -> dict:
-    from . import tables
+def load_tables(run, n_rings: int, proto: protocol.Protocol) -> dict:
+    from compare.runs import tables
 
     dumps = run.meta["dumps"]
     rev = proto.phases[proto.i_rev]
@@ -83,7 +87,7 @@ def _fit_key(datas, options: dict, starts) -> str:
 
 
 def cached_fit(datas, starts: list[dict], cache_dir: Path, options: dict) -> FitResult:
-    """`compare.fit.fit` of one run's data (or a joint fit of several), cached by its inputs."""
+    """`compare.models.stz_fit.fit` of one run's data (or a joint fit of several), cached by its inputs."""
     key = _fit_key(datas, options, starts)
     path = cache_dir / f"fit-{key}.json"
     if path.exists():
@@ -94,7 +98,7 @@ def cached_fit(datas, starts: list[dict], cache_dir: Path, options: dict) -> Fit
 
 
 def cached_checks(run) -> dict:
-    """compare.checks on a finished run, written to analysis/checks.json and keyed by the run's DONE hash."""
+    """compare.runs.checks on a finished run, written to analysis/checks.json and keyed by the run's DONE hash."""
     path = Path(run.path) / "analysis" / "checks.json"
     key = f"{(Path(run.path) / 'DONE').read_text().strip()} v{CHECKS_VERSION}"   # the run and the checks' code
     if path.exists():
@@ -110,11 +114,11 @@ def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalys
     meta = run.meta
     with timer("checks"):
         checks = {**meta.get("checks", {}), **cached_checks(run)}
-    proto = analysis.protocol_of(meta)
-    cell = analysis.stz_cell(meta)
+    proto = protocol.protocol_of(meta)
+    cell = protocol.stz_cell(meta)
     with timer("tables"):
         tb = load_tables(run, n_rings, proto)
-    steady = analysis.steady_profile(tb["rings"], meta, proto)
+    steady = protocol.steady_profile(tb["rings"], meta, proto)
     ra = RunAnalysis(name=meta["scene"]["name"], label=_label(meta), run=run, meta=meta, proto=proto, cell=cell,
                      rings=tb["rings"], steady=steady, disp=tb["disp"], torque=tb["torque"], fabric=tb["fabric"],
                      stress=tb["stress"], checks=checks)
@@ -207,7 +211,7 @@ def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options:
 def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None, timer: Timer | None = None,
                  bench_dir: Path | None = None) -> Path:
     """Tables, fits, m vs fabric per replica; then per scene across its replicas; figures and report."""
-    from .run import open_run
+    from compare.runs.run import open_run
 
     timer = timer or Timer()
     fit_options = fit_options or {}

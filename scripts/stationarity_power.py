@@ -4,7 +4,7 @@
 
 For each length L (d of wall travel from the start of the preparation) the replicas' preparations are treated
 as if they had ended at L, and both tests run on that window: the within-run test per replica and the test
-over replicas (compare.stationarity). Early windows hold the build-up of the flow profile and of the fabric
+over replicas (compare.stats.stationarity). Early windows hold the build-up of the flow profile and of the fabric
 (a_rt grows for about 1.5 d), so a test with teeth fails there; the full preparation is the run's own verdict.
 Prints one line per length: the failing (ring, quantity) pairs of the set test and how many replicas fail
 their within-run test. Reuses the finished runs of `make dem` (runs what is missing); needs particle and
@@ -18,9 +18,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from compare import tables  # noqa: E402
-from compare.run import open_run  # noqa: E402
-from compare.stationarity import PROFILE, ensemble_stationarity, preparation_window, stationarity  # noqa: E402
+from compare.runs import tables  # noqa: E402
+from compare.runs.run import open_run  # noqa: E402
+from compare.stats.stationarity import PROFILE, ensemble_stationarity, preparation_window, stationarity  # noqa: E402
 from dem_inputs import ensure_runs  # noqa: E402
 
 

@@ -47,3 +47,55 @@ def test_the_walker_sees_lazy_imports(tmp_path):
 def test_compare_uses_both_lower_packages():
     used = set().union(*(imports_of(p) for p in modules("compare")))
     assert {"dem_inputs", "stz"} <= used
+
+
+# Inside compare/: each layer imports only from itself and the layers below (the map in compare/__init__.py).
+LAYERS = {"io": 0, "geometry": 0, "observables": 1, "stats": 2, "runs": 3, "models": 4, "study": 5, "report": 6,
+          "pipeline": 7, "commands": 8, "__main__": 9, "__init__": 9}
+
+
+def compare_layer_of(dotted: str) -> str:
+    """'compare.models.stz_fit' -> 'models'; 'compare' alone -> '__init__'."""
+    parts = dotted.split(".")
+    return parts[1] if len(parts) > 1 else "__init__"
+
+
+def compare_imports_of(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), str(path))
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.split(".")[0] == "compare"}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
+                and node.module.split(".")[0] == "compare":
+            mods = [node.module] if node.module != "compare" else [f"compare.{a.name}" for a in node.names]
+            out |= set(mods)
+    return out
+
+
+def test_compare_modules_import_absolutely():
+    rel = [str(p.relative_to(REPO)) for p in modules("compare")
+           if any(isinstance(n, ast.ImportFrom) and n.level > 0 for n in ast.walk(ast.parse(p.read_text())))]
+    assert not rel, f"relative imports hide the layer a module reaches into: {rel}"
+
+
+def test_compare_layers_import_downwards():
+    bad = []
+    for p in modules("compare"):
+        own = compare_layer_of("compare." + ".".join(p.relative_to(REPO / "compare").with_suffix("").parts))
+        for dotted in compare_imports_of(p):
+            other = compare_layer_of(dotted)
+            if LAYERS[other] > LAYERS[own]:
+                bad.append(f"{p.relative_to(REPO)} ({own}) imports {dotted} ({other})")
+    assert not bad, "compare/ imports must point down the layers:\n" + "\n".join(bad)
+
+
+def test_every_compare_module_has_a_layer():
+    tops = {p.relative_to(REPO / "compare").parts[0].removesuffix(".py") for p in modules("compare")}
+    assert tops <= set(LAYERS), f"add {sorted(tops - set(LAYERS))} to LAYERS and to the map in compare/__init__.py"
+
+
+def test_the_layer_walker_sees_upward_imports(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text("from compare import pipeline\nfrom compare.study.analysis import RunAnalysis\n")
+    assert {compare_layer_of(d) for d in compare_imports_of(f)} == {"pipeline", "study"}

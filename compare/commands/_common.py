@@ -58,7 +58,7 @@ def cell_and_rings(args):
 
 
 def open_run_arg(args):
-    from compare.run import open_run
+    from compare.runs.run import open_run
     return open_run(args.run, allow_unfinished=args.allow_unfinished, allow_truncated=args.allow_truncated)
 
 
@@ -68,7 +68,7 @@ def need_inputs(args):
 
 
 def emit(df, out: str) -> int:
-    from compare.tables import write_table
+    from compare.runs.tables import write_table
     if out == "-":
         try:
             df.to_csv(sys.stdout, index=False, float_format="%.10g")
@@ -83,7 +83,7 @@ def emit(df, out: str) -> int:
 def guarded(fn):
     """Run a command body; known input errors become one line on stderr and exit code 1."""
     from compare.io.errors import DumpFormatError
-    from compare.run import RunError
+    from compare.runs.run import RunError
 
     def wrapper(args):
         warnings.simplefilter("default")

@@ -6,12 +6,12 @@
 from __future__ import annotations
 
 from compare.commands._common import (
-    names,
     add_common_arguments,
     add_geometry_arguments,
     cell_and_rings,
     emit,
     guarded,
+    names,
     need_inputs,
     open_run_arg,
 )
@@ -33,8 +33,8 @@ def add_arguments(parser):
 
 @guarded
 def run(args) -> int:
-    from compare import tables
     from compare.io.series import open_particles
+    from compare.runs import tables
     if args.run:
         r = open_run_arg(args)
         start = args.start_step

@@ -9,13 +9,13 @@
 from __future__ import annotations
 
 from compare.commands._common import (
-    names,
     add_common_arguments,
     add_contact_keywords,
     add_geometry_arguments,
     cell_and_rings,
     emit,
     guarded,
+    names,
     need_inputs,
     open_run_arg,
 )
@@ -38,8 +38,8 @@ def add_arguments(parser):
 
 @guarded
 def run(args) -> int:
-    from compare import tables
     from compare.io.series import open_contacts, open_particles
+    from compare.runs import tables
     if args.run:
         r = open_run_arg(args)
         return emit(tables.fabric(r, args.n_rings, args.weighting, args.strong), args.out)

@@ -7,7 +7,6 @@ import sys
 
 from compare.commands._common import parse_fixed, read_csv_columns
 
-
 HELP = ("Fit nonlocal granular fluidity (Kamrin & Koval 2012; Henann & Kamrin 2013) to the steady ring angular "
         "velocities of a Couette run. Steady frames: the rows with step in --steps FIRST:LAST (inclusive), or "
         "every row of --rings if --steps is not given; each ring's omega is averaged over them. The stress: "
@@ -55,7 +54,7 @@ def _steps(text):
 
 
 def run(args) -> int:
-    from compare.ngf_fit import PARAMS, NGFFitError, fit_ngf, steady_rings
+    from compare.models.ngf_fit import PARAMS, NGFFitError, fit_ngf, steady_rings
 
     try:
         fixed = parse_fixed(args.fix, PARAMS)

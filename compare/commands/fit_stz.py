@@ -6,7 +6,6 @@ import sys
 
 from compare.commands._common import parse_fixed, read_csv_columns
 
-
 HELP = ("Fit the STZ model (lam, gamma, zeta, mu_over_sf) to ring displacements after a shear reversal, "
         "optionally with the normalised torque. The material is taken as prepared by steady shear in the "
         "negative direction (--prep-theta rad of it), then reversed.")
@@ -31,7 +30,7 @@ def add_arguments(p):
 
 def run(args) -> int:
     import stz
-    from compare.fit import PARAMS, FitData, FitError, fit, initial_estimates
+    from compare.models.stz_fit import PARAMS, FitData, FitError, fit, initial_estimates
 
     try:
         fixed = parse_fixed(args.fix, PARAMS)

@@ -18,7 +18,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from compare.fit import FitError
+    from compare.models.stz_fit import FitError
     from compare.pipeline import run_pipeline
 
     try:

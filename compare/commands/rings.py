@@ -33,8 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser):
 
 @guarded
 def run(args) -> int:
-    from compare import tables
     from compare.io.series import open_particles
+    from compare.runs import tables
     if args.run:
         r = open_run_arg(args)
         return emit(tables.rings(r, args.n_rings), args.out)

@@ -29,8 +29,8 @@ def add_arguments(parser):
 
 @guarded
 def run(args) -> int:
-    from compare import tables
     from compare.io.series import open_contacts
+    from compare.runs import tables
     if args.run:
         r = open_run_arg(args)
         return emit(tables.stress(r, args.n_rings), args.out)

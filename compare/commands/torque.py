@@ -7,11 +7,11 @@
 from __future__ import annotations
 
 from compare.commands._common import (
-    floats,
-    names,
     add_common_arguments,
     emit,
+    floats,
     guarded,
+    names,
     need_inputs,
     open_run_arg,
 )
@@ -37,10 +37,10 @@ def add_arguments(parser):
 def run(args) -> int:
     import pandas as pd
 
-    from compare import tables
     from compare.io.fix_print import read_fix_print
     from compare.io.series import expand_paths
     from compare.observables.torque import normalised_torque, steady_torque
+    from compare.runs import tables
     if args.run:
         r = open_run_arg(args)
         df = tables.torque(r)

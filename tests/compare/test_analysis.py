@@ -3,7 +3,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare import analysis
+from compare.runs import protocol
+from compare.study import analysis
 
 OMEGA = 0.5
 
@@ -26,7 +27,7 @@ def _meta(drive_first=-1):
 
 def test_protocol_segments_reversal_and_sign():
     for first in (-1, 1):
-        p = analysis.protocol_of(_meta(first))
+        p = protocol.protocol_of(_meta(first))
         assert [ph["name"] for ph in p.phases][0] == "prepare"     # fill dropped
         assert p.phases[p.i_rev]["name"] == "reverse" and p.sign == -first
         # in the paper's frame the preparation is always negative and the reversal positive
@@ -41,13 +42,13 @@ def test_a_run_without_reversal_is_refused():
     m = _meta()
     m["phases"] = m["phases"][:4]
     with pytest.raises(ValueError, match="no reversal"):
-        analysis.protocol_of(m)
+        protocol.protocol_of(m)
 
 
 def test_steady_mask_is_the_second_half_of_prepare_and_restart():
-    p = analysis.protocol_of(_meta())
+    p = protocol.protocol_of(_meta())
     steps = np.arange(0, 8001, 100)
-    got = steps[analysis.steady_mask(steps, p)]
+    got = steps[protocol.steady_mask(steps, p)]
     assert got.tolist() == list(range(1600, 2001, 100)) + list(range(3600, 4001, 100))
 
 
@@ -70,12 +71,12 @@ def test_observations_are_the_same_for_a_mirrored_protocol():
     obs = []
     for first in (-1, 1):
         m, tq = _torque(first)
-        p = analysis.protocol_of(m)
+        p = protocol.protocol_of(m)
         rings = pd.DataFrame({"step": [1900, 1900, 5050, 5050], "time": [1.9, 1.9, 5.05, 5.05], "ring": [0, 1, 0, 1],
                               "r_mid": [0.012, 0.014] * 2,
                               "omega": [first * 0.1 * OMEGA, first * 0.001 * OMEGA, -first * 0.2 * OMEGA,
                                         -first * 0.01 * OMEGA]})
-        steady = analysis.steady_profile(rings, m, p)
+        steady = protocol.steady_profile(rings, m, p)
         np.testing.assert_allclose(steady["omega_norm"], [0.1, 0.001])
         o = analysis.observations(rings, tq, m, p, steady, window_d=1.0)
         obs.append(o)

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from compare.geometry import Rings
-from compare.checks import contact_pressure, inertial_number, overlap_over_own_d
+from compare.runs.checks import contact_pressure, inertial_number, overlap_over_own_d
 
 
 class _Frame:
@@ -45,8 +45,8 @@ def test_inertial_number():
 
 
 def test_run_checks_on_the_smoke_run(smoke_run):
-    from compare.checks import run_checks
-    from compare.run import open_run
+    from compare.runs.checks import run_checks
+    from compare.runs.run import open_run
 
     chk = run_checks(open_run(smoke_run))
     assert 0 < chk["max_overlap_over_d"] < 0.2
@@ -57,7 +57,7 @@ def test_run_checks_on_the_smoke_run(smoke_run):
 
 
 def test_inertial_numbers_at_the_wall_and_per_ring():
-    from compare.checks import inertial_numbers
+    from compare.runs.checks import inertial_numbers
     r_mid = np.array([0.021, 0.023, 0.025])
     omega = np.array([0.5, 0.3, 0.1])            # linear in r: d omega / dr = -100 /s/m
     pressure = np.array([100.0, 100.0, 0.0])     # no contact in ring 3
@@ -69,8 +69,8 @@ def test_inertial_numbers_at_the_wall_and_per_ring():
 
 
 def test_run_checks_give_the_wall_inertial_number(smoke_run):
-    from compare.checks import run_checks
-    from compare.run import open_run
+    from compare.runs.checks import run_checks
+    from compare.runs.run import open_run
 
     chk = run_checks(open_run(smoke_run))
     assert 0 < chk["inertial_number_wall"] < 0.5
@@ -82,7 +82,7 @@ def test_run_checks_give_the_wall_inertial_number(smoke_run):
 
 
 def test_torque_recovery_finds_the_travel_to_95_percent():
-    from compare.checks import torque_recovery
+    from compare.runs.checks import torque_recovery
     spd = 100.0                                           # steps per d of wall travel
     before = {"step_start": 0, "step_end": 400, "drive": -1, "wall_travel_d": 4.0}
     rev = {"step_start": 400, "step_end": 1000, "drive": 1, "wall_travel_d": 6.0}
@@ -100,7 +100,7 @@ def test_torque_recovery_finds_the_travel_to_95_percent():
 
 
 def test_replica_table_pools_replicas_by_base():
-    from compare.checks import replica_table
+    from compare.runs.checks import replica_table
     metas = [{"scene": {"name": f"a_r{k}", "base": "a", "replica": k}, "grains": {"n_mobile": 100 + k},
               "total_steps": 1000, "performance": {"wall_time_s": 10.0 * k, "grain_steps_per_s": 1e6}}
              for k in (1, 2, 3)]
@@ -117,7 +117,7 @@ def test_replica_table_pools_replicas_by_base():
 
 
 def test_replica_table_does_not_call_an_untested_ensemble_stationary():
-    from compare.checks import replica_table
+    from compare.runs.checks import replica_table
     metas = [{"scene": {"name": f"a_r{k}", "base": "a", "replica": k}, "grains": {"n_mobile": 1},
               "total_steps": 1, "performance": {}} for k in (1, 2)]
     tab = replica_table(metas, [{"stationarity": {"error": "too few frames"}}, {}]).set_index("run")

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from compare.error_cost import solver_error_cost, window_scatter
+from compare.study.error_cost import solver_error_cost, window_scatter
 
 
 def test_window_scatter_of_white_noise_falls_as_one_over_root_L():

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 import stz
-from compare import estimates
-from compare.fabric_to_m import a_star_from_steady, a_star_from_transient, m_steady
-from compare.tracking import agreement, sign_change_travel
+from compare.models import estimates
+from compare.models.fabric_to_m import a_star_from_steady, a_star_from_transient, m_steady
+from compare.models.tracking import agreement, sign_change_travel
 
 CELL = stz.CouetteCell(r_in=0.102, r_out=0.146)
 LAW = estimates.law_params("1/r")

@@ -9,14 +9,14 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from figure_checks import _finite_artists
 from matplotlib.collections import PolyCollection
 
-from compare import figures
-from compare.error_cost import dem_error_cost, solver_error_cost
-from compare.figures import Group
 from compare.pipeline import Timer, analyse_run
-from compare.run import open_run
-from figure_checks import _finite_artists
+from compare.report import figures
+from compare.report.figures import Group
+from compare.runs.run import open_run
+from compare.study.error_cost import dem_error_cost, solver_error_cost
 
 C = 1.5
 SD_OF_PAIR = abs(C - 1.0) / np.sqrt(2.0)     # sd (ddof 1) of {y, C y} per unit |y|
@@ -145,7 +145,7 @@ def test_every_figure_draws_finite_data_and_says_how_many_replicas(ra):
     groups = [Group([ra, scaled(ra)], label="pair"), [ra]]
     drawn = {key: fig for key, _, fig in figures.draw_all(groups, solver_error_cost(rtols=(1e-3, 1e-5)),
                                                          dem_error_cost(ra))}
-    # fig7 (STZ vs NGF) needs the groups' model comparison (compare.models), which these groups do not carry
+    # fig7 (STZ vs NGF) needs the groups' model comparison (compare.models.contest), which these groups do not carry
     assert all(fig is not None for key, fig in drawn.items() if key != "fig7") and drawn.pop("fig7") is None
     for key, fig in drawn.items():
         for ax in fig.axes:

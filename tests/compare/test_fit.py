@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 import stz
-from compare import estimates
-from compare.fit import FitData, FitError, fit, initial_estimates, predict
+from compare.models import estimates
+from compare.models.stz_fit import FitData, FitError, fit, initial_estimates, predict
 
 CELL = stz.CouetteCell(r_in=0.102, r_out=0.146)
 TRUE = {"lam": 0.04, "gamma": 18000.0, "zeta": 100.0, "mu_over_sf": 100.0}

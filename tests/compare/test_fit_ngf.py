@@ -9,8 +9,17 @@ import pandas as pd
 import pytest
 
 import ngf
-from compare.ngf_fit import (NGFFit, NGFFitError, compare_models, fit_ngf, predict_reversal_ngf, predict_steady,
-                             recovery_length, steady_residuals, steady_rings)
+from compare.models.ngf_fit import (
+    NGFFit,
+    NGFFitError,
+    compare_models,
+    fit_ngf,
+    predict_reversal_ngf,
+    predict_steady,
+    recovery_length,
+    steady_residuals,
+    steady_rings,
+)
 
 R_IN, R_OUT, D, RHO, P = 0.013, 0.027, 1e-3, 2500.0, 40.0
 CELL = ngf.Cell(R_IN, R_OUT)

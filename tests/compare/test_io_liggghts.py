@@ -10,7 +10,6 @@ import subprocess
 import numpy as np
 import pytest
 
-from compare import tables
 from compare.geometry import Cell
 from compare.io import (
     DumpCustomBinary,
@@ -20,6 +19,7 @@ from compare.io import (
     open_particles,
     read_fix_print,
 )
+from compare.runs import tables
 
 COLS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
 KW_TYPED = ["contactPoint", "pos", "delta", "force", "id"]     # typed out of order on purpose

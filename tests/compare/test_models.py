@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from compare import models
+from compare.models import contest as models
 from compare.pipeline import Timer, analyse_run
-from compare.run import open_run
+from compare.runs.run import open_run
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""compare.nulls and compare.blockboot: null models for m against the fabric, skill scores, block bootstrap.
+"""compare.stats.nulls and compare.stats.blockboot: null models for m against the fabric, skill scores, block bootstrap.
 
 Synthetic data with a known truth throughout (fixed seeds): m follows a relaxation in the local strain,
 plus AR(1) noise of known size and memory, the kind of frame-to-frame correlation dump frames have.
@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from compare import blockboot, nulls
+from compare.stats import blockboot, nulls
 
 N_FRAMES, N_RINGS = 30, 6
 

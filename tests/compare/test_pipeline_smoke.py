@@ -1,12 +1,12 @@
 """The analysis chain on a real smoke-scene run: tables, fit, m vs fabric, figures, report."""
 import numpy as np
 import pytest
-
-from compare import figures
-from compare.error_cost import dem_error_cost, solver_error_cost
-from compare.pipeline import Timer, analyse_run, build_report
-from compare.run import open_run
 from figure_checks import _finite_artists
+
+from compare.pipeline import Timer, analyse_run, build_report
+from compare.report import figures
+from compare.runs.run import open_run
+from compare.study.error_cost import dem_error_cost, solver_error_cost
 
 
 @pytest.fixture(scope="module")

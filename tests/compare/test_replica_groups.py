@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from compare import replicas
+from compare.study import replicas
 
 
 def _ra(meta_extra=None, checks=None):
@@ -27,7 +27,8 @@ def test_scale_parameters_get_a_multiplicative_interval_that_stays_positive():
 def _prep_checks(drift: float, seed: int, fail_within: bool = False) -> dict:
     """A replica's checks["stationarity"]: the within-run test of a synthetic preparation whose ring 0 drifts."""
     import pandas as pd
-    from compare.stationarity import stationarity
+
+    from compare.stats.stationarity import stationarity
     rng = np.random.default_rng(seed)
     steps = np.arange(80) * 10 + 5
     t = steps / 800

@@ -11,10 +11,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare import nulls, sensitivity
-from compare.ensemble import Interval
 from compare.pipeline import Timer, analyse_run
-from compare.run import open_run
+from compare.runs.run import open_run
+from compare.stats import nulls
+from compare.stats.ensemble import Interval
+from compare.study import sensitivity
 
 N_BOOT = 200          # the default is 500; fewer keep the test short, the machinery is the same
 FINITE = ["n_frames", "a_star", "a_star_lo", "a_star_hi", "pearson_r", "rms", "eps_c"] + \

@@ -1,12 +1,21 @@
-"""compare.stationarity on synthetic ring and fabric series whose truth is known."""
+"""compare.stats.stationarity on synthetic ring and fabric series whose truth is known."""
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from compare.stationarity import (PROFILE, StationarityError, ensemble_stationarity, holm, preparation_window,
-                                  quarter_of, satterthwaite, set_verdict, stationarity)
+from compare.stats.stationarity import (
+    PROFILE,
+    StationarityError,
+    ensemble_stationarity,
+    holm,
+    preparation_window,
+    quarter_of,
+    satterthwaite,
+    set_verdict,
+    stationarity,
+)
 
 OMEGA_WALL = -0.1          # rad/s, a negative preparation
 
@@ -16,7 +25,7 @@ def _tables(levels, drift=(0.0, 0.0, 0.0), frames=40, noise=0.004, seed=1, start
     rng = np.random.default_rng(seed)
     steps = np.linspace(start, end, frames).round().astype(int)
     rows, fab = [], []
-    for k, lev in enumerate(levels):          # rings numbered from 0 at the inner wall, as compare.tables does
+    for k, lev in enumerate(levels):          # rings numbered from 0 at the inner wall, as compare.runs.tables does
         t = (steps - start) / (end - start)
         om = (lev + drift[k] * t + noise * rng.standard_normal(frames)) * OMEGA_WALL
         art = -0.03 - 0.05 * lev + noise * rng.standard_normal(frames)
@@ -81,9 +90,9 @@ def test_preparation_window_is_the_first_shear_phase():
 
 
 def test_the_smoke_preparation_is_tested_ring_by_ring(smoke_run):
-    from compare import tables
-    from compare.run import open_run
-    from compare.stationarity import preparation_stationarity
+    from compare.runs import tables
+    from compare.runs.run import open_run
+    from compare.stats.stationarity import preparation_stationarity
 
     run = open_run(smoke_run)
     table, verdict = preparation_stationarity(tables.rings(run, n_rings=3), tables.fabric(run, n_rings=3), run.meta)
@@ -94,7 +103,7 @@ def test_the_smoke_preparation_is_tested_ring_by_ring(smoke_run):
 
 
 def test_standard_error_by_batch_means_when_the_quarter_has_frames_enough():
-    from compare.stationarity import _quarter_stats
+    from compare.stats.stationarity import _quarter_stats
     v = np.array([1.0, 1.0, 2.0, 2.0, 3.0, 3.0])           # three batches with means 1, 2, 3
     assert _quarter_stats(v, 3) == (6, 2.0, pytest.approx(1 / np.sqrt(3)), 2.0)   # 3 batches: 2 degrees of freedom
     assert _quarter_stats(v, 1)[2:] == (pytest.approx(v.std(ddof=1) / np.sqrt(6)), 5.0)   # frames' own scatter

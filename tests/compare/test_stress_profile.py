@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from compare.stress_law import power_law_fit
+from compare.models.stress_law import power_law_fit
 
 
 @pytest.mark.parametrize("k", [1.0, 2.0, 3.8])

@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 from synth import make_run, ring_grains, write_dump_custom, write_dump_local, write_fix_print
 
-from compare import tables
 from compare.geometry import cylindrical_basis
-from compare.run import RunError, open_run
+from compare.runs import tables
+from compare.runs.run import RunError, open_run
 
 COLS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
 KW = ["pos", "id", "force", "contactPoint"]

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import replicas
-from .checks import replica_table
-from .fit import PAPER
-from .sensitivity import conclusion, quoted_interval, side
-from .stationarity import PROFILE
+from compare.models.stz_fit import PAPER
+from compare.runs.checks import replica_table
+from compare.stats.stationarity import PROFILE
+from compare.study import replicas
+from compare.study.sensitivity import conclusion, quoted_interval, side
 
 
 def _f(x, fmt=".3g"):
@@ -104,7 +104,7 @@ class Doc:
 
 @dataclass
 class _Inputs:
-    groups: list                  # compare.replicas.Group, one per scene (convergence twins excluded)
+    groups: list                  # compare.study.replicas.Group, one per scene (convergence twins excluded)
     figs: dict
     solver_tab: object
     dem_tab: object

@@ -1,6 +1,6 @@
 """Does the verdict "m tracks the fabric" survive the analysis choices? One table, one variation per row.
 
-The verdict is read from the skill of m_STZ against the three null models of ``compare.nulls`` (frozen, instant,
+The verdict is read from the skill of m_STZ against the three null models of ``compare.stats.nulls`` (frozen, instant,
 relax): for each null, whether the skill's 95 % interval lies above 0, below 0, or contains 0. The primary
 choices are fixed in advance (``tracking.PRIMARY``: number-weighted fabric, a* from the steady state; 6 rings;
 contacts with the glued wall grains included). Each row changes one of them:
@@ -18,11 +18,11 @@ a*                 steady (scales the steady fabric before the reversal onto the
 The rows whose setting is the primary one (6 rings, number, included, steady) are the primary row itself:
 computed once and repeated in each block (``is_primary``), so every factor reads as a complete block.
 
-Per row and replica the m series is ``tracking.m_series`` on the tables of ``compare.tables`` (cached per run),
+Per row and replica the m series is ``tracking.m_series`` on the tables of ``compare.runs.tables`` (cached per run),
 with the replica's own kinematic fit; the skills are ``nulls.skill_scores`` over all replicas of the group.
 Which interval is quoted follows docs/statistics.md: across replicas (Student-t) with >= 3 replicas, the pooled
 block-bootstrap interval with 1 or 2 (with 1 or 2 it speaks of these runs' frames, not of other packings).
-Nothing here reads or writes files except through ``compare.tables``' cache.
+Nothing here reads or writes files except through ``compare.runs.tables``' cache.
 """
 from __future__ import annotations
 
@@ -35,7 +35,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import ensemble, nulls, tables, tracking
+from compare.models import tracking
+from compare.runs import tables
+from compare.stats import ensemble, nulls
 
 RING_COUNTS = (4, 6, 8, 12)
 WEIGHTINGS = ("number", "force", "strong")

@@ -26,10 +26,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from . import ensemble  # noqa: E402
-from .analysis import RunAnalysis, time_of_tau  # noqa: E402
-from .observables.torque import wall_travel  # noqa: E402
-from .stress_law import power_law_fit  # noqa: E402
+from compare.models.stress_law import power_law_fit  # noqa: E402
+from compare.observables.torque import wall_travel  # noqa: E402
+from compare.runs.protocol import time_of_tau
+from compare.stats import ensemble  # noqa: E402
+from compare.study.analysis import RunAnalysis  # noqa: E402
 
 plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "legend.fontsize": 7, "figure.dpi": 110})
 

@@ -4,19 +4,19 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import analysis
+from compare.runs import protocol
 
 
-def steady_sigma_rt(stress: pd.DataFrame, proto: analysis.Protocol):
+def steady_sigma_rt(stress: pd.DataFrame, proto: protocol.Protocol):
     """Ring radii, mean sigma_rtheta over the steady state (positive for its drive) and its batch-means SEM."""
     ph = proto.phase_before
-    st = stress[analysis.steady_mask(stress["step"], proto)]
+    st = stress[protocol.steady_mask(stress["step"], proto)]
     if st.empty:
         return None
     g = st.groupby("ring")
     r = g["r_mid"].first().to_numpy()
     sig = proto.relative_to(g["sigma_rt"].mean().to_numpy(), ph)
-    sem = np.array([analysis.batch_sem(proto.relative_to(x.to_numpy(), ph)) for _, x in g["sigma_rt"]])
+    sem = np.array([protocol.batch_sem(proto.relative_to(x.to_numpy(), ph)) for _, x in g["sigma_rt"]])
     return r, sig, sem
 
 

@@ -14,14 +14,14 @@ import pandas as pd
 
 from dem_inputs.log import read_log
 
-from . import tables
-from .analysis import protocol_of, steady_mask
-from .geometry import Rings
-from .observables.fabric import branch_vectors, contact_points
-from .observables.rings import ring_omega
-from .observables.stress import ring_stress
-from .run import Run
-from .stationarity import StationarityError, preparation_stationarity, set_verdict
+from compare.runs import tables
+from compare.runs.protocol import protocol_of, steady_mask
+from compare.geometry import Rings
+from compare.observables.fabric import branch_vectors, contact_points
+from compare.observables.rings import ring_omega
+from compare.observables.stress import ring_stress
+from compare.runs.run import Run
+from compare.stats.stationarity import StationarityError, preparation_stationarity, set_verdict
 
 
 def inertial_number(shear_rate: float, d: float, pressure: float, density: float) -> float:
@@ -160,7 +160,7 @@ def run_checks(run: Run, n_rings: int = 6) -> dict:
     try:
         proto = protocol_of(meta)
     except ValueError:
-        return checks            # no reversal: no steady window defined (analysis.steady_mask)
+        return checks            # no reversal: no steady window defined (protocol.steady_mask)
     if "torque" in run.dumps:
         tq = run.torque_series()
         p = meta["drive"]
@@ -214,7 +214,7 @@ def run_checks(run: Run, n_rings: int = 6) -> dict:
 
 
 def stationarity_check(run: Run, n_rings: int) -> dict:
-    """compare.stationarity over the run's preparation: {"verdict", "table" (records)} or {"error": why}."""
+    """compare.stats.stationarity over the run's preparation: {"verdict", "table" (records)} or {"error": why}."""
     fabric = tables.fabric(run, n_rings=n_rings) if "contacts" in run.dumps else None
     try:
         table, verdict = preparation_stationarity(tables.rings(run, n_rings=n_rings), fabric, run.meta)

@@ -8,8 +8,7 @@ import numpy as np
 import pandas as pd
 
 import stz
-
-from . import analysis
+from compare.runs import protocol
 
 
 def window_scatter(x, n_windows: int) -> tuple[int, float]:
@@ -36,9 +35,9 @@ def dem_error_cost(ra) -> pd.DataFrame:
     rows = []
     series = {}
     if ra.torque is not None:
-        t = ra.torque[analysis.steady_mask(ra.torque["step"], ra.proto)]
+        t = ra.torque[protocol.steady_mask(ra.torque["step"], ra.proto)]
         series["torque"] = (t["step"].to_numpy(), t["torque"].to_numpy())
-    inner = ra.rings[(ra.rings["ring"] == 0) & analysis.steady_mask(ra.rings["step"], ra.proto)]
+    inner = ra.rings[(ra.rings["ring"] == 0) & protocol.steady_mask(ra.rings["step"], ra.proto)]
     series["omega ring 1"] = (inner["step"].to_numpy(), inner["omega"].to_numpy())
     for obs, (steps, x) in series.items():
         if len(x) < 4:

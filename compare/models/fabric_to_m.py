@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .estimates import stress_profile
+from compare.models.estimates import stress_profile
 
 
 def m_steady(r, r_f, drive: int, cell, p) -> np.ndarray:

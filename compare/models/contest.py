@@ -4,7 +4,7 @@ Per replica: NGF (mu_s and A fitted, b fixed at Henann & Kamrin's glass-bead val
 and b enter only as (mu - mu_s)/b) is fitted to the steady ring profile, with the inner-wall stress from the
 measured torque and the pressure from the measured ring stress; both models then predict the reversal with
 their steady parameters. NGF gets the same elastic stiffness as the fitted STZ model (G = mu/s_f x s_f, with
-s_f from the measured wall stress), so the two differ in their plastic laws only. `compare.ngf_fit` does the
+s_f from the measured wall stress), so the two differ in their plastic laws only. `compare.models.ngf_fit` does the
 fit and the scoring (`compare_models`); across replicas each number becomes a mean with its interval.
 """
 from __future__ import annotations
@@ -13,10 +13,10 @@ import numpy as np
 import pandas as pd
 
 import stz
-
-from . import analysis, ensemble
-from .fit import make_params, predict
-from .ngf_fit import NGFFitError, compare_models, fit_ngf, predict_reversal_ngf
+from compare.models.ngf_fit import NGFFitError, compare_models, fit_ngf, predict_reversal_ngf
+from compare.models.stz_fit import make_params, predict
+from compare.runs import protocol
+from compare.stats import ensemble
 
 B_FIXED = 0.9377          # Henann & Kamrin (2013), glass beads
 
@@ -25,7 +25,7 @@ def steady_ring_stress(ra) -> tuple[np.ndarray, np.ndarray] | None:
     """Ring radii and the steady pressure per ring (Pa) from the contact stress."""
     if ra.stress is None:
         return None
-    st = ra.stress[analysis.steady_mask(ra.stress["step"], ra.proto)]
+    st = ra.stress[protocol.steady_mask(ra.stress["step"], ra.proto)]
     g = st.groupby("ring")
     p = g["pressure"].mean().to_numpy()
     r = g["r_mid"].first().to_numpy()
@@ -33,7 +33,7 @@ def steady_ring_stress(ra) -> tuple[np.ndarray, np.ndarray] | None:
     return (r[ok], p[ok]) if ok.sum() >= 2 else None
 
 
-def stz_steady_omega(values: dict, data, proto: analysis.Protocol, r, omega_wall: float) -> np.ndarray:
+def stz_steady_omega(values: dict, data, proto: protocol.Protocol, r, omega_wall: float) -> np.ndarray:
     """The fitted STZ model's steady ring angular velocity at the end of the phase before the reversal,
     positive for that phase's drive (rad/s): -d phi / d|Theta| x omega_wall (prepared negative)."""
     t1 = proto.t_rev

@@ -14,8 +14,7 @@ import lmfit
 import numpy as np
 
 import stz
-
-from . import estimates
+from compare.models import estimates
 
 PARAMS = ("lam", "gamma", "zeta", "mu_over_sf")
 BOUNDS = {"lam": (1e-4, 0.5), "gamma": (1e2, 1e6), "zeta": (1.0, 1e4), "mu_over_sf": (10.0, 1e4)}

@@ -17,10 +17,11 @@ import pandas as pd
 from scipy.optimize import minimize_scalar
 
 import stz
-
-from . import analysis, fabric_to_m, nulls
-from .fit import FitData, make_params
-from .tables import FABRIC_NAMES
+from compare.models import fabric_to_m
+from compare.models.stz_fit import FitData, make_params
+from compare.runs import protocol
+from compare.runs.tables import FABRIC_NAMES
+from compare.stats import nulls
 
 PRIMARY = {"variant": "number", "a_star": "steady"}
 A_STAR_RULES = ("steady", "record")
@@ -86,7 +87,7 @@ def _pivot(df: pd.DataFrame, column: str, steps) -> np.ndarray:
     return df.pivot_table(index="step", columns="ring", values=column, dropna=False).reindex(steps).to_numpy()
 
 
-def local_strain_at(disp: pd.DataFrame | None, proto: analysis.Protocol, r, steps, keep=None) -> np.ndarray | None:
+def local_strain_at(disp: pd.DataFrame | None, proto: protocol.Protocol, r, steps, keep=None) -> np.ndarray | None:
     """Local shear strain since the reversal at `steps`, from the ring rotations phi of the displacement
     table (measured from the reversal), interpolated in step onto the contact frames; keep: the rings used."""
     if disp is None or disp.empty:
@@ -102,7 +103,7 @@ def local_strain_at(disp: pd.DataFrame | None, proto: analysis.Protocol, r, step
     return nulls.local_strain(r, ph)
 
 
-def m_series(fabric: pd.DataFrame, values: dict, data: FitData, proto: analysis.Protocol, d: float, r_f: float,
+def m_series(fabric: pd.DataFrame, values: dict, data: FitData, proto: protocol.Protocol, d: float, r_f: float,
              disp: pd.DataFrame | None = None, variant: str = "number", a_star_rule: str = "steady",
              rtol: float = 1e-5) -> MSeries | None:
     """m_DEM = a_rt / a* against the model's m at the fabric's rings and frames (see the module docstring).
@@ -116,7 +117,7 @@ def m_series(fabric: pd.DataFrame, values: dict, data: FitData, proto: analysis.
     if a_star_rule not in A_STAR_RULES:
         raise ValueError(f"a* rule {a_star_rule!r}: expected one of {A_STAR_RULES}")
     steps_all = np.array(sorted(fabric["step"].unique()))
-    steady = analysis.steady_mask(steps_all, proto)
+    steady = protocol.steady_mask(steps_all, proto)
     after = steps_all >= proto.phases[proto.i_rev]["step_start"]
     if not steady.any() or after.sum() < 2:
         warnings.warn(f"{int(steady.sum())} contact frame(s) in the steady state and {int(after.sum())} after the "
@@ -127,7 +128,7 @@ def m_series(fabric: pd.DataFrame, values: dict, data: FitData, proto: analysis.
     keep = np.isfinite(a[steady | after]).all(axis=0)
     a, r = a[:, keep], r[keep]
     use = steady | after
-    tau = analysis.tau_of_steps(proto, steps_all[use])
+    tau = protocol.tau_of_steps(proto, steps_all[use])
     sol = stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=tau,
                     radii=r, rtol=rtol)
     m_ss = sol.m[steady[use]].mean(axis=0)         # the model's m in the steady window (prepared negative)

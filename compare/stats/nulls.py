@@ -13,7 +13,7 @@ reversed positive), with m_DEM = a_rt / a* the fabric's orientation variable and
 
 skill = 1 - MSE_model / MSE_null (the mean-squared-error skill score of forecast verification): 1 is perfect,
 0 is no better than the null, < 0 is worse. Intervals come from a circular block bootstrap over frames
-(``compare.blockboot``), the same resampled frames for model and null, and over replicas as well when there are
+(``compare.stats.blockboot``), the same resampled frames for model and null, and over replicas as well when there are
 several. Pure functions.
 """
 from __future__ import annotations
@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from . import blockboot
-from .ensemble import Interval, interval
+from compare.stats import blockboot
+from compare.stats.ensemble import Interval, interval
 
 NULLS = ("frozen", "instant", "relax")
 # eps_c search range (strain units): below any resolvable strain to far beyond any run's strain
@@ -300,7 +300,7 @@ def skill_scores(replicas: Sequence[Replica], level: float = 0.95, n_boot: int =
     if not reps:
         raise ValueError("skill_scores: no replica")
     if not all(isinstance(r, Replica) for r in reps):
-        raise TypeError("skill_scores: replicas must be compare.nulls.Replica")
+        raise TypeError("skill_scores: replicas must be compare.stats.nulls.Replica")
     n_ring = reps[0].n_rings
     for i, r in enumerate(reps):
         if r.n_rings != n_ring:

@@ -2,9 +2,9 @@
 
 Replicas are runs of the same scene that differ only in their seeds. Each is analysed on its own
 (`compare.pipeline.analyse_run`); here their numbers become ensemble means with intervals
-(`compare.ensemble.interval`), the m-against-fabric series become skill scores against the null models
-(`compare.nulls.skill_scores`), and a convergence twin set (e.g. dt/2) is compared with its base on ensemble
-means against the replica scatter (`compare.ensemble.changed_beyond_scatter`).
+(`compare.stats.ensemble.interval`), the m-against-fabric series become skill scores against the null models
+(`compare.stats.nulls.skill_scores`), and a convergence twin set (e.g. dt/2) is compared with its base on ensemble
+means against the replica scatter (`compare.stats.ensemble.changed_beyond_scatter`).
 """
 from __future__ import annotations
 
@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import ensemble, nulls
-from .analysis import RunAnalysis
-from .fit import PARAMS
-from .stationarity import set_verdict
+from compare.models.stz_fit import PARAMS
+from compare.stats import ensemble, nulls
+from compare.stats.stationarity import set_verdict
+from compare.study.analysis import RunAnalysis
 
 
 def scene_of(ra: RunAnalysis) -> str:
@@ -44,10 +44,10 @@ class Group:
     summary: dict = field(default_factory=dict)  # quantity -> ensemble.Interval
     skill: object = None                         # nulls.SkillReport, STZ with the kinematic fit
     skill_lam_fabric: object = None              # nulls.SkillReport, STZ with lambda fitted to the fabric
-    sensitivity: object = None                   # DataFrame (compare.sensitivity), when computed
+    sensitivity: object = None                   # DataFrame (compare.study.sensitivity), when computed
     stress_fits: object = None                   # STZ fits with 1/r, 1/r^2 and the measured power law
-    model_runs: list = field(default_factory=list)  # compare.models.compare_run per replica (STZ vs NGF)
-    models: object = None                        # compare.models.compare_group: the STZ-vs-NGF table
+    model_runs: list = field(default_factory=list)  # compare.models.contest.compare_run per replica (STZ vs NGF)
+    models: object = None                        # compare.models.contest.compare_group: the STZ-vs-NGF table
 
     @property
     def n(self) -> int:
@@ -77,7 +77,7 @@ def group_runs(analysed: list[RunAnalysis]) -> list[Group]:
 
 
 def stationarity(g: Group) -> dict:
-    """The preparation's stationarity over the replicas (`compare.stationarity.set_verdict` on the checks):
+    """The preparation's stationarity over the replicas (`compare.stats.stationarity.set_verdict` on the checks):
     the test over replicas from two, the within-run test for one; each replica's own failures beside."""
     if g.preparation is None:
         g.preparation = set_verdict([(ra.checks or {}).get("stationarity", {}) for ra in g.runs],

@@ -1,0 +1,124 @@
+"""From one run's tables and metadata to what the fit and the report need (no file I/O here)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+import stz
+from compare.models.stz_fit import FitData, make_params
+from compare.observables.torque import accumulated_rotation as tau_of_theta
+from compare.runs.protocol import Protocol, in_phase, steady_torque_of
+
+
+def fit_data(meta, disp: pd.DataFrame, torque: pd.DataFrame | None, proto: Protocol, cell: stz.CouetteCell,
+             stress_law="1/r", torque_from="phase_before") -> FitData:
+    """Assemble the fit's data: ring displacements since the reversal, torque from the phase before it."""
+    d = disp.copy()
+    piv_u = proto.paper_frame(d.pivot_table(index="step", columns="ring", values="u"))
+    piv_th = proto.paper_frame(d.groupby("step")["theta_wall"].first())
+    r_mid = d.groupby("ring")["r_mid"].first().to_numpy()
+    keep = piv_u.columns[np.isfinite(piv_u.to_numpy()).all(axis=0)]
+    theta = piv_th.loc[piv_u.index].to_numpy()
+    after = theta > 0
+    u = piv_u[keep].to_numpy()[after]
+    r = r_mid[np.searchsorted(piv_u.columns, keep)]
+    t_tau = t_norm = None
+    if torque is not None and len(torque):
+        tq = torque.sort_values("step")
+        tau = tau_of_theta(tq["theta"].to_numpy())
+        ph = proto.phase_before
+        t_ss = steady_torque_of(tq, proto)
+        start = tq["step"].to_numpy() > ph["step_start"] if torque_from == "phase_before" else np.ones(len(tq), bool)
+        t_tau = tau[start]
+        t_norm = proto.paper_frame(tq["torque"].to_numpy()[start]) / t_ss
+    return FitData(cell=cell, segments=proto.segments, t_rev=proto.t_rev, theta=theta[after], r=r, u=u,
+                   torque_tau=t_tau, torque_norm=t_norm, m0=0.0, stress_law=stress_law)
+
+def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, proto: Protocol,
+                 steady: pd.DataFrame, jam_threshold=0.01, window_d=1.0, transient_d=0.5) -> dict:
+    """The paper's four observations, each as a number from the DEM."""
+    d = meta["grains"]["d_mean"]
+    r_drive = meta["drive"]["r_drive"]
+    out = {"rings_jammed": int((steady["omega_norm"].abs() < jam_threshold).sum()),
+           "steady_omega_norm": steady["omega_norm"].tolist(), "jam_threshold": jam_threshold}
+    rev = proto.phases[proto.i_rev]
+    restart = proto.phase_before
+    if torque is not None and len(torque):
+        tq = torque.sort_values("step")
+        steps = tq["step"].to_numpy()
+        T = tq["torque"].to_numpy()
+        travel = tau_of_theta(tq["theta"].to_numpy()) * r_drive / d
+        t_ss = steady_torque_of(tq, proto)
+
+        def early(phase):
+            """torque / steady (positive for the phase's drive) over its first window_d, travel, all of it"""
+            sel = in_phase(steps, phase)
+            tr = travel[sel] - travel[sel][0] if sel.any() else travel[sel]
+            w = sel.copy()
+            w[sel] = tr <= window_d
+            norm = proto.relative_to(T, phase) / t_ss
+            return norm[w], travel[sel], norm[sel]
+
+        same, _, _ = early(restart)
+        rv_early, rv_travel, rv_all = early(rev)
+        rec = np.nonzero(rv_all >= 0.9)[0]
+        out.update({
+            "torque_steady": float(t_ss),
+            "torque_restart_same_over_steady": float(np.mean(same)),
+            "torque_after_reversal_over_steady": float(np.mean(rv_early)),
+            "travel_to_recover_90pct_d": float(rv_travel[rec[0]] - rv_travel[0]) if rec.size else float("nan"),
+            "window_d": window_d,
+        })
+    # transient flow after the reversal, in every ring, against the steady state before it
+    sel = in_phase(rings["step"].to_numpy(), rev)
+    sub = rings[sel]
+    if not sub.empty:
+        t0 = rev["step_start"] * meta["timestep"]
+        early_sub = sub[(sub["time"] - t0) * proto.omega * r_drive / d <= transient_d]
+        per_ring = []
+        for _, row in steady.iterrows():
+            w = proto.omega_norm(early_sub[early_sub["ring"] == row["ring"]]["omega"].to_numpy(), rev)
+            per_ring.append({"ring": int(row["ring"]), "steady": float(row["omega_norm"]),
+                             "transient": float(np.mean(w)) if w.size else float("nan"),
+                             "jammed": bool(abs(row["omega_norm"]) < jam_threshold)})
+        out["rings_after_reversal"] = per_ring
+        out["transient_window_d"] = transient_d
+    return out
+
+def model_curves(values: dict, data: FitData, proto: Protocol, radii, n_per_phase=120) -> dict:
+    """Dense STZ curves over the whole protocol at `radii` (for the figures): tau, theta, s_in, u, m, s."""
+    taus = []
+    for i, p in enumerate(proto.phases):
+        t0 = proto.tau_start[i]
+        t1 = t0 + abs(p["theta_end"] - p["theta_start"])
+        taus.append(np.linspace(t0, t1, n_per_phase if t1 > t0 else 1))
+    tau = np.unique(np.concatenate(taus))
+    sol = stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments,
+                    tau=tau, radii=np.asarray(radii, float), rtol=1e-6)
+    return {"tau": tau, "theta": sol.theta, "s_in": sol.s_in, "u": sol.u, "m": sol.m, "s": sol.s}
+
+@dataclass
+class RunAnalysis:
+    """Everything the figures and the report need from one run (a container; filled by the pipeline)."""
+
+    name: str
+    label: str
+    run: object                    # compare.runs.run.Run (paths, theta_wall)
+    meta: dict
+    proto: Protocol
+    cell: stz.CouetteCell
+    rings: pd.DataFrame
+    steady: pd.DataFrame
+    disp: pd.DataFrame
+    torque: pd.DataFrame | None
+    fabric: pd.DataFrame | None    # fabric table (all weightings, see compare.runs.tables)
+    stress: pd.DataFrame | None
+    data: FitData | None = None
+    fit: object = None             # FitResult
+    curves: dict | None = None     # model_curves at ring mids
+    m_track: dict | None = None    # see compare.models.tracking / pipeline
+    obs: dict | None = None
+    stress_law: dict | None = None
+    checks: dict | None = None     # compare.runs.checks (overlap, inertial number, steady profile) + the log's counts
