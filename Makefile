@@ -14,15 +14,20 @@ RUN_OPTS = --runs $(RUNS) $(if $(RANKS),--ranks $(RANKS)) $(if $(LAUNCHER),--lau
 export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: setup dem test bench lint clean-venv
+.PHONY: setup setup-test dem test bench lint clean-dumps clean-venv
 
+# What `make dem` needs: LIGGGHTS from Debian and the suite's Python packages, nothing else.
 setup:
+	@bash scripts/setup.sh "$(PYTHON)" "$(VENV)" ""
+
+# What `make test` needs on top: pytest and mpmath, and (as root) a one-node Slurm for the submission test.
+setup-test:
 	@bash scripts/setup.sh "$(PYTHON)" "$(VENV)" test
 
 dem: setup
 	$(PY) -m compare pipeline $(SCENE) $(RUN_OPTS)
 
-test: setup
+test: setup-test
 	$(PY) -m pytest -q
 
 bench: setup
@@ -31,6 +36,11 @@ bench: setup
 
 lint:
 	ruff check .
+
+# Frees the disk a set's DEM runs take (the dumps: about 380 MB per default replica) and keeps what the report
+# needs (tables, checks, fits, meta.json, logs). The runs then cannot be re-analysed from dumps: `make dem` redoes them.
+clean-dumps: setup
+	$(PY) -m dem_inputs clean-dumps $(SCENE) --runs $(RUNS)
 
 clean-venv:
 	rm -rf $(VENV)

@@ -4,6 +4,7 @@
                              [--replicas N]
     python -m dem_inputs deck NAME [-o FILE]
     python -m dem_inputs list
+    python -m dem_inputs clean-dumps SET [--runs DIR] [--replicas N]
     python -m dem_inputs submit SET [--replicas N] --scheduler slurm [--partition P] [--time HH:MM:SS]
                                 [--nodes K] [--ntasks-per-node M] [--runs DIR] [--launcher T] [--dry-run]
 """
@@ -34,6 +35,11 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("name")
     d.add_argument("-o", "--output", default=None, help="file to write (default: stdout)")
     sub.add_parser("list", help="list scenes and scene sets")
+    c = sub.add_parser("clean-dumps", help="delete the dumps of a set's finished runs, keeping tables, logs and "
+                                           "meta.json (the runs are redone if a stage needs their dumps)")
+    c.add_argument("name", help="scene set or scene")
+    c.add_argument("--runs", default="runs", help="runs root (default: runs)")
+    c.add_argument("--replicas", type=int, default=None, help="replicas per scene (default: the set's)")
     b = sub.add_parser("submit", help="submit a set as a batch job array (one task per scene x replica)")
     b.add_argument("name", help="scene set or scene")
     b.add_argument("--scheduler", required=True, choices=["slurm"])
@@ -61,6 +67,17 @@ def main(argv: list[str] | None = None) -> int:
             for p in ensure_runs(args.name, args.runs, ranks=args.ranks, launcher=args.launcher, jobs=args.jobs,
                                  binary=args.binary, replicas=args.replicas, replica=args.replica):
                 print(p)
+        elif args.cmd == "clean-dumps":
+            from .clean import clean_dumps, set_run_dirs
+            from .runner import plan_runs
+            _, scenes = plan_runs(args.name, args.replicas)
+            dirs = set_run_dirs([s["name"] for s in scenes], Path(args.runs))
+            total = 0
+            for run_dir in dirs:
+                freed = clean_dumps(run_dir)
+                total += freed
+                print(f"{run_dir}: {freed / 1e6:.1f} MB of dumps removed")
+            print(f"{len(dirs)} finished runs of {args.name} under {args.runs}: {total / 1e6:.1f} MB freed")
         elif args.cmd == "deck":
             from . import write_deck
             text = write_deck(args.name)

@@ -38,6 +38,7 @@ from .meta import (
     phase_entry,
 )
 
+from .clean import dumps_removed
 from .deck import plan as make_plan
 from .deck import render
 from .resume import ResumeError, merge_parts, resume_deck
@@ -212,9 +213,10 @@ def _meta(scene: dict, p: dict, h: str, set_name: str | None, version: str, bina
 
 def _replica_meta(scene: dict) -> dict:
     """meta["scene"] keys that let the analysis pool replicas: base (the scene file's name), replica (index
-    1..replicas, or None for a plain run), replicas (how many the set asked for, or None)."""
+    1.., or None for a plain run). How many replicas a set asks for is not a property of a run (a run is
+    reused when the set grows), so it is not recorded here."""
     rep = scene.get("replica") or {}
-    return {"base": rep.get("base", scene["name"]), "replica": rep.get("index"), "replicas": rep.get("count"),
+    return {"base": rep.get("base", scene["name"]), "replica": rep.get("index"),
             "convergence_of_base": rep.get("convergence_of_base", scene["scene"].get("convergence_of") or None)}
 
 
@@ -233,7 +235,7 @@ def _scene_text(sc: dict, scene) -> str:
     rep = sc.get("replica")
     if rep and scene_path(rep["base"]).exists():
         seeds = " ".join(f"{k}={v}" for k, v in sc["seeds"].items())
-        return (f"# replica {rep['index']} of {rep['count']} of the scene below; its seeds (derived from the "
+        return (f"# replica {rep['index']} of the scene below; its seeds (derived from the "
                 f"index): {seeds}\n" + scene_path(rep["base"]).read_text())
     if isinstance(scene, dict):
         return "# scene given as a dict; its canonical form (defaults filled in):\n# " + json.dumps(sc) + "\n"
@@ -244,13 +246,17 @@ def _write_json(path: Path, obj: dict) -> None:
     atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
 
 
-def _format_progress(scene: str, prog: dict, total: int, t0: float) -> str:
+def _format_progress(scene: str, prog: dict, total: int, t0: float, start_step: int = 0) -> str:
+    """One progress line. The ETA extrapolates the steps this process has run (from ``start_step``, the
+    restart a resumed run began at) over the time it took, not the steps since step 0."""
     done = prog["total_done"]
     el = time.monotonic() - t0
-    eta = (total - done) * el / done if done > 0 else float("nan")
+    ran = done - start_step
+    eta = (total - done) * el / ran if ran > 0 else float("nan")
     eta_s = "   ?s" if math.isnan(eta) else f"{eta:5.0f}s"
+    since = f", resumed at step {start_step}" if start_step else ""
     return (f"[{scene}] phase {prog['index']}/{prog['of']} {prog['phase'] or '-':<10} "
-            f"step {done}/{total} ({100 * done / max(total, 1):5.1f} %) ETA {eta_s}")
+            f"step {done}/{total} ({100 * done / max(total, 1):5.1f} %{since}) ETA {eta_s}")
 
 
 def ensure_run(scene: str | dict, runs_root: str | Path = "runs", ranks: int | None = None,
@@ -294,7 +300,11 @@ def ensure_run(scene: str | dict, runs_root: str | Path = "runs", ranks: int | N
 
 def _ensure_locked(sc, scene, run_dir, h, p, deck, set_name, version, exe, launcher, ranks, say,
                    max_timestep_warnings) -> Path:
-    if is_finished(run_dir):
+    if is_finished(run_dir) and dumps_removed(run_dir):
+        aside = _move_aside(run_dir)
+        say(f"[{sc['name']}] the dumps of {run_dir} were removed (clean-dumps); running it again "
+            f"(its tables and logs are kept in {aside})")
+    elif is_finished(run_dir):
         say(f"[{sc['name']}] reusing finished run {run_dir}")
         return run_dir
     if run_dir.exists():
@@ -316,13 +326,18 @@ def _ensure_locked(sc, scene, run_dir, h, p, deck, set_name, version, exe, launc
 
 
 def _launch(sc, run_dir: Path, p: dict, meta: dict, command: list[str], launcher: str, st: LogState,
-            max_timestep_warnings: int | None, say, mode: str) -> Path:
-    """Run LIGGGHTS in run_dir, following its output into screen.txt (mode "w" new, "a" resumed) and ``st``;
-    raise RunError on a failure, else finish the run directory (meta.json, DONE)."""
+            max_timestep_warnings: int | None, say, mode: str, start_step: int = 0) -> Path:
+    """Run LIGGGHTS in run_dir, following its output into screen.txt (mode "w" new, "a" resumed from the
+    restart at ``start_step``) and ``st``; raise RunError on a failure, else finish the run directory."""
     limit = sc["numerics"]["max_timestep_warnings"] if max_timestep_warnings is None else max_timestep_warnings
     t0 = time.monotonic()
     phase_t: dict[str, list[float]] = {}
     failure: str | None = None
+    # A resumed run's state holds the killed run's log, which may have got further than the restart: no
+    # progress until this process has announced its first phase.
+    phases_before = len(st.phases) if start_step else -1
+    if start_step:
+        st.last_step = start_step
     # Line-buffered: a killed run's screen.txt holds its last step (resume reads it).
     with open(run_dir / "screen.txt", mode, buffering=1) as screen:
         try:
@@ -358,8 +373,8 @@ def _launch(sc, run_dir: Path, p: dict, meta: dict, command: list[str], launcher
                 if failure:
                     _stop(proc)
                     break
-                if now - last_say > 5:
-                    say(_format_progress(sc["name"], st.progress(), p["total_steps"], t0))
+                if now - last_say > 5 and len(st.phases) > phases_before:
+                    say(_format_progress(sc["name"], st.progress(), p["total_steps"], t0, start_step))
                     last_say = now
                     prune_restarts(run_dir)
         except KeyboardInterrupt:
@@ -440,7 +455,7 @@ def _resume(sc, run_dir: Path, h: str, p: dict, deck: str, exe: str, launcher: s
         fh.write(f"\n# dem_inputs: resumed from the restart at step {step}\n")
     st = read_log(screen_path)
     st.source = str(screen_path)
-    return _launch(sc, run_dir, p, meta, command, launcher, st, max_timestep_warnings, say, "a")
+    return _launch(sc, run_dir, p, meta, command, launcher, st, max_timestep_warnings, say, "a", step)
 
 
 def _finish(run_dir: Path, meta: dict, p: dict, st: LogState, phase_t: dict, wall: float) -> Path:

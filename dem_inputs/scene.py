@@ -163,7 +163,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         # least-surface grid (processors * * 1).
         "layout": ((str,), "annulus", lambda v: v in ("annulus", "liggghts"), "must be 'annulus' or 'liggghts'"),
         # Restart files every this much wall travel (in d), besides the ones at every phase end; 0 = none.
-        "restart_every_d": ((float, int), 0.0, _nonneg, "must be >= 0 (wall travel in d; 0 = phase ends only)"),
+        # Default 0.5 d: a run killed in a long phase (the default's 12 d preparation; hours on a cluster for the
+        # large cell) resumes having lost at most half a d of travel. Each is one binary file of the grains.
+        "restart_every_d": ((float, int), 0.5, _nonneg, "must be >= 0 (wall travel in d; 0 = phase ends only)"),
     },
 }
 
@@ -372,8 +374,10 @@ def replica_seeds(seeds: dict, index: int) -> dict:
 
 def replica_scene(scene: dict, index: int, count: int) -> dict:
     """Replica `index` of `count` of a validated scene: name "<scene>_r<index>", derived seeds, and a
-    [replica] table (index, count, base name) that joins the hash. A convergence twin's replica points to the
-    same replica of its base scene (same seeds: the twin differs from it only in the numerics)."""
+    [replica] table (index, base name) that joins the hash. The count only bounds the index: a replica's run
+    depends on its scene and its index alone, so a set raised from 3 to 5 replicas reuses the 3 finished runs.
+    A convergence twin's replica points to the same replica of its base scene (same seeds: the twin differs
+    from it only in the numerics)."""
     check_replica_count(count, f"{scene['name']}: replicas")
     if isinstance(index, bool) or not isinstance(index, int) or not 1 <= index <= count:
         raise SceneError(f"{scene['name']}: replica index {index!r} must be an integer in 1..{count}")
@@ -383,7 +387,7 @@ def replica_scene(scene: dict, index: int, count: int) -> dict:
     base = scene["name"]
     out["name"] = f"{base}_r{index}"
     out["seeds"] = replica_seeds(scene["seeds"], index)
-    out["replica"] = {"index": index, "count": count, "base": base}
+    out["replica"] = {"index": index, "base": base}
     conv = scene["scene"].get("convergence_of")
     if conv:
         out["scene"]["convergence_of"] = f"{conv}_r{index}"

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Idempotent setup: LIGGGHTS (Debian) and the Python package in a virtual environment.
 # Usage: scripts/setup.sh PYTHON VENV [EXTRAS]
+#   EXTRAS "" (make dem): LIGGGHTS and the suite's packages only; "test" (make test): also pytest, mpmath and, as
+#   root, the one-node Slurm the submission test starts; "test,bench" (make bench): also the benchmark's peers.
 set -euo pipefail
 PYTHON=${1:-python3}
 VENV=${2:-.venv}
-EXTRAS=${3:-test}
+EXTRAS=${3-}
 
 if ! command -v liggghts >/dev/null 2>&1 || ! command -v mpirun >/dev/null 2>&1; then
     if [ "$(id -u)" = 0 ]; then
@@ -27,10 +29,10 @@ if [ ! -x "$VENV/bin/python" ]; then
     echo "setup: creating virtual environment $VENV"
     "$PYTHON" -m venv "$VENV"
 fi
-stamp="$VENV/.installed-$EXTRAS"
+stamp="$VENV/.installed-${EXTRAS:-core}"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
-    echo "setup: installing the suite and its Python dependencies ($EXTRAS) into $VENV"
-    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e ".[$EXTRAS]"
+    echo "setup: installing the suite and its Python dependencies (${EXTRAS:-core}) into $VENV"
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e ".${EXTRAS:+[$EXTRAS]}"
     touch "$stamp"
 fi
 
@@ -39,7 +41,8 @@ fi
 if [[ ",$EXTRAS," == *",test,"* ]] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
         { ! command -v slurmctld >/dev/null 2>&1 || ! command -v munged >/dev/null 2>&1 || \
           [ ! -e /usr/lib/x86_64-linux-gnu/libpmix.so ] && [ ! -e /usr/lib/aarch64-linux-gnu/libpmix.so ]; }; then
-    echo "setup: installing slurm-wlm, munge and libpmix-dev (for the Slurm submission test)"
+    echo "setup: installing slurm-wlm, munge and libpmix-dev: only for the test suite, whose Slurm submission test"
+    echo "       (tests/dem_inputs/test_submit.py) starts a one-node Slurm on this machine; make dem does not need them"
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends slurm-wlm munge libpmix-dev >/dev/null
 fi

@@ -148,7 +148,7 @@ def test_two_replicas_are_two_finished_runs_that_differ_only_in_seeds(smoke_repl
     ma, mb = (json.loads((p / "meta.json").read_text()) for p in (a, b))
     assert [ma["scene"]["replica"], mb["scene"]["replica"]] == [1, 2]
     assert ma["scene"]["base"] == mb["scene"]["base"] == "smoke"
-    assert ma["scene"]["replicas"] == mb["scene"]["replicas"] == 2
+    assert "replicas" not in ma["scene"]     # the set's count is no property of a run (it may grow)
     assert ma["scene"]["name"] == "smoke_r1" and a.parent.name == "smoke_r1"
     assert set(ma["seeds"].values()).isdisjoint(mb["seeds"].values())
     assert ma["walls"]["model"] == "random_glued_grains"
@@ -164,3 +164,18 @@ def test_replicas_are_reused_when_finished(smoke_replicas):
     assert again == smoke_replicas
     for p in again:
         assert not list(p.parent.glob(p.name + ".unfinished-*"))
+
+
+def test_raising_the_replica_count_reuses_the_finished_runs(tmp_path):
+    """A replica's run directory (its hash) depends on its scene and index only: the set's count may grow."""
+    from dem_inputs.runner import run_dir_for
+
+    base = load_scene("smoke")
+
+    def dirs(count):
+        return [run_dir_for(sc, tmp_path, 1, "3.8.0", render(sc))[0] for sc in expand_replicas(base, count)]
+
+    three, five = dirs(3), dirs(5)
+    assert five[:3] == three and len(set(five)) == 5
+    # the index does join the hash
+    assert len({d.name.rsplit("-", 1)[1] for d in five}) == 5

@@ -27,7 +27,7 @@ import pytest
 from dem_inputs import resume
 from dem_inputs.deck import plan, render
 from dem_inputs.log import read_log
-from dem_inputs.scene import scene_path, validate
+from dem_inputs.scene import load_scene, scene_path, validate
 
 REPO = Path(__file__).resolve().parents[2]
 RESTART_EVERY_D = 0.5
@@ -151,7 +151,7 @@ RUNNER = """
 import sys, tomllib
 sys.path.insert(0, {repo!r})
 from dem_inputs.runner import ensure_run
-from dem_inputs.scene import scene_path, validate
+from dem_inputs.scene import load_scene, scene_path, validate
 raw = tomllib.loads(scene_path("smoke").read_text())
 raw.setdefault("run", {{}})["restart_every_d"] = {every!r}
 print(ensure_run(validate(raw, "smoke_restart", "test"), sys.argv[1], ranks=1, progress=lambda s: None))
@@ -241,12 +241,18 @@ def test_killed_smoke_run_resumes_and_matches_an_uninterrupted_run(tmp_path, ref
     Path(str(newest) + ".done").unlink()
     newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])
 
-    out = ensure_run(smoke_variant(), tmp_path, ranks=1, progress=lambda s: None)
+    said: list[str] = []
+    out = ensure_run(smoke_variant(), tmp_path, ranks=1, progress=said.append)
     assert out == run_dir and is_finished(run_dir)
     meta = json.loads((run_dir / "meta.json").read_text())
     (res,) = meta["resumed"]
     r = res["from_step"]
     assert r == first_periodic and r < killed                    # mid-shear: the restart before the cut one
+    # Progress counts from the restart, not from where the killed run's log had got to, and says so.
+    lines = [s for s in said if " step " in s and "ETA" in s]
+    assert lines, said
+    steps = [int(s.split(" step ")[1].split("/")[0]) for s in lines]
+    assert min(steps) >= r and steps[0] < killed and all(f"resumed at step {r}" in s for s in lines), lines
     assert not list(run_dir.glob("dump/*.part.*"))
     assert len(resume.restart_steps(run_dir)) <= 2
 
@@ -315,3 +321,14 @@ def test_resumed_from_a_phase_end_restart_the_run_is_bit_identical(tmp_path):
     last = len(a) - 1
     fa, fb = a[last], b[last]
     assert np.array_equal(_sorted_rows(fa.data), _sorted_rows(fb.data))   # the last frame, 7000 steps on
+
+
+def test_long_phases_write_restarts_by_default():
+    """A run killed in the default's 12 d preparation loses at most 0.5 d of wall travel, not the whole phase."""
+    p = plan(load_scene("default_1mm"))
+    prep = next(ph for ph in p["phases"] if ph["name"] == "prepare")
+    deck = render(load_scene("default_1mm"), p)
+    inside = [s for s in range(prep["step_start"] + 1, prep["step_end"]) if f"couette.{s}.restart" in deck]
+    assert p["restart_every"] > 0 and len(inside) >= 23
+    gaps = np.diff([prep["step_start"], *inside, prep["step_end"]])
+    assert gaps.max() <= p["restart_every"]
