@@ -46,3 +46,12 @@ if [[ ",$EXTRAS," == *",test,"* ]] && [ "$(id -u)" = 0 ] && command -v apt-get >
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends slurm-wlm munge libpmix-dev >/dev/null
 fi
+
+# The report's browser test (tests/compare/test_report_browser.py) opens report.html in Debian's headless Chromium
+# through Playwright (which is told to use /usr/bin/chromium: it cannot download its own browser here).
+if [[ ",$EXTRAS," == *",test,"* ]] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
+        ! command -v chromium >/dev/null 2>&1; then
+    echo "setup: installing chromium: only for the test suite, whose browser test opens the HTML report"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium >/dev/null
+fi
