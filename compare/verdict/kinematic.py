@@ -170,11 +170,12 @@ class OneParamFit:
         return bool(self.lo <= x <= self.hi)
 
 
-def _fit_log(predict, m_obs, bounds, level=0.95, block=None, n_grid=41) -> OneParamFit:
+def _fit_log(predict, y, bounds, level=0.95, clusters=None, n_grid=41) -> OneParamFit:
     """Least squares over ln(theta): a log grid, then a bounded search around the best grid point; the
     standard error from the Gauss-Newton curvature (a central difference of the prediction in ln theta),
-    either with the residual variance (independent points) or cluster-robust over blocks of `block` frames."""
-    y = np.asarray(m_obs, float)
+    with the residual variance (independent points, normal quantile) or cluster-robust (sandwich over the
+    labelled clusters, e.g. blocks of frames of each replica, Student-t with n_cluster - 1 dof).
+    predict(theta) and y are flat arrays of the same points; clusters: one integer label per point."""
 
     def sse(v):
         return float(((predict(math.exp(v)) - y) ** 2).sum())
@@ -190,40 +191,83 @@ def _fit_log(predict, m_obs, bounds, level=0.95, block=None, n_grid=41) -> OnePa
     resid = predict(math.exp(v)) - y
     jj = float((jac ** 2).sum())
     n = y.size
-    if block is None:
+    if clusters is None:
         var = float((resid ** 2).sum()) / max(n - 1, 1) / jj if jj > 0 else math.inf
         n_cl, q, method = n, stats.norm.ppf(0.5 + level / 2), "Gauss-Newton, residual variance"
     else:
-        nb = max(1, int(block))
-        g = (jac * resid).reshape(y.shape[0], -1).sum(axis=1)
-        sums = np.add.reduceat(g, np.arange(0, g.size, nb))
+        _, lab = np.unique(np.asarray(clusters), return_inverse=True)
+        sums = np.bincount(lab, weights=jac * resid)
         n_cl = sums.size
         var = float((sums ** 2).sum()) / jj ** 2 * n_cl / max(n_cl - 1, 1) if jj > 0 else math.inf
         q = stats.t.ppf(0.5 + level / 2, max(n_cl - 1, 1))
-        method = f"Gauss-Newton, cluster-robust over blocks of {nb} frames, t({n_cl - 1})"
+        method = f"Gauss-Newton, cluster-robust over {n_cl} clusters, t({n_cl - 1})"
     se = math.sqrt(var) if var < math.inf else math.inf
     return OneParamFit(math.exp(v), se, math.exp(v - q * se), math.exp(v + q * se), sse(v), n, n_cl, level,
                        method)
 
 
+def _block_labels(shapes, block):
+    """Cluster labels for stacked [frame, ring] arrays: blocks of `block` frames within each replica."""
+    if block is None:
+        return None
+    nb = max(1, int(block))
+    out, offset = [], 0
+    for nf, nr in shapes:
+        lab = np.arange(nf) // nb
+        out.append(np.repeat(lab + offset, nr))
+        offset += int(lab.max()) + 1
+    return np.concatenate(out)
+
+
 def fit_lambda(m_dem, eps_pl, s, m0, bounds=LAMBDA_BOUNDS, level=0.95, block=None,
                backward: str = "signed") -> OneParamFit:
     """lambda of the kinematically driven STZ fitted to a fabric series m_dem [frame, ring] (one parameter:
-    the relax null's freedom). Replicas may be stacked along rings (each column its own history)."""
-    y = _frames_rings(m_dem, "m_dem")
-    e = _frames_rings(eps_pl, "eps_pl")
-    if e.shape != y.shape:
-        raise ValueError(f"fit_lambda: eps_pl has shape {e.shape}, m_dem {y.shape}")
-    return _fit_log(lambda lam: kinematic_m(e, s, m0, lam, backward), y, bounds, level, block)
+    the relax null's freedom). block: frames per cluster for a cluster-robust error (None: independent)."""
+    return fit_lambda_replicas([(m_dem, eps_pl, s, m0)], bounds, level, block, backward)
+
+
+def fit_lambda_replicas(replicas, bounds=LAMBDA_BOUNDS, level=0.95, block=None,
+                        backward: str = "signed") -> OneParamFit:
+    """One lambda for several replicas, each (m_dem, eps_pl, s, m0) with its own frames: the summed misfit."""
+    reps = []
+    for i, (y, e, s, m0) in enumerate(replicas):
+        y = _frames_rings(y, f"replica {i}: m_dem")
+        e = _frames_rings(e, f"replica {i}: eps_pl")
+        if e.shape != y.shape:
+            raise ValueError(f"fit_lambda: replica {i}: eps_pl has shape {e.shape}, m_dem {y.shape}")
+        reps.append((y, e, s, m0))
+    if not reps:
+        raise ValueError("fit_lambda: no replica")
+    y_all = np.concatenate([r[0].ravel() for r in reps])
+
+    def predict(lam):
+        return np.concatenate([kinematic_m(e, s, m0, lam, backward).ravel() for _, e, s, m0 in reps])
+
+    return _fit_log(predict, y_all, bounds, level, _block_labels([r[0].shape for r in reps], block))
 
 
 def fit_eps_c(m_dem, m_pre, m_post, clock, bounds=EPS_C_BOUNDS, level=0.95, block=None) -> OneParamFit:
-    """eps_c of the relax null fitted to m_dem [frame, ring] (one strain scale for all rings and, stacked
-    along rings, all replicas), with its log-scale interval."""
-    y = _frames_rings(m_dem, "m_dem")
-    g = _frames_rings(clock, "clock")
-    if g.shape != y.shape:
-        raise ValueError(f"fit_eps_c: clock has shape {g.shape}, m_dem {y.shape}")
-    if g.min() < 0:
-        raise ValueError("fit_eps_c: the clock is negative somewhere; pass relax_clock(eps_pl)")
-    return _fit_log(lambda ec: relax(m_pre, m_post, g, ec), y, bounds, level, block)
+    """eps_c of the relax null fitted to m_dem [frame, ring] (one strain scale for all rings), with its
+    log-scale interval; block as ``fit_lambda``."""
+    return fit_eps_c_replicas([(m_dem, m_pre, m_post, clock)], bounds, level, block)
+
+
+def fit_eps_c_replicas(replicas, bounds=EPS_C_BOUNDS, level=0.95, block=None) -> OneParamFit:
+    """One eps_c for several replicas, each (m_dem, m_pre, m_post, clock): the summed misfit."""
+    reps = []
+    for i, (y, pre, post, g) in enumerate(replicas):
+        y = _frames_rings(y, f"replica {i}: m_dem")
+        g = _frames_rings(g, f"replica {i}: clock")
+        if g.shape != y.shape:
+            raise ValueError(f"fit_eps_c: replica {i}: clock has shape {g.shape}, m_dem {y.shape}")
+        if g.min() < 0:
+            raise ValueError(f"fit_eps_c: replica {i}: the clock is negative somewhere; pass relax_clock(eps_pl)")
+        reps.append((y, np.asarray(pre, float), np.asarray(post, float), g))
+    if not reps:
+        raise ValueError("fit_eps_c: no replica")
+    y_all = np.concatenate([r[0].ravel() for r in reps])
+
+    def predict(ec):
+        return np.concatenate([np.broadcast_to(relax(pre, post, g, ec), y.shape).ravel() for y, pre, post, g in reps])
+
+    return _fit_log(predict, y_all, bounds, level, _block_labels([r[0].shape for r in reps], block))
