@@ -113,3 +113,24 @@ def test_bootstrap_draws_keep_frame_counts_and_blocks():
         for i, ix in pick:
             assert ix.size == (10, 7)[i] and ix.max() < (10, 7)[i]
     assert D.default_block(27) == 3
+
+
+def _ar1(rng, n, phi):
+    z = np.empty(n)
+    z[0] = rng.standard_normal()
+    for t in range(1, n):
+        z[t] = phi * z[t - 1] + np.sqrt(1 - phi ** 2) * rng.standard_normal()
+    return z
+
+
+def test_paired_log_ratio_interval_covers_the_true_ratio_with_correlated_frames():
+    # per-frame losses with AR(1) memory (phi 0.6); E[loss_a]/E[loss_b] = 1.5 exactly. The decomposition's rows
+    # use the same draws. Measured: 178/200 with one replica (the block percentile interval under-covers a
+    # little at 150 frames), 193/200 with three (300 draws each; about 50 s, not run here).
+    hits = 0
+    for k in range(200):
+        rng = np.random.default_rng(k)
+        b = [_ar1(rng, 150, 0.6) ** 2]
+        a = [b[0] + 0.5 * _ar1(rng, 150, 0.6) ** 2]
+        hits += D.paired_interval(a, b, block=8, n_boot=200, seed=k).covers(np.log(1.5))
+    assert 170 <= hits <= 198, hits

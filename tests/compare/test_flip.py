@@ -56,7 +56,7 @@ def test_regression_recovers_lambda_within_its_interval():
     assert by_rep.covers(0.037) and by_rep.n_groups == 3
     hits = sum(F.fit_flip_lambda(*_synthetic_flips(np.random.default_rng(k))[2:0:-1]).covers(0.037)
                for k in range(200))
-    assert 180 <= hits <= 198, hits
+    assert 180 <= hits <= 198, hits            # 95 % nominal (measured 191)
 
 
 def test_radial_trend_sees_stz_outward_growth_and_not_a_constant():

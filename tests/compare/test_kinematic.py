@@ -100,7 +100,7 @@ def test_fit_eps_c_interval_covers_the_truth_at_the_nominal_rate():
     for _ in range(200):
         g, m_pre, y = _relax_set(rng)
         hits += K.fit_eps_c(y, m_pre, -m_pre, g).covers(0.03)
-    assert 180 <= hits <= 198, hits            # 95 % nominal: 90-99 % of 200
+    assert 180 <= hits <= 198, hits            # 95 % nominal: 90-99 % of 200 (measured 194)
 
 
 def test_cluster_robust_interval_is_wider_with_frame_correlated_noise():
