@@ -23,6 +23,8 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import minimize_scalar
 
+import stz
+
 BACKWARD = ("signed", "hold")
 CLOCKS = ("signed", "ratchet")
 LAMBDA_BOUNDS = (1e-4, 1.0)       # lambda search range (strain): far below and above the paper's 0.04
@@ -51,6 +53,14 @@ def local_strain_signed(r, phi) -> np.ndarray:
     if np.any(np.diff(r) <= 0):
         raise ValueError("local_strain_signed: ring radii must be strictly increasing")
     return -0.5 * r * np.gradient(ph, r, axis=1, edge_order=2)
+
+
+def local_stress(s_in, r, p: stz.Params, cell: stz.CouetteCell) -> np.ndarray:
+    """s(r, t) = s_in(t) g(r) [frame, ring] (units of s_f): the wall stress from the measured torque
+    (normalised, reversal's frame) times the stress law's shape g = s/s_in (``stz.steady.stress_shape``:
+    eq. 15's 1/r, the measured r^-k, or a table)."""
+    s_in = np.asarray(s_in, float).ravel()
+    return s_in[:, None] * np.asarray(stz.steady.stress_shape(np.asarray(r, float).ravel(), p, cell))[None]
 
 
 def plastic_strain(eps, s, mu_over_sf: float, s_ref=None) -> np.ndarray:

@@ -120,3 +120,21 @@ def test_fit_lambda_recovers_lambda_from_a_kinematic_series():
     y = K.kinematic_m(e, s, m0, 0.037) + 0.03 * rng.standard_normal(e.shape)
     fit = K.fit_lambda(y, e, s, m0)
     assert fit.covers(0.037) and fit.hi / fit.lo < 1.3
+
+
+def test_local_stress_is_the_wall_stress_times_the_stress_law_shape():
+    import stz
+    cell = stz.CouetteCell(0.1, 0.14)
+    r = np.array([0.1, 0.12, 0.14])
+    s = K.local_stress([-1.0, 2.0], r, stz.Params(stress_law="power", k=2.14), cell)
+    assert s.shape == (2, 3) and s[1] == pytest.approx(2.0 * (0.1 / r) ** 2.14) and s[0, 0] == -1.0
+
+
+def test_kinematic_m_along_the_model_own_creep_strain_reproduces_its_m():
+    # stz.steady.creep solves eqs. 19-20 in time at constant s; m as a function of its eps must be ours
+    import stz
+    for s, zeta in ((0.7, 3.0), (1.6, 30.0)):     # m runs -0.9 -> 0.44 (jammed, past the flip) and -> 1/s
+        eps, m = stz.steady.creep(s, -0.9, 0.04, 18000.0, zeta, np.linspace(0, 2e-3, 200))
+        assert K.kinematic_m(eps, np.full_like(eps, s), -0.9, 0.04)[:, 0] == pytest.approx(m, abs=1e-9)
+        if s < 1:     # and the flip comes before eq. 21's final strain
+            assert 0.04 / s * np.log(1 + 0.9 * s) < stz.steady.eps_inf(s, -0.9, 0.04)
