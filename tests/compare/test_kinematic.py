@@ -138,3 +138,11 @@ def test_kinematic_m_along_the_model_own_creep_strain_reproduces_its_m():
         assert K.kinematic_m(eps, np.full_like(eps, s), -0.9, 0.04)[:, 0] == pytest.approx(m, abs=1e-9)
         if s < 1:     # and the flip comes before eq. 21's final strain
             assert 0.04 / s * np.log(1 + 0.9 * s) < stz.steady.eps_inf(s, -0.9, 0.04)
+
+
+def test_mirror_symmetry_of_the_drive_sign():
+    # the paper's sign rule (stz.steady): s -> -s, m -> -m, eps -> -eps leaves eq. 20 unchanged
+    e = np.linspace(0, 0.1, 30)[:, None]
+    m = K.kinematic_m(e, np.full_like(e, 1.3), -0.7, 0.03)
+    assert K.kinematic_m(-e, np.full_like(e, -1.3), 0.7, 0.03) == pytest.approx(-m)
+    assert K.kinematic_m(-e, np.full_like(e, -1.3), 0.7, 0.03, backward="hold") == pytest.approx(-m)
