@@ -82,6 +82,15 @@ def bootstrap_draws(n_frames, block=None, n_boot: int = 2000, seed=0) -> list:
     return draws
 
 
+def draw_weights(pick, n_frames) -> list:
+    """How often a draw picked each frame of each replica ([n_frames[i]] counts; 0 for undrawn replicas):
+    the frame_weights with which a refit closure refits eps_c or lambda on that draw."""
+    w = [np.zeros(int(n)) for n in n_frames]
+    for i, ix in pick:
+        w[i] += np.bincount(ix, minlength=w[i].size)
+    return w
+
+
 def _percentile(point, values, level, method) -> Interval:
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
@@ -165,6 +174,23 @@ def _normalised(m, amp):
     return [np.asarray(x, float) / np.abs(np.asarray(a, float)) for x, a in zip(m, amp)]
 
 
+def _all_errors(m_dem, preds, m_pre, m_stz_steady):
+    """The models' errors and the normalised transients' (stz_n, relax_n) per replica."""
+    err = _errors(m_dem, preds)
+    d_n = _normalised(m_dem, m_pre)
+    err["stz_n"] = [a - b for a, b in zip(_normalised(preds["stz"], m_stz_steady), d_n)]
+    err["relax_n"] = [a - b for a, b in zip(_normalised(preds["relax"], m_pre), d_n)]
+    return err
+
+
+def _refitted(refit, pick, preds) -> dict:
+    got = refit(pick)
+    missing = [k for k in preds if k not in got]
+    if missing:
+        raise ValueError(f"decompose: refit returned no {missing}; it must return every prediction it is given")
+    return {k: list(got[k]) for k in preds}
+
+
 def _rows_of(sq: dict, has_own: bool) -> dict:
     """The log-ratio rows from the models' summed squared errors (one draw or the full data)."""
     def lr(a, b):
@@ -196,11 +222,15 @@ def _verdict(rows: dict) -> tuple[str, str]:
 
 
 def decompose(m_dem, stz, kin, relax, m_pre, m_stz_steady, kin_own=None, block=None, n_boot: int = 2000,
-              level: float = 0.95, seed=0) -> Decomposition:
+              level: float = 0.95, seed=0, refit=None) -> Decomposition:
     """The decomposition table (module docstring). Every argument but the scalars is a list with one entry per
     replica: m_dem, stz, kin, relax, kin_own [frame, ring] on the same points; m_pre (the measured steady m
     before the reversal) and m_stz_steady (STZ's steady m there) per ring, nonzero. block: frames per
     bootstrap block (per replica or one for all; default n^(1/3)).
+    refit: optional callable(pick) -> {"stz": [...], "kin": [...], "relax": [...](, "kin_own")}, the
+    predictions with every fitted parameter (eps_c, lambda_fabric, a*-scaled m_dem excepted) refitted on that
+    draw (``draw_weights(pick, n_frames)`` gives the frame weights); its fitting uncertainty then enters the
+    intervals. Without it the predictions are held fixed across draws.
     """
     m_dem = list(m_dem)
     has_own = kin_own is not None
@@ -212,10 +242,7 @@ def decompose(m_dem, stz, kin, relax, m_pre, m_stz_steady, kin_own=None, block=N
         raise ValueError("decompose: every input needs one entry per replica")
     if any(np.any(np.asarray(a, float) == 0) for a in (*m_pre, *m_stz_steady)):
         raise ValueError("decompose: a steady amplitude (m_pre or m_stz_steady) is 0; drop that ring")
-    err = _errors(m_dem, preds)
-    d_n = _normalised(m_dem, m_pre)
-    err["stz_n"] = [a - b for a, b in zip(_normalised(preds["stz"], m_stz_steady), d_n)]
-    err["relax_n"] = [a - b for a, b in zip(_normalised(preds["relax"], m_pre), d_n)]
+    err = _all_errors(m_dem, preds, m_pre, m_stz_steady)
     n_frames = [np.asarray(d).shape[0] for d in m_dem]
     full = [(i, np.arange(n)) for i, n in enumerate(n_frames)]
     sums = {k: _sums(e, full) for k, e in err.items()}
@@ -224,7 +251,8 @@ def decompose(m_dem, stz, kin, relax, m_pre, m_stz_steady, kin_own=None, block=N
     draws_rows = {k: [] for k in point_rows}
     draws_bias = {k: [] for k in preds}
     for pick in bootstrap_draws(n_frames, block, n_boot, seed):
-        s = {k: _sums(e, pick) for k, e in err.items()}
+        e_k = err if refit is None else _all_errors(m_dem, _refitted(refit, pick, preds), m_pre, m_stz_steady)
+        s = {k: _sums(e, pick) for k, e in e_k.items()}
         for k, v in _rows_of({k: v[0] for k, v in s.items()}, has_own).items():
             draws_rows[k].append(v)
         for k in preds:

@@ -123,13 +123,16 @@ def kinematic_m(eps_pl, s, m0, lam: float, backward: str = "signed") -> np.ndarr
     s = np.broadcast_to(_frames_rings(s, "s"), e.shape)
     m = np.empty_like(e)
     m[0] = np.broadcast_to(np.asarray(m0, float), e.shape[1:])
-    d_all = np.diff(e, axis=0)
+    d = np.diff(e, axis=0)
     s_mid = 0.5 * (s[1:] + s[:-1])
+    if backward == "hold":
+        d = np.where(d * np.sign(s_mid) < 0, 0.0, d)
+    # stz_step is affine in m: m_new = exp(-x) m + (d/lambda)(1 - e^-x)/x, x = s d/lambda; precomputed at once
+    u = d / float(lam)
+    x = s_mid * u
+    decay, push = np.exp(-x), u * _one_minus_exp_over(x)
     for k in range(e.shape[0] - 1):
-        d = d_all[k]
-        if backward == "hold":
-            d = np.where(d * np.sign(s_mid[k]) < 0, 0.0, d)
-        m[k + 1] = np.clip(stz_step(m[k], s_mid[k], d, lam), -1.0, 1.0)
+        m[k + 1] = np.clip(decay[k] * m[k] + push[k], -1.0, 1.0)
     return m
 
 
@@ -180,16 +183,20 @@ class OneParamFit:
         return bool(self.lo <= x <= self.hi)
 
 
-def _fit_log(predict, y, bounds, level=0.95, clusters=None, n_grid=41) -> OneParamFit:
+def _fit_log(predict, y, bounds, level=0.95, clusters=None, weights=None) -> OneParamFit:
     """Least squares over ln(theta): a log grid, then a bounded search around the best grid point; the
     standard error from the Gauss-Newton curvature (a central difference of the prediction in ln theta),
     with the residual variance (independent points, normal quantile) or cluster-robust (sandwich over the
     labelled clusters, e.g. blocks of frames of each replica, Student-t with n_cluster - 1 dof).
-    predict(theta) and y are flat arrays of the same points; clusters: one integer label per point."""
+    predict(theta) and y are flat arrays of the same points; clusters: one integer label per point;
+    weights: one per point (e.g. how often a bootstrap draw picked its frame; 0 drops the point)."""
+    w = np.ones(y.size) if weights is None else np.asarray(weights, float)
 
     def sse(v):
-        return float(((predict(math.exp(v)) - y) ** 2).sum())
+        return float((w * (predict(math.exp(v)) - y) ** 2).sum())
 
+    # 4 grid points per e-fold (41 over 1e-4..1); a refit in a bootstrap draw passes narrow bounds: fewer
+    n_grid = max(9, math.ceil(4.0 * math.log(bounds[1] / bounds[0])) + 1)
     grid = np.linspace(math.log(bounds[0]), math.log(bounds[1]), n_grid)
     vals = np.array([sse(v) for v in grid])
     i = int(np.argmin(vals))
@@ -199,21 +206,34 @@ def _fit_log(predict, y, bounds, level=0.95, clusters=None, n_grid=41) -> OnePar
     h = 1e-4
     jac = (predict(math.exp(v + h)) - predict(math.exp(v - h))) / (2 * h)
     resid = predict(math.exp(v)) - y
-    jj = float((jac ** 2).sum())
-    n = y.size
+    jj = float((w * jac ** 2).sum())
+    n = int(np.count_nonzero(w))
     if clusters is None:
-        var = float((resid ** 2).sum()) / max(n - 1, 1) / jj if jj > 0 else math.inf
+        var = float((w * resid ** 2).sum()) / max(w.sum() - 1, 1) / jj if jj > 0 else math.inf
         n_cl, q, method = n, stats.norm.ppf(0.5 + level / 2), "Gauss-Newton, residual variance"
     else:
         _, lab = np.unique(np.asarray(clusters), return_inverse=True)
-        sums = np.bincount(lab, weights=jac * resid)
-        n_cl = sums.size
+        sums = np.bincount(lab, weights=w * jac * resid)
+        n_cl = int(np.count_nonzero(np.bincount(lab, weights=w)))
         var = float((sums ** 2).sum()) / jj ** 2 * n_cl / max(n_cl - 1, 1) if jj > 0 else math.inf
         q = stats.t.ppf(0.5 + level / 2, max(n_cl - 1, 1))
         method = f"Gauss-Newton, cluster-robust over {n_cl} clusters, t({n_cl - 1})"
     se = math.sqrt(var) if var < math.inf else math.inf
     return OneParamFit(math.exp(v), se, math.exp(v - q * se), math.exp(v + q * se), sse(v), n, n_cl, level,
                        method)
+
+
+def _point_weights(shapes, frame_weights):
+    """Per-point weights from per-replica frame weights (None: all 1)."""
+    if frame_weights is None:
+        return None
+    out = []
+    for (nf, nr), fw in zip(shapes, frame_weights):
+        fw = np.asarray(fw, float).ravel()
+        if fw.shape != (nf,) or np.any(fw < 0):
+            raise ValueError(f"frame_weights: expected {nf} non-negative weights per replica, got {fw.shape}")
+        out.append(np.repeat(fw, nr))
+    return np.concatenate(out)
 
 
 def _block_labels(shapes, block):
@@ -236,9 +256,11 @@ def fit_lambda(m_dem, eps_pl, s, m0, bounds=LAMBDA_BOUNDS, level=0.95, block=Non
     return fit_lambda_replicas([(m_dem, eps_pl, s, m0)], bounds, level, block, backward)
 
 
-def fit_lambda_replicas(replicas, bounds=LAMBDA_BOUNDS, level=0.95, block=None,
-                        backward: str = "signed") -> OneParamFit:
-    """One lambda for several replicas, each (m_dem, eps_pl, s, m0) with its own frames: the summed misfit."""
+def fit_lambda_replicas(replicas, bounds=LAMBDA_BOUNDS, level=0.95, block=None, backward: str = "signed",
+                        frame_weights=None) -> OneParamFit:
+    """One lambda for several replicas, each (m_dem, eps_pl, s, m0) with its own frames: the summed misfit.
+    frame_weights: per replica, a weight per frame (a bootstrap draw's counts: refit on a draw while m is still
+    integrated along the whole history)."""
     reps = []
     for i, (y, e, s, m0) in enumerate(replicas):
         y = _frames_rings(y, f"replica {i}: m_dem")
@@ -253,7 +275,8 @@ def fit_lambda_replicas(replicas, bounds=LAMBDA_BOUNDS, level=0.95, block=None,
     def predict(lam):
         return np.concatenate([kinematic_m(e, s, m0, lam, backward).ravel() for _, e, s, m0 in reps])
 
-    return _fit_log(predict, y_all, bounds, level, _block_labels([r[0].shape for r in reps], block))
+    shapes = [r[0].shape for r in reps]
+    return _fit_log(predict, y_all, bounds, level, _block_labels(shapes, block), _point_weights(shapes, frame_weights))
 
 
 def fit_eps_c(m_dem, m_pre, m_post, clock, bounds=EPS_C_BOUNDS, level=0.95, block=None) -> OneParamFit:
@@ -262,8 +285,9 @@ def fit_eps_c(m_dem, m_pre, m_post, clock, bounds=EPS_C_BOUNDS, level=0.95, bloc
     return fit_eps_c_replicas([(m_dem, m_pre, m_post, clock)], bounds, level, block)
 
 
-def fit_eps_c_replicas(replicas, bounds=EPS_C_BOUNDS, level=0.95, block=None) -> OneParamFit:
-    """One eps_c for several replicas, each (m_dem, m_pre, m_post, clock): the summed misfit."""
+def fit_eps_c_replicas(replicas, bounds=EPS_C_BOUNDS, level=0.95, block=None, frame_weights=None) -> OneParamFit:
+    """One eps_c for several replicas, each (m_dem, m_pre, m_post, clock): the summed misfit; frame_weights as
+    ``fit_lambda_replicas``."""
     reps = []
     for i, (y, pre, post, g) in enumerate(replicas):
         y = _frames_rings(y, f"replica {i}: m_dem")
@@ -280,4 +304,5 @@ def fit_eps_c_replicas(replicas, bounds=EPS_C_BOUNDS, level=0.95, block=None) ->
     def predict(ec):
         return np.concatenate([np.broadcast_to(relax(pre, post, g, ec), y.shape).ravel() for y, pre, post, g in reps])
 
-    return _fit_log(predict, y_all, bounds, level, _block_labels([r[0].shape for r in reps], block))
+    shapes = [r[0].shape for r in reps]
+    return _fit_log(predict, y_all, bounds, level, _block_labels(shapes, block), _point_weights(shapes, frame_weights))

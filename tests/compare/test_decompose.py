@@ -134,3 +134,43 @@ def test_paired_log_ratio_interval_covers_the_true_ratio_with_correlated_frames(
         a = [b[0] + 0.5 * _ar1(rng, 150, 0.6) ** 2]
         hits += D.paired_interval(a, b, block=8, n_boot=200, seed=k).covers(np.log(1.5))
     assert 170 <= hits <= 198, hits
+
+
+def test_refit_in_every_draw_feeds_the_fitting_uncertainty_into_the_intervals():
+    rng = np.random.default_rng(16)
+    w = _world("memory", rng)
+    n_frames = [d.shape[0] for d in w["m_dem"]]
+    e_meas = [_flow() for _ in n_frames]       # the measured strain the refit drives the models with
+    s = np.broadcast_to(S, e_meas[0].shape)
+    calls = []
+    lam0 = K.fit_lambda_replicas([(d, e, s, M_PRE) for d, e in zip(w["m_dem"], e_meas)]).value
+    ec0 = K.fit_eps_c_replicas([(d, M_PRE, -M_PRE, e) for d, e in zip(w["m_dem"], e_meas)]).value
+
+    def refit(pick):      # within a factor 3 of the full-data values: a draw cannot move them further
+        fw = D.draw_weights(pick, n_frames)
+        calls.append(sum(x.sum() for x in fw))
+        lam = K.fit_lambda_replicas([(d, e, s, M_PRE) for d, e in zip(w["m_dem"], e_meas)], frame_weights=fw,
+                                    bounds=(lam0 / 3, 3 * lam0)).value
+        ec = K.fit_eps_c_replicas([(d, M_PRE, -M_PRE, e) for d, e in zip(w["m_dem"], e_meas)], frame_weights=fw,
+                                  bounds=(ec0 / 3, 3 * ec0)).value
+        kin = [K.kinematic_m(e, s, M_PRE, lam) for e in e_meas]
+        return {"stz": w["stz"], "kin": kin, "kin_own": kin, "relax": [K.relax(M_PRE, -M_PRE, e, ec) for e in e_meas]}
+
+    fixed = _decompose(w)
+    dec = D.decompose(w["m_dem"], w["stz"], w["kin"], w["relax"], w["m_pre"], w["m_stz_ss"], kin_own=w["kin_own"],
+                      n_boot=20, refit=refit)
+    assert len(calls) == 20 and all(c == sum(n_frames) for c in calls)
+    assert dec.charged == "m_dynamics" and dec.rows["m_dynamics"].lo > 0
+    assert dec.rows["m_dynamics"].point == pytest.approx(fixed.rows["m_dynamics"].point)
+
+
+def test_zero_frame_weights_drop_frames_from_a_fit():
+    rng = np.random.default_rng(17)
+    g = np.linspace(0, 0.12, 20)[:, None] * np.linspace(1.0, 0.3, 4)[None]
+    pre = -np.linspace(0.6, 1.0, 4)
+    y = K.relax(pre, -pre, g, 0.03) + 0.03 * rng.standard_normal(g.shape)
+    fw = np.r_[np.ones(12), np.zeros(8)]
+    a = K.fit_eps_c_replicas([(y, pre, -pre, g)], frame_weights=[fw])
+    b = K.fit_eps_c(y[:12], pre, -pre, g[:12])
+    assert a.value == pytest.approx(b.value, rel=1e-5) and a.se_log == pytest.approx(b.se_log, rel=1e-3)
+    assert D.draw_weights([(1, np.array([0, 0, 2]))], [2, 3])[1].tolist() == [2, 0, 1]
