@@ -190,3 +190,39 @@ def radial_trend(r, eps_flip, groups=None, level: float = 0.95) -> RadialTrend:
     rho = float(stats.spearmanr(rd, yd).statistic) if r.size >= 3 else math.nan
     return RadialTrend(slope, slope - q * se, slope + q * se, p, rho, int(r.size),
                        f"OLS with replica fixed effects, Student-t({dof})")
+
+
+@dataclass(frozen=True)
+class FlipMisfit:
+    """How far a model's flip strains are from the measured ones: the mean of ln(measured / predicted) (0 is
+    right on average; ln 2 = the model flips at half the strain) with its Student-t interval, and the RMS of
+    ln(measured / predicted) (the ring-to-ring misfit)."""
+
+    mean_log: float
+    lo: float
+    hi: float
+    rms_log: float
+    n: int
+    n_units: int
+
+
+def compare_flips(measured, predictions: dict, groups=None, level: float = 0.95) -> dict:
+    """Measured flip strains against each model's prediction at the same rings ({"stz": ..., "stz_integrated":
+    ..., "relax": ...}, arrays like `measured` or a scalar for relax's constant). The interval of the mean log
+    ratio is over the rings, or over replica means with replica labels (as ``fit_flip_lambda``)."""
+    y = np.asarray(measured, float).ravel()
+    g = np.zeros(y.size, int) if groups is None else np.asarray(groups).ravel()
+    out = {}
+    for name, pred in predictions.items():
+        p = np.broadcast_to(np.asarray(pred, float), y.shape).ravel()
+        ok = np.isfinite(y) & np.isfinite(p) & (y > 0) & (p > 0)
+        z = np.log(y[ok] / p[ok])
+        units = z if groups is None else np.array([z[g[ok] == k].mean() for k in np.unique(g[ok])])
+        if units.size < 2:
+            raise ValueError(f"compare_flips: {name}: {units.size} unit(s) with positive flips; need 2")
+        se = float(units.std(ddof=1) / math.sqrt(units.size))
+        q = stats.t.ppf(0.5 + level / 2, units.size - 1)
+        m = float(units.mean())
+        out[name] = FlipMisfit(m, m - q * se, m + q * se, float(np.sqrt(np.mean(z ** 2))), int(z.size),
+                               int(units.size))
+    return out

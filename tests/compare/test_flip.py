@@ -80,3 +80,12 @@ def test_end_to_end_flip_from_a_noisy_stz_fabric_series_recovers_lambda():
     y = F.flip_strains(e, a_rt)
     fit = F.fit_flip_lambda(y, F.flip_factor(s, m0))
     assert fit.covers(lam) and abs(fit.value / lam - 1) < 0.05
+
+
+def test_compare_flips_finds_the_model_that_matches():
+    rng = np.random.default_rng(10)
+    r, f, y, g = _synthetic_flips(rng)
+    res = F.compare_flips(y, {"stz": 0.037 * f, "relax": F.flip_strain_relax(0.037 / np.log(2) * np.median(f))},
+                          groups=g)
+    assert res["stz"].lo < 0 < res["stz"].hi and res["stz"].rms_log < 0.15
+    assert res["relax"].rms_log > 2 * res["stz"].rms_log          # a constant misses the radial growth
