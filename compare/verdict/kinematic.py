@@ -105,7 +105,8 @@ def stz_step(m, s, d_eps_pl, lam: float):
 def kinematic_m(eps_pl, s, m0, lam: float, backward: str = "signed") -> np.ndarray:
     """Kinematically driven STZ: m [frame, ring] from eq. 18/20 along a measured plastic strain history.
 
-    Frame 0 is the origin: m[0] = m0 (per ring: the steady m before the reversal). Increment k -> k+1 uses
+    eps_pl, s: [frame, ring] (s may be [1, ring] for a constant stress per ring). Frame 0 is the origin:
+    m[0] = m0 (per ring: the steady m before the reversal). Increment k -> k+1 uses
     the exact update ``stz_step`` at the mean stress of its two frames (second order in the frame spacing).
     m is kept in [-1, 1]: eq. 19 stops the flow at m = sign(s), so STZ flow never carries m past +-1.
 
@@ -130,6 +131,7 @@ def kinematic_m(eps_pl, s, m0, lam: float, backward: str = "signed") -> np.ndarr
     # stz_step is affine in m: m_new = exp(-x) m + (d/lambda)(1 - e^-x)/x, x = s d/lambda; precomputed at once
     u = d / float(lam)
     x = s_mid * u
+    x = np.maximum(x, -700.0)      # a backward step of > 700 lambda/s would overflow; m is clipped anyway
     decay, push = np.exp(-x), u * _one_minus_exp_over(x)
     for k in range(e.shape[0] - 1):
         m[k + 1] = np.clip(decay[k] * m[k] + push[k], -1.0, 1.0)
