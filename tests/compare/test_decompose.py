@@ -4,8 +4,8 @@ and its bootstrap."""
 import numpy as np
 import pytest
 
-from compare.verdict import decompose as D
-from compare.verdict import kinematic as K
+from compare.models import decompose as D
+from compare.models import kinematic as K
 
 R = np.linspace(0.105, 0.14, 8)
 S = 2.4 * (R[0] / R) ** 2.14                    # reversal stress per ring: 2.4 at the wall, ~1.3 outside

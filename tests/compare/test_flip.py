@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from compare.verdict import flip as F
-from compare.verdict import kinematic as K
+from compare.models import flip as F
+from compare.models import kinematic as K
 
 
 def test_flip_strain_interpolates_and_ignores_a_noise_blip():

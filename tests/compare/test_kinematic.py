@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from compare.verdict import kinematic as K
+from compare.models import kinematic as K
 
 
 def test_exact_step_matches_the_ode_at_constant_stress_for_any_step():

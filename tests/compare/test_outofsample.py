@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from compare.verdict import kinematic as K
-from compare.verdict import outofsample as O
+from compare.models import kinematic as K
+from compare.models import outofsample as O
 
 
 def test_leave_one_out_never_trains_on_the_scored_replica():

@@ -4,7 +4,7 @@ In-sample fitting flatters whichever model has a free parameter (the relax null'
 and ties the per-replica scores together (one eps_c pooled over all replicas enters every score), so the
 across-replica interval of those scores is not over independent values. Here replica i's score uses
 parameters fitted on replicas != i only; the scores are then out of sample and independent given the fits.
-Pure functions; the fitters are ``compare.verdict.kinematic``'s (eps_c, lambda) and a least-squares a*.
+Pure functions; the fitters are ``compare.models.kinematic``'s (eps_c, lambda) and a least-squares a*.
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kinematic
+from compare.models import kinematic
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 m_DEM = a_rt / a* changes sign exactly where a_rt does, whatever a* is, so the flip strain of each ring is a
 prediction of the m dynamics that no amplitude scale can help or hurt. Strains are the suite's eps_rtheta
-(-(r/2) d phi/dr, half the engineering shear; see ``compare.verdict.kinematic``), in the reversal's sign frame
+(-(r/2) d phi/dr, half the engineering shear; see ``compare.models.kinematic``), in the reversal's sign frame
 (prepared negative: a_rt < 0 before, > 0 long after).
 
 - measured: ``flip_strain`` (the rule: the first upward zero crossing of the running-mean-smoothed series
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from . import kinematic
+from compare.models import kinematic
 
 
 def _smooth(y, window: int) -> np.ndarray:
