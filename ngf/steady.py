@@ -175,7 +175,11 @@ def solve_reference(prm: Params, fields, cell: Cell, bc=("neumann", "neumann"), 
     guess = np.vstack([np.full(n0, np.log(max(gl0, 1e-3))), np.zeros(n0)])
     with np.errstate(all="ignore"):
         sol = solve_bvp(rhs, bcs, r0, guess, tol=tol, max_nodes=200000)
-    if not sol.success or not np.all(np.isfinite(sol.y)) or np.max(sol.y[0]) < -300.0:  # g underflows: g = 0
+    # g underflows (g = 0), or a spurious root above the maximum principle's bound g <= max g_loc (scipy 1.17's
+    # solve_bvp converges to ln g ~ 1e10 for kh15 below its critical width): no positive fluidity solution.
+    g_max = max(gl0, 1e-300)
+    if not sol.success or not np.all(np.isfinite(sol.y)) or np.max(sol.y[0]) < -300.0 or \
+            np.max(sol.y[0]) > np.log(g_max) + np.log(2.0):
         raise SolverError(f"solve_bvp found no positive fluidity solution ({sol.message}); with kh15 below its "
                           "critical flowing width g = 0 is the only solution: use solver='fd'")
     return sol

@@ -12,7 +12,6 @@ import pandas as pd
 
 import stz
 
-from compare.observables.torque import accumulated_rotation as tau_of_theta
 from compare.observables.torque import steady_torque
 
 SHEAR_KINDS = ("shear", "stop")
