@@ -1,0 +1,56 @@
+"""The shipped scenes' decks and canonical scenes are frozen: refactors of the deck writer and opt-in scene
+keys (lid, stops at rest, ...) must leave them byte for byte as they were (their runs' hashes, hence their run
+directories and reports, stay the same). Update a hash here only for an intended change of that scene's deck."""
+from __future__ import annotations
+
+import hashlib
+
+import pytest
+
+from dem_inputs import load_scene, render
+from dem_inputs.scene import canonical_json, replica_scene
+
+# scene -> (sha256 of render(scene)[:16], sha256 of the canonical scene JSON[:16]), measured before the split
+# of deck.render into section writers (commit 46e951c).
+FROZEN = {
+    "bottom_1mm": ("6f0f9a43b4ade74b", "eb1c10da09971b1b"),
+    "bottom_2mm": ("1ca1ba0365cbd57c", "6e718a52caa32d81"),
+    "default_1mm": ("c422aaaf557b4f2e", "6f6df581d8567347"),
+    "default_1mm_dt2": ("badc975f7efa50ba", "db4943e25c6cbb73"),
+    "default_1mm_stiff": ("6524001517b0ac22", "1aae1860605da928"),
+    "default_2mm": ("3ae6c2ee646c52af", "140a822b4ee8612f"),
+    "large_1mm": ("d4b78f4a2e1b7263", "f93f295cc0f6dce9"),
+    "large_2mm": ("c808728410d99983", "af8e6d40161abd1c"),
+    "smoke": ("c093a22925b20f65", "2833e8326a7dec54"),
+}
+FROZEN_REPLICA_2_OF_3 = {"smoke": "7b5e065f70b2e597", "default_1mm": "c908e78fa4f6ee5b"}
+
+
+def _sha(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@pytest.mark.parametrize("name", sorted(FROZEN))
+def test_shipped_deck_and_canonical_scene_unchanged(name):
+    sc = load_scene(name)
+    deck_hash, scene_hash = FROZEN[name]
+    assert _sha(canonical_json(sc)) == scene_hash, f"{name}: the canonical scene changed (new keys must be opt-in)"
+    assert _sha(render(sc)) == deck_hash, f"{name}: the deck text changed"
+
+
+@pytest.mark.parametrize("name", sorted(FROZEN_REPLICA_2_OF_3))
+def test_replica_deck_unchanged(name):
+    assert _sha(render(replica_scene(load_scene(name), 2, 3))) == FROZEN_REPLICA_2_OF_3[name]
+
+
+@pytest.mark.parametrize("module", ["deck", "deck_sections"])
+def test_deck_writer_functions_are_short(module):
+    """Functions <= 80 lines and modules <= 450 lines (the project's rule; the writer was one 203-line function)."""
+    import ast
+    import importlib
+    import inspect
+    src = inspect.getsource(importlib.import_module(f"dem_inputs.{module}"))
+    assert src.count("\n") <= 450
+    long = [(n.name, n.end_lineno - n.lineno + 1) for n in ast.walk(ast.parse(src))
+            if isinstance(n, ast.FunctionDef) and n.end_lineno - n.lineno + 1 > 80]
+    assert not long, long
