@@ -20,7 +20,8 @@ from scipy.spatial import cKDTree
 
 from . import deck_sections as sections
 from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS
-from .scene import INSERT_FRACTION, primes_after
+from .lid import LID_COLUMNS, LID_FILE, lid_plan
+from .scene import INSERT_FRACTION, SceneError, primes_after
 
 
 def rayleigh_time(radius: float, density: float, youngs_modulus: float, poisson: float) -> float:
@@ -254,7 +255,7 @@ def plan(scene: dict) -> dict:
     if procs is None and ranks > 1 and scene["run"]["layout"] == "annulus":
         procs = _annulus_grid(ranks, d, sizes, c["r_in"], c["r_out"], c["inner"], c["outer"], c["n_mobile"],
                               nu["skin_d"] * d)
-    return {
+    out = {
         "scene": scene["name"], **ts, "sizes": sizes, "d_mean": d, "d_min": min(sizes), "d_max": d_max,
         "template_seeds": primes_after(scene["seeds"]["templates"], len(sizes)),
         "geometry": {"center": [0.0, 0.0], "r_in": c["r_in"], "r_out": c["r_out"], "r_mobile_lo": c["r_lo"],
@@ -276,6 +277,20 @@ def plan(scene: dict) -> dict:
         # Periodic restart files (0 = only at phase ends); a multiple of the torque interval.
         "restart_every": every(scene["run"]["restart_every_d"]) if scene["run"]["restart_every_d"] > 0 else 0,
     }
+    return _with_lid(scene, out, base)
+
+
+def _with_lid(scene: dict, p: dict, base: int) -> dict:
+    """The plan with the servo lid's numbers and its output file, when the scene has a lid (dem_inputs.lid)."""
+    lp = lid_plan(scene, p["geometry"], base)
+    if lp is None:
+        return p
+    if lp["vel_max"] >= p["skin"] / (2 * p["dt"]):
+        raise SceneError(f"{scene['name']}: confinement.vel_max = {lp['vel_max']:g} m/s must be below skin / (2 dt) "
+                         f"= {p['skin'] / (2 * p['dt']):.4g} m/s (LIGGGHTS' servo limit)")
+    p["lid"] = lp
+    p["dumps"]["lid"] = {"format": "fix_print", "files": [LID_FILE], "every": base, "columns": list(LID_COLUMNS)}
+    return p
 
 
 def _annulus_grid(ranks, d, sizes, r_in, r_out, inner, outer, n_mobile, skin) -> list[int]:
@@ -298,11 +313,19 @@ def restart_file(step: int | str) -> str:
 def restart_commands(p: dict, k: int) -> list[str]:
     """Deck lines after phase k (1-based): a restart file at the phase end (none after the last phase: a
     finished run is never resumed), then its marker."""
-    if k >= len(p["phases"]):
+    if k >= len(p["phases"]) or _lid_on(p, k):
         return []
     step = p["phases"][k - 1]["step_end"]
     return [f"write_restart   {restart_file(step)}",
             f"shell           touch {restart_file(step)}.done   # complete: resume may use it"]
+
+
+def _lid_on(p: dict, k: int) -> bool:
+    """Phase k runs with the servo lid on. No restart files are written then: dem_inputs.resume does not yet
+    declare the lid (fix lid, lid_wall, lid_out) in a resumed deck, so a resume from such a file would go on
+    without it; a killed lid run resumes from the last restart before the lid phase, or is redone."""
+    k_lid = sections.lid_phase_index(p)
+    return k_lid is not None and k >= k_lid
 
 
 def restart_setup(p: dict) -> list[str]:
@@ -319,7 +342,7 @@ def run_commands(p: dict, k: int) -> list[str]:
     apart at once (4e-5 within 57 steps without the pieces)."""
     ph = p["phases"][k - 1]
     every = p["restart_every"]
-    if not every:
+    if not every or _lid_on(p, k):
         return [f"run             {ph['steps']}"]
     out = []
     for s in range((ph["step_start"] // every + 1) * every, ph["step_end"], every):
@@ -341,6 +364,7 @@ def render(scene: dict, p: dict | None = None) -> str:
     for k, ph in enumerate(p["phases"], 1):
         L += sections.phase_opening(p, k)
         L += run_commands(p, k)
+        L += sections.phase_closing(p, k)
         L.append(f"print           \"PHASE_END {ph['name']}\"")
         L += restart_commands(p, k)
     L += ["", 'print           "PROTOCOL_DONE"']

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+from . import lid
 from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS
 from .meta import TYPE_INNER_WALL as TYPE_INNER
 from .meta import TYPE_MOBILE
@@ -20,6 +21,17 @@ N_TYPES = 4
 def f(x: float) -> str:
     """A number as the deck writes it (10 significant digits)."""
     return f"{x:.10g}"
+
+
+def n_types(p: dict) -> int:
+    """Material types: the grain and plate types, and the lid's (type 5) when the scene has a lid."""
+    return N_TYPES + 1 if p.get("lid") else N_TYPES
+
+
+def lid_phase_index(p: dict) -> int | None:
+    """1-based index of the phase at whose start the lid goes on (None without a lid)."""
+    lid = p.get("lid")
+    return next(k for k, ph in enumerate(p["phases"], 1) if ph["name"] == lid["phase"]) if lid else None
 
 
 def banner(title: str) -> list[str]:
@@ -58,7 +70,7 @@ def system(scene: dict, p: dict) -> list[str]:
     r = g["r_out"] + m
     return L + [
         f"region          box block {f(-r)} {f(r)} {f(-r)} {f(r)} {f(-m)} {f(g['z_top'] + m)} units box",
-        f"create_box      {N_TYPES} box",
+        f"create_box      {n_types(p)} box",
         f"neighbor        {f(p['skin'])} bin",
         "neigh_modify    delay 0",
         f"neigh_modify    exclude type {TYPE_INNER} {TYPE_INNER} exclude type {TYPE_OUTER} {TYPE_OUTER} "
@@ -76,9 +88,11 @@ def material(scene: dict, p: dict) -> list[str]:
     gr, nu = scene["grains"], scene["numerics"]
     E, nu_p, e, mu = gr["youngs_modulus"], gr["poisson"], gr["restitution"], gr["friction"]
     mu_b = scene["walls"]["bottom_friction"]
-    n_t = N_TYPES
-    # Friction matrix: grains and glued grains mu; the bottom plate (type 4) mu_bottom against everything.
-    fr = [[f(mu_b if TYPE_BOTTOM in (i, j) else mu) for j in range(1, n_t + 1)] for i in range(1, n_t + 1)]
+    n_t = n_types(p)
+    # Friction matrix: grains and glued grains mu; the bottom plate (type 4) mu_bottom against everything;
+    # a lid (type 5) is frictionless.
+    fr = [[f(0.0 if 5 in (i, j) else mu_b if TYPE_BOTTOM in (i, j) else mu) for j in range(1, n_t + 1)]
+          for i in range(1, n_t + 1)]
     return banner("Material (Hertz with tangential history; one material for grains, glued grains and walls)") + [
         "fix             m1 all property/global youngsModulus peratomtype " + " ".join([f(E)] * n_t),
         "fix             m2 all property/global poissonsRatio peratomtype " + " ".join([f(nu_p)] * n_t),
@@ -254,6 +268,8 @@ def phase_opening(p: dict, k: int) -> list[str]:
          f"print           \"PHASE_BEGIN {ph['name']} kind={ph['kind']} drive={ph['drive']} steps={ph['steps']} "
          f"step_start={ph['step_start']} step_end={ph['step_end']} index={k} of={n_ph}\""]
     L += drive_lines(p, k)
+    if k == lid_phase_index(p):
+        L += lid.engage_lines(p)
     first = first_dumped_phase(p)
     if k == first:
         L.append("# Outputs from here on (the first phase after pouring and settling)")
@@ -261,3 +277,9 @@ def phase_opening(p: dict, k: int) -> list[str]:
     if first is not None and k >= first:
         L += [f"dump_modify     {kind} every {every}" for kind, every in ph["every"].items()]
     return L
+
+
+def phase_closing(p: dict, k: int) -> list[str]:
+    """After phase k's runs: with a lid on, stop with an ERROR if the servo ran away."""
+    k_lid = lid_phase_index(p)
+    return lid.runaway_lines(p, p["phases"][k - 1]["name"]) if k_lid is not None and k >= k_lid else []

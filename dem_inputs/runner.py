@@ -25,6 +25,7 @@ import threading
 import time
 from pathlib import Path
 
+from .lid import LID_FILE, read_lid, servo_check
 from .log import LogState, read_log
 from .meta import (
     SCHEMA,
@@ -207,6 +208,7 @@ def _meta(scene: dict, p: dict, h: str, set_name: str | None, version: str, bina
         "performance": {"wall_time_s": None, "grain_steps_per_s": None},
         "checks": {},
         "host": platform.node(),
+        **({"confinement": p["lid"]} if p.get("lid") else {}),
     }
 
 
@@ -478,6 +480,16 @@ def _finish(run_dir: Path, meta: dict, p: dict, st: LogState, phase_t: dict, wal
     # Only what LIGGGHTS' log says; the physical checks (overlap, inertial number, steady profile) are an
     # analysis stage (compare.checks) that writes analysis/checks.json.
     meta["checks"] = {"timestep_warnings": len(log.timestep_warnings), "warnings": len(log.warnings)}
+    if p.get("lid"):
+        # A servo that did not hold the pressure: the run is marked failed (no DONE), not analysed.
+        meta["servo"] = servo_check(read_lid(run_dir / LID_FILE), p["phases"], p["lid"], p["steps_per_d"])
+        if meta["servo"]["failed"]:
+            meta["status"] = "failed"
+            _write_json(run_dir / "meta.json", meta)
+            raise RunError(f"[{meta['scene']['name']}] the servo lid did not hold P = {p['lid']['pressure']:.4g} Pa: "
+                           f"a lid force averaged over {p['lid']['window_d']:g} d of travel was "
+                           f"{meta['servo']['worst_window_error']:.1%} off (confinement.servo_tolerance = "
+                           f"{p['lid']['tolerance']:g}); tune confinement.kp / vel_max", run_dir)
     meta["status"] = "done"
     _write_json(run_dir / "meta.json", meta)
     (run_dir / "DONE").write_text(meta_hash(meta) + "\n")

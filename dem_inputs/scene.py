@@ -13,6 +13,8 @@ import json
 import tomllib
 from pathlib import Path
 
+from .scene_options import OPTIONAL_CHECKS, OPTIONAL_SCHEMA
+
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"
 REQUIRED = object()
 INSERT_FRACTION = 0.3  # packing fraction of the loose insertion (insert/pack succeeds well below 0.4)
@@ -210,13 +212,16 @@ def _fill_section(raw: dict, schema: dict, where: str, src: str) -> dict:
 
 def validate(raw: dict, name: str, src: str = "<scene>") -> dict:
     """Raw TOML dict -> canonical scene dict (defaults filled in). Raises SceneError naming the key."""
-    unknown = sorted(set(raw) - set(SCHEMA) - {"phases"})
+    unknown = sorted(set(raw) - set(SCHEMA) - set(OPTIONAL_SCHEMA) - {"phases"})
     if unknown:
         raise SceneError(f"{src}: unknown section or key {unknown[0]!r} "
-                         f"(known: {', '.join(sorted(SCHEMA))}, phases)")
+                         f"(known: {', '.join(sorted(SCHEMA) + sorted(OPTIONAL_SCHEMA))}, phases)")
     scene: dict = {"name": name}
     for section, schema in SCHEMA.items():
         scene[section] = _fill_section(raw.get(section, {}), schema, section, src)
+    for section, schema in OPTIONAL_SCHEMA.items():
+        if section in raw:
+            scene[section] = _fill_section(raw[section], schema, section, src)
     if "phases" not in raw:
         raise SceneError(f"{src}: missing key phases (an array of [[phases]] tables)")
     if not isinstance(raw["phases"], list) or not raw["phases"]:
@@ -265,6 +270,9 @@ def validate(raw: dict, name: str, src: str = "<scene>") -> dict:
             raise SceneError(f"{src}: phases[{i}].drive must be -1 or +1 for a shear phase")
         if p["kind"] != "shear" and p["drive"] != 0:
             raise SceneError(f"{src}: phases[{i}].drive must be 0 for a {p['kind']} phase")
+    for section, check in OPTIONAL_CHECKS.items():
+        if section in scene and (why := check(scene)):
+            raise SceneError(f"{src}: {why}")
     if phases[0]["kind"] != "fill":
         raise SceneError(f"{src}: phases[0].kind must be 'fill' (the protocol starts with an empty cell)")
     for i, p in enumerate(phases[1:], 1):

@@ -1,0 +1,162 @@
+"""Pressure from a servo lid instead of gravity (scene section ``[confinement]``, mode = "lid").
+
+After the fill and the settle under gravity, at the start of the scene's ``lid_phase`` (a settle phase), the
+deck turns gravity off and lays a frictionless annular lid (an ASCII STL annulus between the faces of the
+glued layers, r_mobile_lo..r_mobile_hi, written by :func:`annulus_stl`) ``lid_gap_d`` grain diameters above
+the highest grain centre. LIGGGHTS' servo (``fix mesh/surface/stress/servo ... ctrlPV force axis 0 0 1
+target_val -P A``) moves it down at up to ``vel_max`` until the grains push back with the force P A, then
+holds that force; the mobile grains feel it through ``fix wall/gran ... mesh``. The lid must not reach over
+the glued layers: one spanning r_in..r_out met the glued grains (which reach above the bed) although its
+``fix wall/gran`` is on the mobile group only, and the servo balanced on them (measured: the force at the
+target from the first step, the lid never moved). A = pi (r_mobile_hi^2 - r_mobile_lo^2), the lid's area, is
+also the area of the grain count. The bottom stays the scene's plate.
+
+The lid's z force and centre z are printed every torque interval to ``lid.txt`` (columns
+:data:`LID_COLUMNS`; docs/contracts.md); :func:`servo_check` judges them (pure).
+"""
+from __future__ import annotations
+
+import math
+
+from . import deck_sections  # imports this module: its helpers are looked up at call time
+
+
+def f(x: float) -> str:
+    return deck_sections.f(x)
+
+
+LID_FILE = "lid.txt"
+LID_COLUMNS = ("step", "time", "fz", "z")   # fz: z force of the grains on the lid (N, > 0 pushing up); z: its height
+TYPE_LID = 5                                # material type of the lid (frictionless against everything)
+
+
+def pressure_from_kappa(kappa: float, youngs_modulus: float, poisson: float) -> float:
+    """P from the stiffness number kappa = (E / ((1 - nu^2) P))^(2/3) (GDR MiDi 2004; Silbert et al. 2001)."""
+    return youngs_modulus / ((1 - poisson**2) * kappa**1.5)
+
+
+def kappa_of(pressure: float, youngs_modulus: float, poisson: float) -> float:
+    """The stiffness number kappa = (E / ((1 - nu^2) P))^(2/3) of a bed at pressure P."""
+    return (youngs_modulus / ((1 - poisson**2) * pressure)) ** (2 / 3)
+
+
+def annulus_stl(r_in: float, r_out: float, n_seg: int, name: str = "lid") -> str:
+    """ASCII STL of a flat annulus at z = 0 (normals -z: it faces the grains below), n_seg trapezoids of two
+    triangles each; the polygons are inscribed in the circles r_in and r_out (:func:`lid_segments` keeps the
+    outer polygon's edges outside the mobile region)."""
+    def v(r, a):
+        return f"      vertex {f(r * math.cos(a))} {f(r * math.sin(a))} 0"
+
+    out = [f"solid {name}"]
+    for k in range(n_seg):
+        a0, a1 = 2 * math.pi * k / n_seg, 2 * math.pi * (k + 1) / n_seg
+        for tri in ((v(r_in, a0), v(r_in, a1), v(r_out, a1)), (v(r_in, a0), v(r_out, a1), v(r_out, a0))):
+            # listed clockwise seen from +z: the right-hand normal is -z, as the facet line says
+            out += ["  facet normal 0 0 -1", "    outer loop", *tri, "    endloop", "  endfacet"]
+    out.append(f"endsolid {name}")
+    return "\n".join(out) + "\n"
+
+
+def stl_print_lines(stl: str, path: str) -> list[str]:
+    """Deck lines that write a text file line by line (LIGGGHTS' print file/append): the deck stays the
+    run's only input and can be run by hand."""
+    lines = stl.splitlines()
+    return [f"print           \"{ln}\" {'file' if k == 0 else 'append'} {path} screen no" for k, ln in enumerate(lines)]
+
+
+def lid_segments(r_out: float, d: float) -> int:
+    """Segments of the annulus: the inscribed outer polygon's edges (at r_out cos(pi/n)) within d/50 of the
+    circle, a gap no grain passes."""
+    return max(32, math.ceil(math.pi / math.acos(1 - 0.02 * d / r_out)))
+
+
+def lid_plan(scene: dict, geometry: dict, every: int) -> dict | None:
+    """The lid's numbers for the plan (None without a lid)."""
+    c = scene.get("confinement")
+    if not c or c["mode"] != "lid":
+        return None
+    gr = scene["grains"]
+    p_target = c["pressure"] or pressure_from_kappa(c["kappa"], gr["youngs_modulus"], gr["poisson"])
+    area = math.pi * (geometry["r_mobile_hi"] ** 2 - geometry["r_mobile_lo"] ** 2)
+    d = gr["d_mean"]
+    n_seg = lid_segments(geometry["r_mobile_hi"], d)
+    vel_max = c["vel_max"] or scene["numerics"]["wall_speed"]
+    return {"pressure": p_target, "kappa": kappa_of(p_target, gr["youngs_modulus"], gr["poisson"]),
+            "area": area, "target_force": p_target * area, "phase": c["lid_phase"],
+            "gap": c["lid_gap_d"] * d, "vel_max": vel_max, "kp": c["kp"], "ki": c["ki"], "kd": c["kd"],
+            "n_segments": n_seg, "r_in": geometry["r_mobile_lo"], "r_out": geometry["r_mobile_hi"],
+            "stl": "lid.stl", "every": every, "tolerance": c["servo_tolerance"],
+            "hold_tolerance": c["hold_tolerance"], "window_d": c["servo_window_d"]}
+
+
+def engage_lines(p: dict) -> list[str]:
+    """Deck lines at the start of the lid phase: gravity off, the lid above the highest grain, its output."""
+    lid, g = p["lid"], p["geometry"]
+    fz = lid["target_force"]
+    return deck_sections.banner(f"Servo lid: P = {lid['pressure']:.6g} Pa (kappa = {lid['kappa']:.4g}) over A = "
+                  f"{lid['area']:.6g} m^2, target force {fz:.6g} N") + [
+        "unfix           grav             # pressure from the lid from here on, not from gravity",
+        "echo            none   # the lid's STL, one print per line, would flood the log",
+    ] + stl_print_lines(annulus_stl(lid["r_in"], lid["r_out"], lid["n_segments"]), lid["stl"]) + [
+        "echo            log",
+        f"variable        zlid equal bound(mobile,zmax)+{f(lid['gap'])}   # above the highest grain centre",
+        f"if              \"${{zlid}} > {f(g['z_top'])}\" then &",
+        f"                \"print 'ERROR: lid above the box top (z = ${{zlid}} m > {f(g['z_top'])} m)'\" \"quit\"",
+        f"fix             lid all mesh/surface/stress/servo file {lid['stl']} type {TYPE_LID} move 0 0 ${{zlid}} "
+        f"com 0 0 ${{zlid}} ctrlPV force axis 0 0 1 target_val {f(-fz)} vel_max {f(lid['vel_max'])} "
+        f"kp {f(lid['kp'])} ki {f(lid['ki'])} kd {f(lid['kd'])}",
+        "fix             lid_wall mobile wall/gran model hertz tangential history mesh n_meshes 1 meshes lid",
+        "variable        lid_fz equal f_lid[3]",
+        "variable        lid_z equal f_lid[9]",
+        f"fix             lid_out all print {lid['every']} \"${{stp}} ${{time}} ${{lid_fz}} ${{lid_z}}\" "
+        f"file {LID_FILE} screen no title \"# {' '.join(LID_COLUMNS)}\"",
+    ]
+
+
+def runaway_lines(p: dict, phase_name: str) -> list[str]:
+    """After a phase with the lid: stop with an ERROR if the lid has left the cell (the servo ran away)."""
+    g = p["geometry"]
+    return [f"if              \"${{lid_z}} > {f(g['z_top'])} || ${{lid_z}} < 0\" then &",
+            f"                \"print 'ERROR: servo lid ran away in phase {phase_name} (z = ${{lid_z}} m)'\" \"quit\""]
+
+
+def servo_check(rows: list[tuple[int, float, float, float]], phases: list[dict], lid: dict,
+                steps_per_d: float) -> dict:
+    """The lid's force against its target in the shear phases (pure).
+
+    rows: (step, time, fz, z) of lid.txt. In each shear phase the force is averaged over windows of
+    ``window_d`` wall travel (a single step's force is one contact network's, noisy at any pressure). The
+    servo holds P when every window mean is within ``hold_tolerance`` of P A; it failed when a window mean is
+    off by more than ``tolerance`` (runs away or oscillates). Returns the per-phase worst errors and a verdict.
+    """
+    target, win = lid["target_force"], max(1, round(lid["window_d"] * steps_per_d))
+    out, worst = [], 0.0
+    for ph in phases:
+        if ph["kind"] != "shear":
+            continue
+        sel = [(s, fz) for s, _t, fz, _z in rows if ph["step_start"] < s <= ph["step_end"]]
+        errs = []
+        for w0 in range(ph["step_start"], ph["step_end"], win):
+            vals = [fz for s, fz in sel if w0 < s <= w0 + win]
+            if vals:
+                errs.append(sum(vals) / len(vals) / target - 1)
+        mean = sum(fz for _, fz in sel) / len(sel) / target - 1 if sel else None
+        w = max((abs(e) for e in errs), default=None)
+        out.append({"phase": ph["name"], "mean_error": mean, "worst_window_error": w, "n_windows": len(errs)})
+        if w is not None:
+            worst = max(worst, w)
+    return {"phases": out, "worst_window_error": worst, "window_steps": win,
+            "holds": worst <= lid["hold_tolerance"],
+            # no lid output in a shear phase is a failure too (the lid was never there)
+            "failed": worst > lid["tolerance"] or not out or any(ph["n_windows"] == 0 for ph in out)}
+
+
+def read_lid(path) -> list[tuple[int, float, float, float]]:
+    """lid.txt as rows (step, time, fz, z)."""
+    rows = []
+    with open(path) as fh:
+        for ln in fh:
+            w = ln.split()
+            if len(w) == 4 and not ln.startswith("#"):
+                rows.append((int(w[0]), float(w[1]), float(w[2]), float(w[3])))
+    return rows

@@ -1,0 +1,78 @@
+"""Opt-in scene sections (dem_inputs.scene): their schema and the checks of each against the rest of the scene.
+
+An opt-in section is in the canonical scene (and so in the run's hash) only when the scene file has it, every
+key then filled in; a scene without it validates, renders and hashes exactly as before the section existed.
+"""
+from __future__ import annotations
+
+
+def _pos(v):
+    return v > 0
+
+
+def _nonneg(v):
+    return v >= 0
+
+
+CONFINEMENT_MODES = ("gravity", "lid")
+OPTIONAL_SCHEMA: dict[str, dict[str, tuple]] = {
+    "confinement": {
+        # "gravity": the bed's own weight (a free surface); "lid": gravity off after the settle and a frictionless
+        # servo lid holding the pressure (dem_inputs.lid).
+        "mode": ((str,), "gravity", lambda v: v in CONFINEMENT_MODES, f"must be one of {CONFINEMENT_MODES}"),
+        # The lid's pressure (Pa), or the stiffness number kappa = (E / ((1 - nu^2) P))^(2/3) that sets it:
+        # exactly one of the two (0 = not given).
+        "pressure": ((float, int), 0.0, _pos, "must be > 0 (Pa, the lid's pressure on the bed)"),
+        "kappa": ((float, int), 0.0, _pos, "must be > 0 (stiffness number (E / ((1 - nu^2) P))^(2/3))"),
+        # The settle phase at whose start gravity goes off and the lid goes on (after a settle under gravity).
+        "lid_phase": ((str,), "", None, ""),
+        # The lid starts this far (in d) above the highest grain centre: more than a grain radius.
+        "lid_gap_d": ((float, int), 1.0, _pos, "must be > 0 (d, lid start above the highest grain centre)"),
+        # Servo: the fastest the lid moves (m/s; 0 = the wall speed) and its PID gains (LIGGGHTS mesh module
+        # servo; tuned on the smoke cell, docs/liggghts.md).
+        "vel_max": ((float, int), 0.0, _nonneg, "must be >= 0 (m/s; 0 = numerics.wall_speed)"),
+        "kp": ((float, int), 5.0, _nonneg, "must be >= 0"),
+        "ki": ((float, int), 0.0, _nonneg, "must be >= 0"),
+        "kd": ((float, int), 0.0, _nonneg, "must be >= 0"),
+        # The lid force averaged over windows of servo_window_d wall travel in the shear phases: within
+        # hold_tolerance of P A it holds P; beyond servo_tolerance the servo failed (the run is marked failed).
+        "servo_window_d": ((float, int), 1.0, _pos, "must be > 0 (wall travel in d)"),
+        "hold_tolerance": ((float, int), 0.02, lambda v: 0 < v < 1, "must be in (0, 1)"),
+        "servo_tolerance": ((float, int), 0.10, lambda v: 0 < v < 1, "must be in (0, 1)"),
+    },
+}
+
+
+def check_confinement(scene: dict) -> str | None:
+    """The [confinement] section against the rest of the scene (a lid: its pressure, phase and start):
+    what is wrong, naming the key, or None."""
+    c, gr, g = scene["confinement"], scene["grains"], scene["geometry"]
+    if c["mode"] != "lid":
+        return None
+    if (c["pressure"] > 0) == (c["kappa"] > 0):
+        return "confinement.pressure or confinement.kappa: give exactly one (> 0) for a lid"
+    names = [p["name"] for p in scene["phases"]]
+    if c["lid_phase"] not in names:
+        return (f"confinement.lid_phase = {c['lid_phase']!r} names no phase (phases: {', '.join(names)}); "
+                "give the settle phase at whose start the lid goes on")
+    k = names.index(c["lid_phase"])
+    kinds = [p["kind"] for p in scene["phases"]]
+    if kinds[k] != "settle" or "settle" not in kinds[:k]:
+        return (f"confinement.lid_phase = {c['lid_phase']!r} must be a settle phase after a settle under "
+                "gravity (the bed settles before the lid presses it)")
+    r_grain = gr["d_mean"] * (1 + gr["polydispersity"]) / 2
+    if c["lid_gap_d"] * gr["d_mean"] <= r_grain:
+        return (f"confinement.lid_gap_d = {c['lid_gap_d']}: the lid would start inside the grains (it starts "
+                f"lid_gap_d d above the highest grain centre; the largest grain radius is "
+                f"{r_grain / gr['d_mean']:g} d)")
+    if g["fill_height"] + c["lid_gap_d"] * gr["d_mean"] + r_grain >= g["height"]:
+        return (f"confinement.lid_gap_d = {c['lid_gap_d']}: a lid that far above the bed is above the box top "
+                f"(geometry.height = {g['height']})")
+    if c["servo_tolerance"] < c["hold_tolerance"]:
+        return (f"confinement.servo_tolerance = {c['servo_tolerance']} is below confinement.hold_tolerance = "
+                f"{c['hold_tolerance']}")
+    return None
+
+
+# section -> check(scene) -> message naming the key, or None
+OPTIONAL_CHECKS = {"confinement": check_confinement}
