@@ -20,7 +20,9 @@ from scipy.spatial import cKDTree
 
 from . import deck_sections as sections
 from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS
+from . import stops
 from .lid import LID_COLUMNS, LID_FILE, lid_plan
+from .stops import stops_plan
 from .scene import INSERT_FRACTION, SceneError, primes_after
 
 
@@ -277,7 +279,10 @@ def plan(scene: dict) -> dict:
         # Periodic restart files (0 = only at phase ends); a multiple of the torque interval.
         "restart_every": every(scene["run"]["restart_every_d"]) if scene["run"]["restart_every_d"] > 0 else 0,
     }
-    return _with_lid(scene, out, base)
+    out = _with_lid(scene, out, base)
+    if (st := stops_plan(scene, steps_of)) is not None:
+        out["stops"] = st
+    return out
 
 
 def _with_lid(scene: dict, p: dict, base: int) -> dict:
@@ -341,6 +346,8 @@ def run_commands(p: dict, k: int) -> list[str]:
     step, so the two agree to round-off (1e-14 in the torque; measured on the smoke scene) instead of drifting
     apart at once (4e-5 within 57 steps without the pieces)."""
     ph = p["phases"][k - 1]
+    if ph["kind"] == "stop" and p.get("stops"):
+        return stops.run_lines(p["scene"], p, k)      # chunks to the planned end, at rest (no periodic restarts)
     every = p["restart_every"]
     if not every or _lid_on(p, k):
         return [f"run             {ph['steps']}"]
@@ -360,6 +367,7 @@ def render(scene: dict, p: dict | None = None) -> str:
         L += writer(scene, p)
     L += sections.banner("Protocol")
     L += restart_setup(p)
+    L += stops.header_lines(p)
     L.append("fix             drive inner move linear 0 0 0   # the inner layer holds still until a shear phase")
     for k, ph in enumerate(p["phases"], 1):
         L += sections.phase_opening(p, k)

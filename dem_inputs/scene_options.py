@@ -40,7 +40,27 @@ OPTIONAL_SCHEMA: dict[str, dict[str, tuple]] = {
         "hold_tolerance": ((float, int), 0.02, lambda v: 0 < v < 1, "must be in (0, 1)"),
         "servo_tolerance": ((float, int), 0.10, lambda v: 0 < v < 1, "must be in (0, 1)"),
     },
+    "stops": {
+        # Stops that end at rest (dem_inputs.stops): a stop runs in chunks of chunk_d wall travel until the
+        # translational kinetic energy per mobile grain is below ke_threshold (J); its travel_d is the maximum.
+        "ke_threshold": ((float, int), 0.0, _pos, "must be > 0 (J per mobile grain)"),
+        "chunk_d": ((float, int), 0.02, _pos, "must be > 0 (wall travel in d)"),
+    },
 }
+
+
+def check_stops(scene: dict) -> str | None:
+    """The [stops] section: a threshold, stop phases to apply it to, chunks no longer than the shortest stop."""
+    s = scene["stops"]
+    if s["ke_threshold"] <= 0:
+        return "stops.ke_threshold: missing (J per mobile grain; the kinetic energy a stop must fall below)"
+    stops = [p for p in scene["phases"] if p["kind"] == "stop"]
+    if not stops:
+        return "stops: the scene has no stop phase to end at rest"
+    shortest = min(p["travel_d"] for p in stops)
+    if s["chunk_d"] > shortest:
+        return f"stops.chunk_d = {s['chunk_d']} is longer than the shortest stop (travel_d = {shortest})"
+    return None
 
 
 def check_confinement(scene: dict) -> str | None:
@@ -75,4 +95,4 @@ def check_confinement(scene: dict) -> str | None:
 
 
 # section -> check(scene) -> message naming the key, or None
-OPTIONAL_CHECKS = {"confinement": check_confinement}
+OPTIONAL_CHECKS = {"confinement": check_confinement, "stops": check_stops}
