@@ -80,8 +80,14 @@ def system(scene: dict, p: dict) -> list[str]:
 
 def timestep_check(scene: dict, p: dict) -> str:
     """The check/timestep/gran line: warns when dt exceeds these fractions of the Rayleigh and Hertz times."""
-    w = scene["numerics"]["timestep_warn_fraction"]
-    return f"fix             ts_check all check/timestep/gran {p['thermo_every']} {f(w)} {f(w)}"
+    tc = scene.get("timestep_check")
+    if not tc:
+        w = scene["numerics"]["timestep_warn_fraction"]
+        return f"fix             ts_check all check/timestep/gran {p['thermo_every']} {f(w)} {f(w)}"
+    f_r = min(scene["numerics"]["timestep_rayleigh_fraction"], tc["rayleigh_max"]) * tc["rayleigh_margin"]
+    f_h = min(p["dt"] / p["hertz_time"] * tc["hertz_speed_factor"] ** 0.2, tc["hertz_max"])
+    return (f"fix             ts_check all check/timestep/gran {p['thermo_every']} {f(f_r)} {f(f_h)}   "
+            "# limits from the scene's timestep ([timestep_check])")
 
 
 def material(scene: dict, p: dict) -> list[str]:

@@ -40,6 +40,18 @@ OPTIONAL_SCHEMA: dict[str, dict[str, tuple]] = {
         "hold_tolerance": ((float, int), 0.02, lambda v: 0 < v < 1, "must be in (0, 1)"),
         "servo_tolerance": ((float, int), 0.10, lambda v: 0 < v < 1, "must be in (0, 1)"),
     },
+    "timestep_check": {
+        # check/timestep/gran limits from the scene's own timestep (numerics.timestep_warn_fraction is then
+        # unused), capped by the largest fractions the suite accepts: LIGGGHTS warns when dt exceeds
+        # rayleigh_margin x min(the scene's dt / t_R, rayleigh_max) (a timestep larger than accepted, or a grain
+        # smaller or softer than planned), or min(the planned dt / t_H at hertz_speed_factor x the fastest planned
+        # speed, hertz_max) (grains faster than the fill's fall or the wall: t_H ~ v^-1/5).
+        "rayleigh_max": ((float, int), 0.2, lambda v: 0 < v <= 0.5, "must be in (0, 0.5]"),
+        "rayleigh_margin": ((float, int), 1.02, lambda v: v > 1, "must be > 1"),
+        # 0.15: at least about 7 steps per Hertz contact at the fastest speed (the default plans 9 at its fall)
+        "hertz_max": ((float, int), 0.15, lambda v: 0 < v <= 0.5, "must be in (0, 0.5]"),
+        "hertz_speed_factor": ((float, int), 3.0, lambda v: v > 1, "must be > 1"),
+    },
     "stops": {
         # Stops that end at rest (dem_inputs.stops): a stop runs in chunks of chunk_d wall travel until the
         # translational kinetic energy per mobile grain is below ke_threshold (J); its travel_d is the maximum.
