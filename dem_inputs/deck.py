@@ -1,7 +1,10 @@
 """Scene -> one readable LIGGGHTS deck for the Couette cell.
 
 :func:`plan` turns a validated scene into numbers (timestep, geometry, glued layers, phase step ranges,
-output intervals, dump columns); :func:`render` writes the deck from a plan. Both are pure. The deck holds
+output intervals, dump columns); :func:`render` writes the deck from a plan, one section writer each
+(dem_inputs.deck_sections). Both are pure. Opt-in scene sections add to the plan and the deck only when
+present: a servo lid (dem_inputs.lid), stops that end at rest (dem_inputs.stops), timestep-check limits
+that can fire (deck_sections.timestep_check). The deck holds
 only the computes and dumps the scene's outputs ask for; each phase is its own ``run`` between
 ``print "PHASE_BEGIN ..."`` / ``"PHASE_END ..."`` markers that the runner follows.
 

@@ -93,9 +93,10 @@ def engage_lines(p: dict) -> list[str]:
     """Deck lines at the start of the lid phase: gravity off, the lid above the highest grain, its output."""
     lid, g = p["lid"], p["geometry"]
     fz = lid["target_force"]
-    return deck_sections.banner(f"Servo lid: P = {lid['pressure']:.6g} Pa (kappa = {lid['kappa']:.4g}) over A = "
-                  f"{lid['area']:.6g} m^2, target force {fz:.6g} N") + [
-        "unfix           grav             # pressure from the lid from here on, not from gravity",
+    title = (f"Servo lid: P = {lid['pressure']:.6g} Pa (kappa = {lid['kappa']:.4g}) over A = {lid['area']:.6g} "
+             f"m^2, target force {fz:.6g} N")
+    grav = ["unfix           grav             # pressure from the lid from here on, not from gravity"]
+    return deck_sections.banner(title) + (grav if p["gravity"] > 0 else []) + [
         "echo            none   # the lid's STL, one print per line, would flood the log",
     ] + stl_print_lines(annulus_stl(lid["r_in"], lid["r_out"], lid["n_segments"]), lid["stl"]) + [
         "echo            log",

@@ -43,7 +43,7 @@ def test_replica_deck_unchanged(name):
     assert _sha(render(replica_scene(load_scene(name), 2, 3))) == FROZEN_REPLICA_2_OF_3[name]
 
 
-@pytest.mark.parametrize("module", ["deck", "deck_sections"])
+@pytest.mark.parametrize("module", ["deck", "deck_sections", "lid", "stops", "scene_options", "scene"])
 def test_deck_writer_functions_are_short(module):
     """Functions <= 80 lines and modules <= 450 lines (the project's rule; the writer was one 203-line function)."""
     import ast
