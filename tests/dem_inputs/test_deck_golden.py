@@ -1,6 +1,10 @@
 """The shipped scenes' decks and canonical scenes are frozen: refactors of the deck writer and opt-in scene
 keys (lid, stops at rest, ...) must leave them byte for byte as they were (their runs' hashes, hence their run
-directories and reports, stay the same). Update a hash here only for an intended change of that scene's deck."""
+directories and reports, stay the same). Update a hash here only for an intended change of that scene's deck.
+
+Two intended changes since the split: restart files every 0.5 d by default (was 0 = phase ends only) and a
+replica table without the set's count. With run.restart_every_d = 0 every scene still gives the deck and
+canonical scene of before the split (FROZEN); FROZEN_NOW holds the shipped defaults."""
 from __future__ import annotations
 
 import hashlib
@@ -23,17 +27,46 @@ FROZEN = {
     "large_2mm": ("c808728410d99983", "af8e6d40161abd1c"),
     "smoke": ("c093a22925b20f65", "2833e8326a7dec54"),
 }
-FROZEN_REPLICA_2_OF_3 = {"smoke": "7b5e065f70b2e597", "default_1mm": "c908e78fa4f6ee5b"}
+FROZEN_NOW = {
+    "bottom_1mm": ("0baf4903c8fce31f", "c5120d489b46d503"),
+    "bottom_2mm": ("7d7dc7596e1d5edd", "83a1480b95996908"),
+    "default_1mm": ("48177841b384d964", "1208e24b2940e2fc"),
+    "default_1mm_dt2": ("86402215daab0b73", "f4197ea4b65065df"),
+    "default_1mm_stiff": ("e4dd3f2ccebc8f6f", "fdb2c7ddaafa8be9"),
+    "default_2mm": ("e06851604fa40a8f", "be2c9accc1dcd069"),
+    "large_1mm": ("a39707b4219b1106", "13a9cbfed32c42e6"),
+    "large_2mm": ("56bc272341ba64ef", "0a282e3f7fa8585d"),
+    "smoke": ("5e910fd6178767c0", "2e415ba1f5f53c0e"),
+}
+FROZEN_REPLICA_2_OF_3 = {"smoke": "0bd5ecf6b45073ec", "default_1mm": "993b6773fc7d34c6"}
 
 
 def _sha(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def _old_default(name: str) -> dict:
+    """The scene with the restart interval of before (0): the deck writer's output must not have moved."""
+    import tomllib
+
+    from dem_inputs.scene import scene_path, validate
+    raw = tomllib.loads(scene_path(name).read_text())
+    raw.setdefault("run", {})["restart_every_d"] = 0.0
+    return validate(raw, name, str(scene_path(name)))
+
+
 @pytest.mark.parametrize("name", sorted(FROZEN))
+def test_deck_writer_output_unchanged_since_the_split(name):
+    sc = _old_default(name)
+    deck_hash, scene_hash = FROZEN[name]
+    assert _sha(canonical_json(sc)) == scene_hash, f"{name}: the canonical scene changed (new keys must be opt-in)"
+    assert _sha(render(sc)) == deck_hash, f"{name}: the deck text changed"
+
+
+@pytest.mark.parametrize("name", sorted(FROZEN_NOW))
 def test_shipped_deck_and_canonical_scene_unchanged(name):
     sc = load_scene(name)
-    deck_hash, scene_hash = FROZEN[name]
+    deck_hash, scene_hash = FROZEN_NOW[name]
     assert _sha(canonical_json(sc)) == scene_hash, f"{name}: the canonical scene changed (new keys must be opt-in)"
     assert _sha(render(sc)) == deck_hash, f"{name}: the deck text changed"
 
