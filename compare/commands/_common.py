@@ -23,6 +23,44 @@ def names(text):
     return [t.strip() for t in text.replace(" ", ",").split(",") if t.strip()]
 
 
+def table_arguments(p: argparse.ArgumentParser, inputs: str = "DUMP", input_help: str = "dump files or globs",
+                    geometry: bool = True, columns_help: str | None = None, formats: bool = False,
+                    keywords_help: str | None = None):
+    """The header every table command shares: inputs, --run, --out, truncation flags, then (optional) the
+    geometry group, --columns for particle dumps (with `columns_help`), --format, or --columns for the contact
+    keywords (with `keywords_help`)."""
+    add_common_arguments(p, inputs, input_help)
+    if geometry:
+        add_geometry_arguments(p)
+    if columns_help is not None:
+        p.add_argument("--columns", type=names, help=columns_help)
+    if formats:
+        p.add_argument("--format", choices=["custom_text", "custom_bin"], help="default: from the file name")
+    if keywords_help is not None:
+        add_contact_keywords(p, keywords_help)
+
+
+def table_command(from_run, from_files):
+    """The run(args) of a table command: with --run the run's cached table `from_run(run, args)`, else
+    `from_files(args)` on the named inputs; the table goes to --out; known input errors are one line."""
+    @guarded
+    def run(args) -> int:
+        if args.run:
+            return emit(from_run(open_run_arg(args), args), args.out)
+        need_inputs(args)
+        return emit(from_files(args), args.out)
+    return run
+
+
+def parse_fixed_or_exit(items, names) -> dict:
+    """`parse_fixed` for a fit command: a bad --fix prints one line and exits with code 2."""
+    try:
+        return parse_fixed(items, names)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 def add_common_arguments(p: argparse.ArgumentParser, inputs: str = "DUMP", input_help: str = "dump files or globs"):
     p.add_argument("inputs", nargs="*", metavar=inputs, help=input_help + " (frames are ordered by timestep)")
     p.add_argument("--run", metavar="RUNDIR", help="a run directory: geometry, columns and timestep from "

@@ -8,26 +8,15 @@
 """
 from __future__ import annotations
 
-from compare.commands._common import (
-    add_common_arguments,
-    add_contact_keywords,
-    add_geometry_arguments,
-    cell_and_rings,
-    emit,
-    guarded,
-    names,
-    need_inputs,
-    open_run_arg,
-)
+from compare.commands._common import cell_and_rings, names, table_arguments, table_command
 
 HELP = ("contact fabric F = <n n> per ring in cylindrical components (number-, force-weighted, strong "
         "network), deviator and coordination (columns step,time,ring,...,n_contacts,F_rr,F_rt,F_tt,F_zz,F_rz,F_tz,...)")
 
 
 def add_arguments(parser):
-    add_common_arguments(parser, "LOCAL", "dump local files of compute pair/gran/local, or globs")
-    add_geometry_arguments(parser)
-    add_contact_keywords(parser, ", e.g. pos,id,force,contactPoint (default: the compute's defaults)")
+    table_arguments(parser, "LOCAL", "dump local files of compute pair/gran/local, or globs",
+                    keywords_help=", e.g. pos,id,force,contactPoint (default: the compute's defaults)")
     parser.add_argument("--particles", nargs="+", metavar="DUMP", help="dump custom files for grains per "
                         "ring (coordination); default: the contacts' distinct ids")
     parser.add_argument("--particle-columns", type=names, help="column names of .bin particle dumps")
@@ -36,17 +25,19 @@ def add_arguments(parser):
     parser.add_argument("--strong", action="store_true", help="a_* of the strong network (normal force > mean)")
 
 
-@guarded
-def run(args) -> int:
+def _from_run(r, args):
+    from compare.runs import tables
+    return tables.fabric(r, args.n_rings, args.weighting, args.strong)
+
+
+def _from_files(args):
     from compare.io.series import open_contacts, open_particles
     from compare.runs import tables
-    if args.run:
-        r = open_run_arg(args)
-        return emit(tables.fabric(r, args.n_rings, args.weighting, args.strong), args.out)
-    need_inputs(args)
     cell, rg = cell_and_rings(args)
     contacts = open_contacts(args.inputs, keywords=args.keywords, allow_truncated=args.allow_truncated)
     parts = (open_particles(args.particles, args.particle_columns, allow_truncated=args.allow_truncated)
              if args.particles else None)
-    return emit(tables.fabric_table(contacts, cell, rg, args.dt, args.weighting, args.strong, parts, args.types),
-                args.out)
+    return tables.fabric_table(contacts, cell, rg, args.dt, args.weighting, args.strong, parts, args.types)
+
+
+run = table_command(_from_run, _from_files)

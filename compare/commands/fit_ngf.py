@@ -5,7 +5,7 @@ import json
 import math
 import sys
 
-from compare.commands._common import parse_fixed, read_csv_columns
+from compare.commands._common import parse_fixed_or_exit, read_csv_columns
 
 HELP = ("Fit nonlocal granular fluidity (Kamrin & Koval 2012; Henann & Kamrin 2013) to the steady ring angular "
         "velocities of a Couette run. Steady frames: the rows with step in --steps FIRST:LAST (inclusive), or "
@@ -56,11 +56,7 @@ def _steps(text):
 def run(args) -> int:
     from compare.models.ngf_fit import PARAMS, NGFFitError, fit_ngf, steady_rings
 
-    try:
-        fixed = parse_fixed(args.fix, PARAMS)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    fixed = parse_fixed_or_exit(args.fix, PARAMS)
     if args.torque is not None and not args.height:
         print("error: --torque needs --height (m) to give the wall stress tau_in = T / (2 pi r_in^2 h)",
               file=sys.stderr)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
-from compare.commands._common import parse_fixed, read_csv_columns
+from compare.commands._common import parse_fixed_or_exit, read_csv_columns
 
 HELP = ("Fit the STZ model (lam, gamma, zeta, mu_over_sf) to ring displacements after a shear reversal, "
         "optionally with the normalised torque. The material is taken as prepared by steady shear in the "
@@ -32,11 +32,7 @@ def run(args) -> int:
     import stz
     from compare.models.stz_fit import PARAMS, FitData, FitError, fit, initial_estimates
 
-    try:
-        fixed = parse_fixed(args.fix, PARAMS)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    fixed = parse_fixed_or_exit(args.fix, PARAMS)
     disp = read_csv_columns(args.displacement, ["theta", "r", "u"])
     piv = disp.pivot_table(index="theta", columns="r", values="u")
     if piv.isna().any().any():
