@@ -1,4 +1,5 @@
-"""Shared fixtures. ``smoke_run``: the finished run directory of the smoke scene (real LIGGGHTS).
+"""Shared fixtures. ``smoke_run``: the finished run directory of the smoke scene (real LIGGGHTS);
+``smoke_analysis``: its whole ``compare.pipeline.analyse_run``, computed once per test session.
 
 The run lives under ``runs/test/`` in the repository and is reused by later sessions (the runner reuses a
 finished run with the same scene hash), so only the first session pays for LIGGGHTS (a few seconds).
@@ -34,3 +35,12 @@ def smoke_replicas() -> list[Path]:
         pytest.fail("LIGGGHTS is not installed: run `make setup` (the smoke_replicas fixture needs `liggghts`)")
     from dem_inputs import ensure_runs
     return ensure_runs("smoke", TEST_RUNS, ranks=1, replicas=2, progress=lambda s: None)
+
+
+@pytest.fixture(scope="session")
+def smoke_analysis(smoke_run):
+    """``analyse_run`` of the smoke run (6 rings, default fit options), shared by every test that reads it:
+    the tables and the fit are cached in the run directory, but the model curves and m tracking are not."""
+    from compare.pipeline import Timer, analyse_run
+    from compare.runs.run import open_run
+    return analyse_run(open_run(smoke_run), 6, Timer(), {})

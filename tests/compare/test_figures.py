@@ -12,19 +12,17 @@ import pytest
 from figure_checks import _finite_artists
 from matplotlib.collections import PolyCollection
 
-from compare.pipeline import Timer, analyse_run
 from compare.report import figures
 from compare.report.figures import Group
-from compare.runs.run import open_run
 from compare.study.error_cost import dem_error_cost, solver_error_cost
 
 C = 1.5
 SD_OF_PAIR = abs(C - 1.0) / np.sqrt(2.0)     # sd (ddof 1) of {y, C y} per unit |y|
 
 
-@pytest.fixture(scope="module")
-def ra(smoke_run):
-    return analyse_run(open_run(smoke_run), 6, Timer(), {})
+@pytest.fixture()
+def ra(smoke_analysis):
+    return smoke_analysis
 
 
 def scaled(ra, c=C):

@@ -5,8 +5,11 @@ import sys
 
 import numpy as np
 import pandas as pd
+import pytest
 
 import stz
+
+pytestmark = pytest.mark.slow     # subprocesses
 
 CELL = stz.Cell(r_in=0.102, r_out=0.146)
 TRUE = stz.Params(zeta=100.0, gamma=18000.0, lam=0.04, mu_over_sf=100.0)

@@ -21,6 +21,8 @@ from compare.io import (
 )
 from compare.runs import tables
 
+pytestmark = pytest.mark.slow     # subprocesses
+
 COLS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
 KW_TYPED = ["contactPoint", "pos", "delta", "force", "id"]     # typed out of order on purpose
 R = 0.001

@@ -132,6 +132,7 @@ def test_a_model_with_ring_dependent_memory_beats_the_relax_null(cell_points):
     assert eps_ring[0] < res.eps_c < eps_ring[-1]
 
 
+@pytest.mark.slow     # Monte-Carlo coverage
 def test_skill_interval_covers_the_true_skill(cell_points):
     """95 % block-bootstrap intervals of the pooled skill from one replica of 30 strongly correlated frames
     (AR(1), phi = 0.8) cover the population skill 1 - E[MSE_model] / E[MSE_null] in >= 85 of 100 ensembles."""
@@ -171,6 +172,7 @@ def test_local_strain_inverts_the_ring_rotation():
         nulls.local_strain(r, phi[:, :5])
 
 
+@pytest.mark.slow     # Monte-Carlo coverage
 def test_across_replica_skill_interval_covers_the_true_skill(cell_points):
     """Three replicas (30 frames, AR(1) 0.6, sd 0.15): the Student-t interval of the per-replica skills covers
     the population skill in >= 85 of 100 ensembles."""

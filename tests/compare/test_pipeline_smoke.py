@@ -3,15 +3,9 @@ import numpy as np
 import pytest
 from figure_checks import _finite_artists
 
-from compare.pipeline import Timer, analyse_run, build_report
+from compare.pipeline import build_report
 from compare.report import figures
-from compare.runs.run import open_run
 from compare.study.error_cost import dem_error_cost, solver_error_cost
-
-
-@pytest.fixture(scope="module")
-def smoke_analysis(smoke_run):
-    return analyse_run(open_run(smoke_run), 6, Timer(), {})
 
 
 def test_every_figure_axis_has_finite_data(smoke_analysis):

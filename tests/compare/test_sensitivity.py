@@ -11,8 +11,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare.pipeline import Timer, analyse_run
-from compare.runs.run import open_run
 from compare.stats import nulls
 from compare.stats.ensemble import Interval
 from compare.study import sensitivity
@@ -20,11 +18,6 @@ from compare.study import sensitivity
 N_BOOT = 200          # the default is 500; fewer keep the test short, the machinery is the same
 FINITE = ["n_frames", "a_star", "a_star_lo", "a_star_hi", "pearson_r", "rms", "eps_c"] + \
     [f"skill_{n}{s}" for n in nulls.NULLS for s in ("", "_lo", "_hi")]
-
-
-@pytest.fixture(scope="module")
-def smoke_analysis(smoke_run):
-    return analyse_run(open_run(smoke_run), 6, Timer(), {})
 
 
 @pytest.fixture(scope="module")
