@@ -17,8 +17,6 @@ __all__ = [
     "cylindrical_basis",
     "polar",
     "radial_cos_sin",
-    "tensor_to_cylindrical",
-    "vector_to_cylindrical",
 ]
 
 # the six independent components of a symmetric tensor, in the order the tables use
@@ -138,28 +136,3 @@ def cylindrical_basis(x, y, center=(0.0, 0.0)):
     _, c, s = radial_cos_sin(x, y, center)
     z = np.zeros_like(c)
     return np.stack([c, s, z], axis=-1), np.stack([-s, c, z], axis=-1)
-
-
-def vector_to_cylindrical(v, x, y, center=(0.0, 0.0)):
-    """(v_r, v_theta, v_z) of Cartesian vectors v (N, 3) in the basis at the points (x, y)."""
-    v = np.asarray(v, dtype=float)
-    _, c, s = radial_cos_sin(x, y, center)
-    return c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], v[..., 2]
-
-
-def tensor_to_cylindrical(T, x, y, center=(0.0, 0.0)) -> dict:
-    """Cylindrical components {rr, rt, tt, zz, rz, tz} of Cartesian tensors T (N, 3, 3) at (x, y).
-
-    T_ab = e_a . T . e_b; rt, rz, tz are the symmetric parts (T_rt + T_tr)/2 etc.
-    """
-    T = np.asarray(T, dtype=float)
-    er, et = cylindrical_basis(x, y, center)
-    ez = np.zeros_like(er)
-    ez[..., 2] = 1.0
-    basis = {"r": er, "t": et, "z": ez}
-
-    def comp(a, b):
-        ta = np.einsum("...i,...ij,...j->...", basis[a], T, basis[b])
-        tb = np.einsum("...i,...ij,...j->...", basis[b], T, basis[a])
-        return 0.5 * (ta + tb)
-    return {k: comp(k[0], k[1]) for k in COMPONENTS}

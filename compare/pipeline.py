@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from compare.models import contest as models
+from compare.models import contest
 from compare.models.stress_law import stress_law_check
 from compare.models.stz_fit import FitError, FitResult, chi2, fit, initial_estimates
 from compare.models.tracking import m_tracking
-from compare.report import document as report
+from compare.report import document
 from compare.report import figures
 from compare.runs import protocol
 from compare.runs.checks import run_checks
@@ -33,7 +33,8 @@ from compare.study.error_cost import dem_error_cost, solver_error_cost
 from compare.study.sensitivity import sensitivity_table
 from dem_inputs.meta import atomic_write_text
 
-CHECKS_VERSION = 6   # bump when compare.runs.checks / compare.stats.stationarity change what they compute
+CHECKS_VERSION = 7   # bump when compare.runs.checks / compare.stats.stationarity change what they compute
+# (7: torque_steady_last_quarter; the steady profile and pressures from the tables)
 FIT_VERSION = 2   # 2: lmfit, grid held fixed, joint fits
 
 
@@ -76,7 +77,7 @@ def load_tables(run, n_rings: int, proto: protocol.Protocol) -> dict:
 def _fit_key(datas, options: dict, starts) -> str:
     h = hashlib.sha256()
     for data in datas:
-        for a in (data.theta, data.r, data.u, data.torque_tau, data.torque_norm):
+        for a in (data.theta, data.r, data.u, data.torque_theta_acc, data.torque_norm):
             if a is not None:
                 h.update(np.ascontiguousarray(a, float).tobytes())
         h.update(json.dumps({"segments": data.segments, "t_rev": data.t_rev,
@@ -97,7 +98,7 @@ def cached_fit(datas, starts: list[dict], cache_dir: Path, options: dict) -> Fit
     return res
 
 
-def cached_checks(run) -> dict:
+def cached_checks(run, proto: protocol.Protocol | None = None) -> dict:
     """compare.runs.checks on a finished run, written to analysis/checks.json and keyed by the run's DONE hash."""
     path = Path(run.path) / "analysis" / "checks.json"
     key = f"{(Path(run.path) / 'DONE').read_text().strip()} v{CHECKS_VERSION}"   # the run and the checks' code
@@ -105,16 +106,16 @@ def cached_checks(run) -> dict:
         old = json.loads(path.read_text())
         if old.get("done") == key:
             return old["checks"]
-    out = run_checks(run)
+    out = run_checks(run, proto=proto)
     atomic_write_text(path, json.dumps({"done": key, "checks": out}, indent=1))
     return out
 
 
 def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalysis:
     meta = run.meta
+    proto = protocol.protocol_of(meta)        # once per run: the checks, tables and analysis share it
     with timer("checks"):
-        checks = {**meta.get("checks", {}), **cached_checks(run)}
-    proto = protocol.protocol_of(meta)
+        checks = {**meta.get("checks", {}), **cached_checks(run, proto)}
     cell = protocol.stz_cell(meta)
     with timer("tables"):
         tb = load_tables(run, n_rings, proto)
@@ -204,8 +205,8 @@ def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options:
     with timer("stress-law fits"):
         g.stress_fits = stress_law_fits(g, cache_dir / g.name, fit_options)
     with timer("STZ vs NGF"):
-        g.model_runs = [models.compare_run(ra) for ra in g.runs]
-        g.models = models.compare_group(g.runs, g.model_runs)
+        g.model_runs = [contest.compare_run(ra) for ra in g.runs]
+        g.models = contest.compare_group(g.runs, g.model_runs)
 
 
 def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None, timer: Timer | None = None,
@@ -237,6 +238,6 @@ def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None
         figs = {key: figures.save(fig, fig_dir, fname)
                 for key, fname, fig in figures.draw_all(main, solver_tab, dem_tab, conv_tab)}
     with timer("report"):
-        path = report.write(Path(out_dir), name, main, figs, solver_tab, dem_tab, timer.stages,
+        path = document.write(Path(out_dir), name, main, figs, solver_tab, dem_tab, timer.stages,
                             bench_dir or Path("runs/bench"), conv_tab)
     return path

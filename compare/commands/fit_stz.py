@@ -38,16 +38,16 @@ def run(args) -> int:
     if piv.isna().any().any():
         print(f"error: {args.displacement}: every ring needs a value at every theta (a full grid)", file=sys.stderr)
         return 2
-    tq_tau = tq = None
+    tq_theta_acc = tq = None
     if args.torque:
         t = read_csv_columns(args.torque, ["theta", "torque_norm"]).sort_values("theta")
-        tq_tau = args.prep_theta + t["theta"].to_numpy()
+        tq_theta_acc = args.prep_theta + t["theta"].to_numpy()
         tq = t["torque_norm"].to_numpy()
     try:
         cell = stz.CouetteCell(r_in=args.r_in, r_out=args.r_out)
         data = FitData(cell=cell, segments=[-args.prep_theta, float(piv.index.max())], t_rev=args.prep_theta,
                        theta=piv.index.to_numpy(float), r=piv.columns.to_numpy(float), u=piv.to_numpy(float),
-                       torque_tau=tq_tau, torque_norm=tq, m0=0.0, stress_law=args.stress_law)
+                       torque_theta_acc=tq_theta_acc, torque_norm=tq, m0=0.0, stress_law=args.stress_law)
         if args.steady:
             st = read_csv_columns(args.steady, ["r", "omega_norm"])
             starts = initial_estimates(data, st["r"].to_numpy(), st["omega_norm"].to_numpy())

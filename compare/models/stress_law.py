@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from compare.observables.stress import torque_balance_sigma_rt
 from compare.runs import protocol
 
 
@@ -50,6 +51,7 @@ def stress_law_check(ra) -> dict | None:
     out = {"r": r.tolist(), "sigma_rt": sig.tolist(), "sigma_rt_sem": sem.tolist(), **power_law_fit(r, sig),
            "torque_sigma": None}
     if ra.obs and "torque_steady" in ra.obs:
-        H = ra.meta["geometry"]["fill_height"]
-        out["torque_sigma"] = abs(ra.obs["torque_steady"]) / (2 * np.pi * ra.cell.r_in ** 2 * H)
+        # at the STZ cell's inner edge (r_drive, the glued layer's centres), the radius fig. 6 scales from
+        out["torque_sigma"] = float(torque_balance_sigma_rt(abs(ra.obs["torque_steady"]), ra.cell.r_in,
+                                                            ra.meta["geometry"]["fill_height"]))
     return out

@@ -33,7 +33,7 @@ class FitData:
     t_rev: accumulated |Theta| at the start of the reversal; displacement data are measured from there.
     theta: (n_theta,) inner rotation since the reversal (rad, >= 0); r: (n_r,) ring radii (m);
     u: (n_theta, n_r) ring displacement r*phi since the reversal (m).
-    torque_tau, torque_norm: optional normalised torque (torque / steady torque, signed) at accumulated |Theta|.
+    torque_theta_acc, torque_norm: optional normalised torque (torque / steady torque, signed) at accumulated |Theta|.
     """
 
     cell: stz.CouetteCell
@@ -42,7 +42,7 @@ class FitData:
     theta: np.ndarray
     r: np.ndarray
     u: np.ndarray
-    torque_tau: np.ndarray | None = None
+    torque_theta_acc: np.ndarray | None = None
     torque_norm: np.ndarray | None = None
     m0: float = 0.0
     stress_law: str = "1/r"       # stz.Params.stress_law: "1/r", "1/r2" or "power" (with k)
@@ -62,8 +62,8 @@ class FitData:
             raise FitError("displacement data contain NaN or inf (an empty ring?); drop those rings first")
         if np.any((self.r <= self.cell.r_in) | (self.r >= self.cell.r_out)):
             raise FitError(f"ring radii must lie strictly inside the cell ({self.cell.r_in}, {self.cell.r_out}) m")
-        if self.torque_tau is not None:
-            self.torque_tau = np.asarray(self.torque_tau, float)
+        if self.torque_theta_acc is not None:
+            self.torque_theta_acc = np.asarray(self.torque_theta_acc, float)
             self.torque_norm = np.asarray(self.torque_norm, float)
             if not np.all(np.isfinite(self.torque_norm)):
                 raise FitError("torque data contain NaN or inf")
@@ -91,8 +91,8 @@ def _taus(data: FitData, extra_tau=None):
     """The accumulated |Theta| the model is sampled at (reversal, displacement frames, torque), sorted, and
     the order that sorts them."""
     taus = [np.array([data.t_rev]), data.t_rev + data.theta]
-    if data.torque_tau is not None:
-        taus.append(data.torque_tau)
+    if data.torque_theta_acc is not None:
+        taus.append(data.torque_theta_acc)
     if extra_tau is not None:
         taus.append(np.asarray(extra_tau, float))
     tau_all = np.concatenate(taus)
@@ -124,7 +124,7 @@ def predict(values: dict, data: FitData, rtol: float = 1e-5, radii=None, extra_t
     if not np.isfinite(s_ref) or s_ref == 0:
         raise FitError(f"model gives no steady stress before the reversal for {values}")
     du = u[1:1 + n_th, : data.r.size] - u[0, : data.r.size]
-    tq = s_in[1 + n_th: 1 + n_th + data.torque_tau.size] / s_ref if data.torque_tau is not None else None
+    tq = s_in[1 + n_th: 1 + n_th + data.torque_theta_acc.size] / s_ref if data.torque_theta_acc is not None else None
     return Prediction(u=du, torque_norm=tq, s_in_steady=s_ref, solution=(sol, inv))
 
 
@@ -331,17 +331,17 @@ def chi2(values: dict, datas: list[FitData], sigma_u: float, sigma_t: float | No
     return out
 
 
-def r_f_of(values: dict, data: FitData) -> float:
+def fitted_yield_radius(values: dict, data: FitData) -> float:
     """Yield radius of the fitted model in steady flow before the reversal: s_in g(r_f) = 1 (stz.steady)."""
     return float(stz.steady.r_f_of(predict(values, data).s_in_steady, make_params(values, data), data.cell))
 
 
 def _r_f_with_error(values, data, free, cov_log):
-    r_f = r_f_of(values, data)
+    r_f = fitted_yield_radius(values, data)
     grad = np.empty(len(free))
     for i, p in enumerate(free):
         h = 1e-3
         v = dict(values)
         v[p] = values[p] * np.exp(h)
-        grad[i] = (r_f_of(v, data) - r_f) / h
+        grad[i] = (fitted_yield_radius(v, data) - r_f) / h
     return r_f, float(np.sqrt(max(grad @ cov_log @ grad, 0.0)))

@@ -128,7 +128,7 @@ def m_series(fabric: pd.DataFrame, values: dict, data: FitData, proto: protocol.
     keep = np.isfinite(a[steady | after]).all(axis=0)
     a, r = a[:, keep], r[keep]
     use = steady | after
-    tau = protocol.tau_of_steps(proto, steps_all[use])
+    tau = protocol.theta_acc_of_steps(proto, steps_all[use])
     sol = stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=tau,
                     radii=r, rtol=rtol)
     m_ss = sol.m[steady[use]].mean(axis=0)         # the model's m in the steady window (prepared negative)

@@ -1,9 +1,10 @@
-"""Wall torque: the paper's Fig. 3 normalisation and the drive torque from the contact dump."""
+"""Wall torque and wall travel: the paper's Fig. 3 axes, the steady torque, how the torque recovers (pure)."""
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["accumulated_rotation", "drive_torque_from_contacts", "normalised_torque", "steady_torque", "wall_travel"]
+__all__ = ["accumulated_rotation", "normalised_torque", "recovery_first_sample", "recovery_window_mean",
+           "steady_torque", "wall_travel", "wall_travel_d"]
 
 
 def wall_travel(time, omega: float, r_drive: float):
@@ -11,6 +12,12 @@ def wall_travel(time, omega: float, r_drive: float):
     radius (the centres of the glued inner layer, where the wall speed is imposed; not the smooth wall behind
     them). Time-based like the paper's axis, so a stop takes up its duration."""
     return abs(omega) * r_drive * np.asarray(time, dtype=float)
+
+
+def wall_travel_d(time, omega: float, r_drive: float, d: float):
+    """Wall travel in grain diameters, omega r_drive t / d (`wall_travel` / d): the one travel axis of the
+    observations, the checks and the figures (time-based, so within a shear phase it equals |Theta| r / d)."""
+    return wall_travel(time, omega, r_drive) / d
 
 
 def accumulated_rotation(theta):
@@ -35,20 +42,21 @@ def normalised_torque(time, torque, omega: float, r_drive: float, steady: float)
     return wall_travel(time, omega, r_drive), np.asarray(torque, dtype=float) / steady
 
 
-def drive_torque_from_contacts(cp, f, id1, id2, wall_ids, center=(0.0, 0.0)) -> float:
-    """z-torque the drive must supply, minus the sum over wall-grain contacts of (r_cp x F_on_wall)_z.
+def recovery_first_sample(travel_d, torque_norm, fraction: float = 0.9) -> float:
+    """Travel (d) from the first sample to the first sample whose torque / steady reaches `fraction`
+    (positive for the drive): the report's "travel to 90 % of steady torque". NaN if it never does."""
+    travel_d, torque_norm = np.asarray(travel_d, float), np.asarray(torque_norm, float)
+    hit = np.nonzero(torque_norm >= fraction)[0]
+    return float(travel_d[hit[0]] - travel_d[0]) if hit.size else float("nan")
 
-    cp: (N, 3) contact points (or branch midpoints); f: (N, 3) force on atom 1 from atom 2; the wall grain
-    feels f when it is atom 1 and -f when it is atom 2; contacts within the wall layer cancel and are
-    skipped. Torques of the contact force about the grain centres are included, because the force is
-    applied at the contact point (rolling-resistance torques are not in the contact dump).
-    """
-    cp = np.asarray(cp, dtype=float)
-    f = np.asarray(f, dtype=float)
-    w1 = np.isin(np.asarray(id1), wall_ids)
-    w2 = np.isin(np.asarray(id2), wall_ids)
-    sign = np.where(w1 & ~w2, 1.0, np.where(w2 & ~w1, -1.0, 0.0))
-    dx = cp[:, 0] - center[0]
-    dy = cp[:, 1] - center[1]
-    tz = dx * f[:, 1] - dy * f[:, 0]
-    return float(-np.sum(sign * tz))
+
+def recovery_window_mean(travel_d, torque_norm, window_d: float, fraction: float = 0.95) -> float | None:
+    """Travel (d) to the end of the first window of `window_d` (sliding by window_d / 5 from travel 0) whose
+    mean torque / steady reaches `fraction`: the checks' windowed recovery (robust to a torque that comes in
+    bursts). travel_d counts from the reversal; None if no window does."""
+    travel_d, torque_norm = np.asarray(travel_d, float), np.asarray(torque_norm, float)
+    for t0 in np.arange(0.0, max(travel_d.max() - window_d, 0.0) + 1e-12, window_d / 5):
+        w = (travel_d >= t0) & (travel_d < t0 + window_d)
+        if w.any() and torque_norm[w].mean() >= fraction:
+            return float(t0 + window_d)
+    return None

@@ -26,9 +26,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from compare.models.stress_law import power_law_fit  # noqa: E402
 from compare.observables.torque import wall_travel  # noqa: E402
-from compare.runs.protocol import time_of_tau
+from compare.runs.protocol import time_of_theta_acc
 from compare.stats import ensemble  # noqa: E402
 from compare.study.analysis import RunAnalysis  # noqa: E402
 
@@ -278,7 +277,7 @@ def torque_bands(group: Group) -> tuple[ensemble.Band | None, ensemble.Band | No
 
     def model_s(ra, cv):
         t0, scale = _torque_frame(ra)
-        t = time_of_tau(cv["tau"], ra.proto, ra.meta)
+        t = time_of_theta_acc(cv["tau"], ra.proto, ra.meta)
         s_ref = abs(np.interp(ra.data.t_rev, cv["tau"], cv["s_in"]))
         ok = np.isfinite(t) & (t >= t0)
         return (t[ok] - t0) * scale, np.asarray(cv["s_in"])[ok] / s_ref
@@ -347,7 +346,8 @@ def m_bands(group: Group) -> MBands | None:
 class StressBand:
     """Fig. 6 data of one group: the steady sigma_rtheta(r) across replicas (band over r; ``sem`` the
     within-run batch-means error, shown for a single replica), the laws fitted to the mean profile, the
-    exponent k across replicas (Interval), the fit's within-run k_se and the wall stress from the torque."""
+    exponent k across replicas (Interval), the fit's within-run k_se and the wall stress from the torque.
+    law: {"A1", "A2"}, the 1/r and 1/r^2 amplitudes (mean over the replicas' own fits)."""
 
     band: ensemble.Band
     sem: np.ndarray
@@ -371,7 +371,10 @@ def stress_band(group: Group) -> StressBand | None:
     b = replica_band([r] * len(sls), list(sig), f"{group.label}: fig 6 sigma_rtheta")
     k = ensemble.interval([sl["k"] for sl in sls], name=f"{group.label}: stress exponent k")
     ts = [sl["torque_sigma"] for sl in sls if sl.get("torque_sigma") is not None]
-    return StressBand(b, np.interp(b.x, r, sem), power_law_fit(b.x, b.mean), k,
+    # the 1/r and 1/r^2 amplitudes are linear least squares in sigma: the mean of the replicas' own fits
+    # (stress_law.power_law_fit, once per replica) is the fit to the mean profile
+    law = {a: float(np.mean([sl[a] for sl in sls])) for a in ("A1", "A2")}
+    return StressBand(b, np.interp(b.x, r, sem), law, k,
                       float(np.mean([sl["k_se"] for sl in sls])), float(np.mean(ts)) if ts else None)
 
 

@@ -1,12 +1,14 @@
 """Post-run checks of a DEM run (overlap, inertial number, steady ring profile): an analysis stage.
 
 The pipeline runs them on every finished run and writes ``analysis/checks.json`` beside the run's tables;
-the runner does not (it records only what LIGGGHTS' own log says). They read the dumps with compare.io and
-use compare.observables, so each format and each observable is implemented once.
+the runner does not (it records only what LIGGGHTS' own log says). They read the run's cached tables
+(compare.runs.tables: rings, stress) and the contact dump only for the overlaps, and use the protocol's windows
+(compare.runs.protocol), so each observable is computed once.
 """
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -14,12 +16,17 @@ import pandas as pd
 
 from dem_inputs.log import read_log
 
-from compare.runs import tables
-from compare.runs.protocol import protocol_of, steady_mask
 from compare.geometry import Rings
-from compare.observables.fabric import branch_vectors, contact_points
-from compare.observables.rings import ring_omega
-from compare.observables.stress import ring_stress
+from compare.observables.torque import recovery_window_mean, wall_travel_d
+from compare.runs import tables
+from compare.runs.protocol import (
+    JAM_THRESHOLD,
+    protocol_of,
+    rings_below,
+    steady_mask,
+    steady_profile,
+    steady_torque_last_quarter,
+)
 from compare.runs.run import Run
 from compare.stats.stationarity import StationarityError, preparation_stationarity, set_verdict
 
@@ -27,25 +34,6 @@ from compare.stats.stationarity import StationarityError, preparation_stationari
 def inertial_number(shear_rate: float, d: float, pressure: float, density: float) -> float:
     """I = gamma_dot d / sqrt(P / rho_s): below ~1e-2 the flow is quasi-static (GDR MiDi 2004)."""
     return shear_rate * d / math.sqrt(pressure / density)
-
-
-def contact_pressure(frame, rings: Rings, height: float) -> float:
-    """Mean Love-Weber pressure tr(sigma)/3 over `rings` (compression positive) in one contact frame."""
-    x1, x2 = frame.vectors("x1", "y1", "z1"), frame.vectors("x2", "y2", "z2")
-    l = branch_vectors(x1, x2)
-    cp = contact_points(x1, x2, frame.vectors("cpx", "cpy", "cpz") if "cpx" in frame else None, l)
-    _, pressure, volume, _ = ring_stress(frame.vectors("fx", "fy", "fz"), l, cp, rings, height)
-    ok = np.isfinite(pressure)
-    return float((pressure[ok] * volume[ok]).sum() / volume[ok].sum())
-
-
-def ring_pressures(frame, rings: Rings, height: float) -> np.ndarray:
-    """Love-Weber pressure tr(sigma)/3 of every ring in one contact frame (NaN where a ring has no contact)."""
-    x1, x2 = frame.vectors("x1", "y1", "z1"), frame.vectors("x2", "y2", "z2")
-    l = branch_vectors(x1, x2)
-    cp = contact_points(x1, x2, frame.vectors("cpx", "cpy", "cpz") if "cpx" in frame else None, l)
-    _, pressure, _, _ = ring_stress(frame.vectors("fx", "fy", "fz"), l, cp, rings, height)
-    return np.asarray(pressure, float)
 
 
 def inertial_numbers(r_mid: np.ndarray, omega: np.ndarray, omega_wall: float, r_wall: float,
@@ -68,37 +56,23 @@ def inertial_numbers(r_mid: np.ndarray, omega: np.ndarray, omega_wall: float, r_
     return float(i_wall), i_rings, rates
 
 
-def torque_recovery(step: np.ndarray, torque: np.ndarray, before: dict, reverse: dict, steps_per_d: float,
-                    window_d: float = 0.25, within: float = 0.05) -> dict:
+def torque_recovery(torque: pd.DataFrame, before: dict, reverse: dict, omega: float, r_drive: float, d: float,
+                    timestep: float, window_d: float = 0.25, within: float = 0.05) -> dict:
     """How the torque comes back after the reversal, against the steady torque before it.
 
-    steady: |mean torque| over the last quarter of `before` (a steady shear phase before the reversal); after:
-    |mean| over the last quarter of `reverse`, and the wall travel (d) from the reversal to the first window of
-    window_d d whose mean |torque| reaches (1 - within) of steady. Phases are meta.json phase dicts. Pure.
+    steady: `protocol.steady_torque_last_quarter` of `before` (a steady shear phase before the reversal); after:
+    the same over `reverse`; the wall travel (`wall_travel_d`, d) from the reversal to the end of the first
+    window of window_d d whose mean torque reaches (1 - within) of steady (`recovery_window_mean`). torque: the
+    torque table (step, torque); phases are meta.json phase dicts. Pure.
     """
-    step, torque = np.asarray(step, float), np.asarray(torque, float)
-
-    def last_quarter(ph):
-        s0, s1 = ph["step_start"], ph["step_end"]
-        sel = (step >= s0 + 0.75 * (s1 - s0)) & (step <= s1)
-        return sel
-
-    sb, sr = last_quarter(before), last_quarter(reverse)
-    if not sb.any() or not sr.any():
-        raise ValueError("torque series has no rows in the last quarter of the steady or the reversal phase")
-    steady = abs(float(torque[sb].mean()))
-    after = abs(float(torque[sr].mean()))
-    sign = reverse["drive"]
+    steady = steady_torque_last_quarter(torque, before)
+    after = steady_torque_last_quarter(torque, reverse)
+    step, tq = torque["step"].to_numpy(float), torque["torque"].to_numpy(float)
     in_rev = (step >= reverse["step_start"]) & (step <= reverse["step_end"])
-    travel = (step[in_rev] - reverse["step_start"]) / steps_per_d
-    signed = sign * torque[in_rev]               # positive once the torque has turned with the drive
-    reached = None
-    for t0 in np.arange(0.0, max(travel.max() - window_d, 0.0) + 1e-12, window_d / 5):
-        w = (travel >= t0) & (travel < t0 + window_d)
-        if w.any() and signed[w].mean() >= (1 - within) * steady:
-            reached = float(t0 + window_d)
-            break
-    return {"torque_steady": steady, "torque_end_of_reversal": after,
+    travel = wall_travel_d((step[in_rev] - reverse["step_start"]) * timestep, omega, r_drive, d)
+    # positive once the torque has turned with the drive
+    reached = recovery_window_mean(travel, reverse["drive"] * tq[in_rev] / steady, window_d, 1 - within)
+    return {"torque_steady_last_quarter": steady, "torque_end_of_reversal": after,
             "torque_end_of_reversal_over_steady": after / steady if steady > 0 else None,
             "reversal_travel_d": float(reverse["wall_travel_d"]),
             f"travel_d_to_{round(100 * (1 - within))}pct_of_steady": reached,
@@ -129,88 +103,105 @@ def thermo_overlap_check(log_path: Path, phases: list, d_min: float) -> dict:
             "overlap_reference": "max pair overlap (thermo, every thermo step) / d_min"}
 
 
-def run_checks(run: Run, n_rings: int = 6) -> dict:
-    """Overlap, inertial number near the inner wall and the steady ring profile of a finished run."""
+def run_checks(run: Run, n_rings: int = 6, proto=None) -> dict:
+    """Overlap, inertial number near the inner wall and the steady ring profile of a finished run.
+    proto: the run's `protocol_of(meta)` if the caller has it (the pipeline), else computed here."""
     meta = run.meta
-    gr, g = meta["grains"], meta["geometry"]
-    d = gr["d_mean"]
-    checks = thermo_overlap_check(run.path / "log.liggghts", run.phases, gr["d_min"])
-    rings = Rings.equal_width(g["r_mobile_lo"], g["r_mobile_hi"], n_rings)
-    edges = np.append(rings.r_lo, rings.r_hi[-1])
-    checks["ring_edges"] = edges.tolist()
-    mobile_types = meta["types"]["mobile"]
+    checks = thermo_overlap_check(run.path / "log.liggghts", run.phases, meta["grains"]["d_min"])
+    rings = run.cell.rings(n_rings)
+    checks["ring_edges"] = np.append(rings.r_lo, rings.r_hi[-1]).tolist()
     has_p, has_c = "particles" in run.dumps, "contacts" in run.dumps
     if has_p and has_c:
-        # Exact overlap / own d in every contact frame (radii by id from the last particle frame).
-        parts = run.particles()
-        last = parts[len(parts) - 1] if len(parts) else None
-        if last is not None and len(last):
-            ids = last["id"].astype(int)
-            radius = np.full(ids.max() + 1, np.inf)
-            mobile = np.zeros(ids.max() + 1, bool)
-            radius[ids] = last["radius"]
-            mobile[ids] = np.isin(last["type"], mobile_types)
-            per_frame = [(c.step, overlap_over_own_d(c["id1"], c["id2"], c["delta"], radius, mobile))
-                         for c in run.contacts()]
-            if per_frame:
-                s_max, v_max = max(per_frame, key=lambda t: t[1])
-                checks["max_overlap_over_own_d_contact_frames"] = v_max
-                checks["max_overlap_over_own_d_step"] = s_max
-                checks["contact_frames"] = len(per_frame)
+        checks.update(contact_overlap_check(run))
     try:
-        proto = protocol_of(meta)
+        proto = proto or protocol_of(meta)
     except ValueError:
         return checks            # no reversal: no steady window defined (protocol.steady_mask)
     if "torque" in run.dumps:
-        tq = run.torque_series()
-        p = meta["drive"]
-        steps_per_d = d / (p["omega"] * p["r_drive"] * meta["timestep"])
         # Steady torque from the preparation (its last quarter is 1.5 d of travel in the default cell; the
         # restart's is a quarter of a d, too short for a torque that comes in bursts).
-        checks.update(torque_recovery(tq["step"].to_numpy(), tq["torque"].to_numpy(), proto.phases[0],
-                                      proto.phases[proto.i_rev], steps_per_d, window_d=0.5))
+        checks.update(torque_recovery(run.torque_series(), proto.phases[0], proto.phases[proto.i_rev],
+                                      proto.omega, meta["drive"]["r_drive"], meta["grains"]["d_mean"],
+                                      meta["timestep"], window_d=0.5))
     if not has_p:
         return checks
     checks["stationarity"] = stationarity_check(run, n_rings)
-    prof, n, lo, hi = np.zeros(rings.n), 0, None, None
-    for a in run.particles():
-        if not steady_mask([a.step], proto)[0]:
-            continue
-        mob = np.isin(a["type"], mobile_types)
-        prof += ring_omega(a["x"][mob], a["y"][mob], a["vx"][mob], a["vy"][mob], rings)[0]
-        n += 1
-        lo, hi = a.step if lo is None else lo, a.step
-    if not n:
-        return checks
-    rel = proto.omega_norm(prof / n, proto.phase_before)
-    checks["steady_window_steps"] = [lo, hi]
-    checks["steady_ring_omega_over_wall"] = rel.tolist()
-    checks["steady_rings_below_1pct"] = int((np.abs(rel) < 0.01).sum())
+    checks.update(steady_flow_checks(run, rings, proto, tables.rings(run, n_rings=n_rings),
+                                     tables.stress(run, n_rings=n_rings) if has_c else None))
+    return checks
+
+
+def contact_overlap_check(run: Run) -> dict:
+    """Exact overlap / own d in every contact frame (radii by id from the last particle frame)."""
+    parts = run.particles()
+    last = parts[len(parts) - 1] if len(parts) else None
+    if last is None or not len(last):
+        return {}
+    ids = last["id"].astype(int)
+    radius = np.full(ids.max() + 1, np.inf)
+    mobile = np.zeros(ids.max() + 1, bool)
+    radius[ids] = last["radius"]
+    mobile[ids] = np.isin(last["type"], run.meta["types"]["mobile"])
+    per_frame = [(c.step, overlap_over_own_d(c["id1"], c["id2"], c["delta"], radius, mobile)) for c in run.contacts()]
+    if not per_frame:
+        return {}
+    s_max, v_max = max(per_frame, key=lambda t: t[1])
+    return {"max_overlap_over_own_d_contact_frames": v_max, "max_overlap_over_own_d_step": s_max,
+            "contact_frames": len(per_frame)}
+
+
+def steady_flow_checks(run: Run, rings: Rings, proto, ring_table: pd.DataFrame, stress: pd.DataFrame | None) -> dict:
+    """The steady ring profile (`protocol.steady_profile` of the rings table, the one the analysis uses), the
+    rings below 1 % of the wall, and the inertial numbers from the steady contact pressure (stress table)."""
+    meta = run.meta
+    gr, g = meta["grains"], meta["geometry"]
+    d = gr["d_mean"]
+    try:
+        prof = steady_profile(ring_table, meta, proto)
+    except ValueError:
+        return {}
+    rel = prof["omega_norm"].to_numpy(float)
+    steps = ring_table["step"].to_numpy()[steady_mask(ring_table["step"], proto)]
+    out = {"steady_window_steps": [int(steps.min()), int(steps.max())],
+           "steady_ring_omega_over_wall": rel.tolist(), "steady_rings_below_1pct": rings_below(rel, JAM_THRESHOLD)}
     # Local shear rate r d(omega)/dr at the boundary of rings 1 and 2 (the wall-ring-1 difference would
     # count the slip at the rough wall as shear).
     r_mid = rings.r_mid
-    shear_rate = edges[1] * abs(rel[0] - rel[1]) * proto.omega / (r_mid[1] - r_mid[0])
+    shear_rate = rings.r_hi[0] * abs(rel[0] - rel[1]) * proto.omega / (r_mid[1] - r_mid[0])
+    ring_p = steady_ring_pressure(stress, proto, rings.n) if stress is not None else None
     pressure, how = None, None
-    if has_c:
-        inner = Rings(edges[:3])
-        ps = [contact_pressure(c, inner, g["fill_height"]) for c in run.contacts()
-              if steady_mask([c.step], proto)[0] and len(c)]
-        if ps:
-            pressure, how = float(np.mean(ps)), "contact stress in rings 1-2 (steady window)"
+    if ring_p is not None:
+        pressure, how = ring_p[1], "contact stress in rings 1-2 (steady window)"
     if (pressure is None or not pressure > 0) and "packing_fraction" in gr and "gravity" in meta:
         pressure = gr["packing_fraction"] * gr["density"] * meta["gravity"] * g["fill_height"] / 2
         how = "hydrostatic phi rho g H/2"
     if pressure is None or not pressure > 0:
-        checks["inertial_number_inner"] = None
-        checks["inertial_number_inputs"] = {"why_none": "no contact dump and no hydrostatic pressure in meta.json"}
-        return checks
-    checks["inertial_number_inner"] = inertial_number(shear_rate, d, pressure, gr["density"])
-    checks["inertial_number_inputs"] = {"shear_rate": shear_rate, "pressure": pressure, "pressure_from": how,
-                                        "shear_rate_from": "rings 1-2: r (omega_1 - omega_2) / dr"}
-    if has_c:
+        out["inertial_number_inner"] = None
+        out["inertial_number_inputs"] = {"why_none": "no contact dump and no hydrostatic pressure in meta.json"}
+        return out
+    out["inertial_number_inner"] = inertial_number(shear_rate, d, pressure, gr["density"])
+    out["inertial_number_inputs"] = {"shear_rate": shear_rate, "pressure": pressure, "pressure_from": how,
+                                     "shear_rate_from": "rings 1-2: r (omega_1 - omega_2) / dr"}
+    if ring_p is not None:
         w = proto.relative_to(proto.omega, proto.phase_before)      # signed wall angular velocity
-        checks.update(_wall_and_ring_inertial_numbers(run, rings, proto, rel * w, w, g, d, gr["density"]))
-    return checks
+        out.update(_wall_and_ring_inertial_numbers(ring_p[0], rings, rel * w, w, meta["drive"]["r_drive"], d,
+                                                   gr["density"]))
+    return out
+
+
+def steady_ring_pressure(stress: pd.DataFrame, proto, n_rings: int) -> tuple[np.ndarray, float] | None:
+    """Love-Weber pressure of every ring, mean over the steady frames (NaN where a ring has no contact), and the
+    volume-weighted mean pressure of rings 1-2 averaged over those frames; None without a steady contact frame."""
+    st = stress[steady_mask(stress["step"], proto) & (stress["n_contacts"] > 0)]
+    if st.empty:
+        return None
+    piv = st.pivot_table(index="step", columns="ring", values="pressure").reindex(columns=range(n_rings))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)      # a ring without any contact: NaN, as documented
+        per_ring = np.nanmean(piv.to_numpy(float), axis=0)
+    inner = st[st["ring"] < 2]
+    by_step = (inner["pressure"] * inner["volume"]).groupby(inner["step"]).sum()
+    return per_ring, float((by_step / inner["volume"].groupby(inner["step"]).sum()).mean())
 
 
 def stationarity_check(run: Run, n_rings: int) -> dict:
@@ -223,7 +214,7 @@ def stationarity_check(run: Run, n_rings: int) -> dict:
     return {"verdict": verdict, "table": table.to_dict(orient="records")}
 
 
-REPLICA_KEYS = ("inertial_number_wall", "max_overlap_over_d_after_settle", "torque_steady",
+REPLICA_KEYS = ("inertial_number_wall", "max_overlap_over_d_after_settle", "torque_steady_last_quarter",
                 "torque_end_of_reversal_over_steady", "travel_d_to_95pct_of_steady")
 
 
@@ -261,16 +252,9 @@ def replica_table(metas: list[dict], checks: list[dict], keys=REPLICA_KEYS) -> p
     return pd.concat(out, ignore_index=True)
 
 
-def _wall_and_ring_inertial_numbers(run: Run, rings: Rings, proto, omega: np.ndarray, omega_wall: float, g: dict,
-                                    d: float, density: float) -> dict:
+def _wall_and_ring_inertial_numbers(pressure: np.ndarray, rings: Rings, omega: np.ndarray, omega_wall: float,
+                                    r_wall: float, d: float, density: float) -> dict:
     """checks keys inertial_number_wall, inertial_number_rings (steady window, contact pressure per ring)."""
-    ps = [ring_pressures(c, rings, g["fill_height"]) for c in run.contacts()
-          if steady_mask([c.step], proto)[0] and len(c)]
-    if not ps:
-        return {}
-    with np.errstate(invalid="ignore"):
-        pressure = np.nanmean(np.vstack(ps), axis=0)
-    r_wall = run.meta["drive"]["r_drive"]
     i_wall, i_rings, rates = inertial_numbers(rings.r_mid, omega, omega_wall, r_wall, pressure, d, density)
     return {"inertial_number_wall": None if not np.isfinite(i_wall) else i_wall,
             "inertial_number_rings": [None if not np.isfinite(v) else float(v) for v in i_rings],

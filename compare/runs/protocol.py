@@ -12,16 +12,16 @@ import pandas as pd
 
 import stz
 
-from compare.observables.torque import accumulated_rotation as tau_of_theta
 from compare.observables.torque import steady_torque
 
-SHEAR_KINDS = ("shear", "stop")
+JAM_THRESHOLD = 0.01    # |omega| / omega_wall below which a ring counts as jammed ("rings below 1 %")
+DRIVEN_OR_STOPPED = ("shear", "stop")     # the phases the protocol keeps: the wall driven or held still
 
 @dataclass
 class Protocol:
     phases: list            # shear and stop phases, in order
     segments: list          # signed rotation per phase (rad) or "stop", in the reversal's sign frame
-    tau_start: np.ndarray   # accumulated |Theta| at the start of each phase
+    theta_acc_start: np.ndarray   # accumulated |Theta| at the start of each phase
     i_rev: int              # index of the reversal phase in `phases`
     sign: int               # drive of the reversal (+1 in the paper's case)
     omega: float            # inner wall angular velocity magnitude (rad/s)
@@ -40,7 +40,7 @@ class Protocol:
 
     @property
     def t_rev(self) -> float:
-        return float(self.tau_start[self.i_rev])
+        return float(self.theta_acc_start[self.i_rev])
 
     @property
     def phase_before(self) -> dict:
@@ -51,7 +51,7 @@ class Protocol:
         raise ValueError("no shear phase before the reversal")
 
 def protocol_of(meta: dict) -> Protocol:
-    phases = [p for p in meta["phases"] if p["kind"] in SHEAR_KINDS]
+    phases = [p for p in meta["phases"] if p["kind"] in DRIVEN_OR_STOPPED]
     first = next((i for i, p in enumerate(phases) if p["kind"] == "shear"), None)
     if first is None:
         raise ValueError("the run has no shear phase")
@@ -69,12 +69,13 @@ def protocol_of(meta: dict) -> Protocol:
     if i_rev is None:
         raise ValueError(f"the run has no reversal (drives {drives}); the STZ fit needs one")
     sign = int(phases[i_rev]["drive"])
-    segments, tau = [], [0.0]
+    segments, theta_acc = [], [0.0]
     for p in phases:
         dth = sign * (p["theta_end"] - p["theta_start"])
         segments.append("stop" if p["kind"] == "stop" or dth == 0 else float(dth))
-        tau.append(tau[-1] + abs(p["theta_end"] - p["theta_start"]))
-    return Protocol(phases=phases, segments=segments, tau_start=np.array(tau[:-1]), i_rev=i_rev, sign=sign,
+        theta_acc.append(theta_acc[-1] + abs(p["theta_end"] - p["theta_start"]))
+    return Protocol(phases=phases, segments=segments, theta_acc_start=np.array(theta_acc[:-1]), i_rev=i_rev,
+                    sign=sign,
                     omega=float(meta["drive"]["omega"]))
 
 def stz_cell(meta: dict) -> stz.CouetteCell:
@@ -83,7 +84,7 @@ def stz_cell(meta: dict) -> stz.CouetteCell:
     r_drive = meta["drive"]["r_drive"]
     return stz.CouetteCell(r_in=r_drive, r_out=g["r_out"] - (r_drive - g["r_in"]))
 
-def tau_of_steps(proto: Protocol, steps) -> np.ndarray:
+def theta_acc_of_steps(proto: Protocol, steps) -> np.ndarray:
     """Accumulated |Theta| (rad since the first shear) at the given steps; linear within a phase."""
     steps = np.asarray(steps, float)
     out = np.zeros(steps.shape)
@@ -91,7 +92,7 @@ def tau_of_steps(proto: Protocol, steps) -> np.ndarray:
         lo, hi = p["step_start"], p["step_end"]
         L = abs(p["theta_end"] - p["theta_start"])
         sel = steps >= lo
-        out[sel] = proto.tau_start[i] + L * np.clip((steps[sel] - lo) / max(hi - lo, 1), 0.0, 1.0)
+        out[sel] = proto.theta_acc_start[i] + L * np.clip((steps[sel] - lo) / max(hi - lo, 1), 0.0, 1.0)
     return out
 
 def in_phase(steps, phase, second_half=False) -> np.ndarray:
@@ -111,6 +112,25 @@ def steady_mask(steps, proto: Protocol) -> np.ndarray:
         if p["kind"] == "shear" and p["drive"] == drive:
             mask |= in_phase(steps, p, second_half=True)
     return mask
+
+def last_quarter(steps, phase: dict) -> np.ndarray:
+    """Rows of the last quarter of a phase (a meta.json phase dict), its end included."""
+    steps = np.asarray(steps, float)
+    s0, s1 = phase["step_start"], phase["step_end"]
+    return (steps >= s0 + 0.75 * (s1 - s0)) & (steps <= s1)
+
+
+def steady_torque_last_quarter(torque: pd.DataFrame, phase: dict) -> float:
+    """|mean torque| over the last quarter of `phase`: the checks' steady torque (key
+    "torque_steady_last_quarter", of the preparation), the reference of the windowed 95 % recovery; the report's
+    replica-check table shows it. The analysis' "torque_steady" is `steady_torque_of` (a longer window)."""
+    return steady_torque(torque["torque"].to_numpy(), last_quarter(torque["step"].to_numpy(), phase))
+
+
+def rings_below(omega_norm, threshold: float = JAM_THRESHOLD) -> int:
+    """How many rings of a steady profile (omega / omega_wall) move slower than `threshold` of the wall."""
+    return int((np.abs(np.asarray(omega_norm, float)) < threshold).sum())
+
 
 def steady_torque_of(torque: pd.DataFrame, proto: Protocol) -> float:
     """Magnitude of the mean torque over the steady state before the reversal (`steady_mask`)."""
@@ -141,16 +161,16 @@ def steady_profile(rings: pd.DataFrame, meta: dict, proto: Protocol) -> pd.DataF
                      "omega_norm_sem": batch_sem(w), "n_frames": len(g)})
     return pd.DataFrame(rows)
 
-def time_of_tau(tau, proto: Protocol, meta: dict) -> np.ndarray:
-    """DEM time (s) at accumulated |Theta| tau during shear phases (stops take time but no rotation)."""
+def time_of_theta_acc(theta_acc, proto: Protocol, meta: dict) -> np.ndarray:
+    """DEM time (s) at accumulated |Theta| theta_acc during shear phases (stops take time but no rotation)."""
     dt = meta["timestep"]
-    tau = np.asarray(tau, float)
-    out = np.full(tau.shape, np.nan)
+    theta_acc = np.asarray(theta_acc, float)
+    out = np.full(theta_acc.shape, np.nan)
     for i, p in enumerate(proto.phases):
         if p["kind"] != "shear":
             continue
-        t0 = proto.tau_start[i]
+        t0 = proto.theta_acc_start[i]
         L = abs(p["theta_end"] - p["theta_start"])
-        sel = (tau >= t0) & (tau <= t0 + L) & np.isnan(out)
-        out[sel] = p["step_start"] * dt + (tau[sel] - t0) / proto.omega
+        sel = (theta_acc >= t0) & (theta_acc <= t0 + L) & np.isnan(out)
+        out[sel] = p["step_start"] * dt + (theta_acc[sel] - t0) / proto.omega
     return out

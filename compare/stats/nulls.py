@@ -112,7 +112,7 @@ def _relax_sse(log_eps, m_dem, m_pre, m_post, strain):
     return ((pred - m_dem[None]) ** 2).sum(axis=(1, 2))
 
 
-def fit_eps_c(m_dem, m_pre, m_post, strain, bounds=EPS_C_BOUNDS) -> float:
+def fit_eps_c(m_dem, m_pre, m_post, strain, bounds=EPS_C_BOUNDS, n_grid=46) -> float:
     """Least-squares eps_c of the relax null: one strain scale for all rings (and, stacked, all replicas).
 
     m_dem, strain: [frame, ring] (replicas may be stacked along frames); m_pre, m_post: per ring or
@@ -123,10 +123,6 @@ def fit_eps_c(m_dem, m_pre, m_post, strain, bounds=EPS_C_BOUNDS) -> float:
     strain = np.asarray(strain, float)
     m_pre = np.broadcast_to(np.asarray(m_pre, float), m_dem.shape)
     m_post = np.broadcast_to(np.asarray(m_post, float), m_dem.shape)
-    return _fit_eps_c(m_dem, m_pre, m_post, strain, bounds)
-
-
-def _fit_eps_c(m_dem, m_pre, m_post, strain, bounds=EPS_C_BOUNDS, n_grid=46) -> float:
     lo, hi = math.log(bounds[0]), math.log(bounds[1])
     grid = np.linspace(lo, hi, n_grid)
     sse = _relax_sse(grid, m_dem, m_pre, m_post, strain)
@@ -324,7 +320,7 @@ def skill_scores(replicas: Sequence[Replica], level: float = 0.95, n_boot: int =
     # full-data nulls (eps_c fitted once over everything)
     eps_c = None
     if "relax" in nulls:
-        eps_c = _fit_eps_c(*_stack(reps, all_frames))
+        eps_c = fit_eps_c(*_stack(reps, all_frames))
     preds = {n: [_null_prediction(n, r, eps_c) for r in reps] for n in nulls}
     e_mod = [(r.m_model - r.m_dem) ** 2 for r in reps]
     e_nul = {n: [(p - r.m_dem) ** 2 for p, r in zip(preds[n], reps)] for n in nulls}
@@ -351,7 +347,7 @@ def skill_scores(replicas: Sequence[Replica], level: float = 0.95, n_boot: int =
         for n in nulls:
             if n == "relax" and refit_eps_c:
                 d, pre, post, g = _stack(reps, picks)
-                ec = _fit_eps_c(d, pre, post, g)
+                ec = fit_eps_c(d, pre, post, g)
                 sums_nul[n][k] = ((post + (pre - post) * np.exp(-g / ec) - d) ** 2).sum(axis=0)
             else:
                 sums_nul[n][k] = sum(e_nul[n][i][ix].sum(axis=0) for i, ix in picks)

@@ -8,8 +8,8 @@ import pandas as pd
 
 import stz
 from compare.models.stz_fit import FitData, make_params
-from compare.observables.torque import accumulated_rotation as tau_of_theta
-from compare.runs.protocol import Protocol, in_phase, steady_torque_of
+from compare.observables.torque import accumulated_rotation, recovery_first_sample, wall_travel_d
+from compare.runs.protocol import JAM_THRESHOLD, Protocol, in_phase, rings_below, steady_torque_of
 
 
 def fit_data(meta, disp: pd.DataFrame, torque: pd.DataFrame | None, proto: Protocol, cell: stz.CouetteCell,
@@ -27,56 +27,34 @@ def fit_data(meta, disp: pd.DataFrame, torque: pd.DataFrame | None, proto: Proto
     t_tau = t_norm = None
     if torque is not None and len(torque):
         tq = torque.sort_values("step")
-        tau = tau_of_theta(tq["theta"].to_numpy())
+        tau = accumulated_rotation(tq["theta"].to_numpy())
         ph = proto.phase_before
         t_ss = steady_torque_of(tq, proto)
         start = tq["step"].to_numpy() > ph["step_start"] if torque_from == "phase_before" else np.ones(len(tq), bool)
         t_tau = tau[start]
         t_norm = proto.paper_frame(tq["torque"].to_numpy()[start]) / t_ss
     return FitData(cell=cell, segments=proto.segments, t_rev=proto.t_rev, theta=theta[after], r=r, u=u,
-                   torque_tau=t_tau, torque_norm=t_norm, m0=0.0, stress_law=stress_law)
+                   torque_theta_acc=t_tau, torque_norm=t_norm, m0=0.0, stress_law=stress_law)
 
 def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, proto: Protocol,
-                 steady: pd.DataFrame, jam_threshold=0.01, window_d=1.0, transient_d=0.5) -> dict:
-    """The paper's four observations, each as a number from the DEM."""
+                 steady: pd.DataFrame, jam_threshold=JAM_THRESHOLD, window_d=1.0, transient_d=0.5) -> dict:
+    """The paper's four observations, each as a number from the DEM.
+
+    torque_steady is `protocol.steady_torque_of` (second half of every same-drive shear phase before the
+    reversal): it normalises fig. 3, the fit's torque and the wall stress. Wall travel is
+    `observables.torque.wall_travel_d`; the recovery is `recovery_first_sample` (90 %, one sample)."""
     d = meta["grains"]["d_mean"]
     r_drive = meta["drive"]["r_drive"]
-    out = {"rings_jammed": int((steady["omega_norm"].abs() < jam_threshold).sum()),
+    out = {"rings_jammed": rings_below(steady["omega_norm"], jam_threshold),
            "steady_omega_norm": steady["omega_norm"].tolist(), "jam_threshold": jam_threshold}
     rev = proto.phases[proto.i_rev]
-    restart = proto.phase_before
     if torque is not None and len(torque):
-        tq = torque.sort_values("step")
-        steps = tq["step"].to_numpy()
-        T = tq["torque"].to_numpy()
-        travel = tau_of_theta(tq["theta"].to_numpy()) * r_drive / d
-        t_ss = steady_torque_of(tq, proto)
-
-        def early(phase):
-            """torque / steady (positive for the phase's drive) over its first window_d, travel, all of it"""
-            sel = in_phase(steps, phase)
-            tr = travel[sel] - travel[sel][0] if sel.any() else travel[sel]
-            w = sel.copy()
-            w[sel] = tr <= window_d
-            norm = proto.relative_to(T, phase) / t_ss
-            return norm[w], travel[sel], norm[sel]
-
-        same, _, _ = early(restart)
-        rv_early, rv_travel, rv_all = early(rev)
-        rec = np.nonzero(rv_all >= 0.9)[0]
-        out.update({
-            "torque_steady": float(t_ss),
-            "torque_restart_same_over_steady": float(np.mean(same)),
-            "torque_after_reversal_over_steady": float(np.mean(rv_early)),
-            "travel_to_recover_90pct_d": float(rv_travel[rec[0]] - rv_travel[0]) if rec.size else float("nan"),
-            "window_d": window_d,
-        })
+        out.update(_torque_observations(torque, proto, d, r_drive, window_d))
     # transient flow after the reversal, in every ring, against the steady state before it
-    sel = in_phase(rings["step"].to_numpy(), rev)
-    sub = rings[sel]
+    sub = rings[in_phase(rings["step"].to_numpy(), rev)]
     if not sub.empty:
         t0 = rev["step_start"] * meta["timestep"]
-        early_sub = sub[(sub["time"] - t0) * proto.omega * r_drive / d <= transient_d]
+        early_sub = sub[wall_travel_d(sub["time"] - t0, proto.omega, r_drive, d) <= transient_d]
         per_ring = []
         for _, row in steady.iterrows():
             w = proto.omega_norm(early_sub[early_sub["ring"] == row["ring"]]["omega"].to_numpy(), rev)
@@ -87,11 +65,39 @@ def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, p
         out["transient_window_d"] = transient_d
     return out
 
+
+def _torque_observations(torque: pd.DataFrame, proto: Protocol, d: float, r_drive: float, window_d: float) -> dict:
+    """Steady torque, torque on restart and after the reversal over their first window_d of travel, and the
+    travel to 90 % of the steady torque after the reversal."""
+    tq = torque.sort_values("step")
+    steps = tq["step"].to_numpy()
+    T = tq["torque"].to_numpy()
+    travel = wall_travel_d(tq["time"].to_numpy(), proto.omega, r_drive, d)
+    t_ss = steady_torque_of(tq, proto)
+
+    def early(phase):
+        """torque / steady (positive for the phase's drive) over its first window_d, travel, all of it"""
+        sel = in_phase(steps, phase)
+        tr = travel[sel] - travel[sel][0] if sel.any() else travel[sel]
+        w = sel.copy()
+        w[sel] = tr <= window_d
+        norm = proto.relative_to(T, phase) / t_ss
+        return norm[w], travel[sel], norm[sel]
+
+    same, _, _ = early(proto.phase_before)
+    rv_early, rv_travel, rv_all = early(proto.phases[proto.i_rev])
+    return {"torque_steady": float(t_ss),
+            "torque_restart_same_over_steady": float(np.mean(same)),
+            "torque_after_reversal_over_steady": float(np.mean(rv_early)),
+            "travel_to_recover_90pct_d": recovery_first_sample(rv_travel, rv_all, 0.9),
+            "window_d": window_d}
+
+
 def model_curves(values: dict, data: FitData, proto: Protocol, radii, n_per_phase=120) -> dict:
     """Dense STZ curves over the whole protocol at `radii` (for the figures): tau, theta, s_in, u, m, s."""
     taus = []
     for i, p in enumerate(proto.phases):
-        t0 = proto.tau_start[i]
+        t0 = proto.theta_acc_start[i]
         t1 = t0 + abs(p["theta_end"] - p["theta_start"])
         taus.append(np.linspace(t0, t1, n_per_phase if t1 > t0 else 1))
     tau = np.unique(np.concatenate(taus))

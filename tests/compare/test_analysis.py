@@ -32,7 +32,7 @@ def test_protocol_segments_reversal_and_sign():
         assert p.phases[p.i_rev]["name"] == "reverse" and p.sign == -first
         # in the paper's frame the preparation is always negative and the reversal positive
         assert p.segments == [-0.5, "stop", -0.5, "stop", 0.5, "stop", 0.5]
-        np.testing.assert_allclose(p.tau_start, [0, 0.5, 0.5, 1.0, 1.0, 1.5, 1.5])
+        np.testing.assert_allclose(p.theta_acc_start, [0, 0.5, 0.5, 1.0, 1.0, 1.5, 1.5])
         assert p.t_rev == pytest.approx(1.0)
         assert p.paper_frame(np.array([1.0, -2.0])).tolist() == [-first, 2.0 * first]
         np.testing.assert_allclose(p.omega_norm(first * OMEGA * 0.3, p.phase_before), 0.3)
@@ -88,3 +88,30 @@ def test_observations_are_the_same_for_a_mirrored_protocol():
         assert [r["transient"] for r in o["rings_after_reversal"]] == pytest.approx([0.2, 0.01])
     assert obs[0]["travel_to_recover_90pct_d"] == pytest.approx(obs[1]["travel_to_recover_90pct_d"])
     assert obs[0]["travel_to_recover_90pct_d"] == pytest.approx(0.2 * 11, abs=0.1)
+
+
+def test_observations_and_checks_take_wall_travel_from_the_one_function(monkeypatch):
+    """A consumer that computed the travel itself would not see a changed observables.torque.wall_travel_d."""
+    from compare.observables import torque
+    from compare.runs import checks
+
+    m, tq = _torque(-1)
+    p = protocol.protocol_of(m)
+    rings = pd.DataFrame({"step": [1900, 1900], "time": [1.9, 1.9], "ring": [0, 1], "r_mid": [0.012, 0.014],
+                          "omega": [-0.1 * OMEGA, -0.001 * OMEGA]})
+    steady = protocol.steady_profile(rings, m, p)
+    d, r_drive = m["grains"]["d_mean"], m["drive"]["r_drive"]
+
+    def run():
+        o = analysis.observations(rings, tq, m, p, steady, window_d=1.0)
+        rev = {**p.phases[p.i_rev], "wall_travel_d": 1.0}      # written by dem_inputs into meta.json
+        c = checks.torque_recovery(tq, p.phases[0], rev, p.omega, r_drive, d, 1e-3, window_d=0.5)
+        return o["travel_to_recover_90pct_d"], c["travel_d_to_95pct_of_steady"]
+
+    base = run()
+    doubled = lambda *a: 2.0 * torque.wall_travel(*a[:3]) / a[3]   # noqa: E731
+    for mod in (analysis, checks):
+        monkeypatch.setattr(mod, "wall_travel_d", doubled)
+    new = run()
+    assert new[0] == pytest.approx(2 * base[0])
+    assert new[1] != base[1] and base[1] is not None

@@ -7,8 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from compare.geometry import Rings
-from compare.runs.checks import contact_pressure, inertial_number, overlap_over_own_d
+from compare.runs.checks import inertial_number, overlap_over_own_d, steady_ring_pressure
 
 
 class _Frame:
@@ -33,11 +32,21 @@ def test_overlap_over_own_d_uses_the_mobile_grain():
     assert overlap_over_own_d(i1[:1], i2[:1], delta[:1], radius, mobile) == pytest.approx(0.05)
 
 
-def test_contact_pressure_of_one_compressed_pair():
-    fr = _Frame(x1=1.0, y1=0, z1=0.5, x2=1.1, y2=0, z2=0.5,      # l = x1 - x2 = (-0.1, 0, 0)
-                fx=-2.0, fy=0, fz=0)                              # repulsive: force on 1 points away from 2
-    vol = np.pi * (1.2**2 - 0.9**2) * 1.0
-    assert contact_pressure(fr, Rings(np.array([0.9, 1.2])), 1.0) == pytest.approx(0.2 / (3 * vol))
+def test_steady_ring_pressure_weights_rings_1_2_by_volume_and_skips_empty_frames():
+    from compare.runs.protocol import protocol_of
+    meta = {"drive": {"omega": 1.0}, "phases": [
+        {"kind": "shear", "drive": -1, "step_start": 0, "step_end": 100, "theta_start": 0.0, "theta_end": -1.0},
+        {"kind": "shear", "drive": 1, "step_start": 100, "step_end": 200, "theta_start": -1.0, "theta_end": 0.0}]}
+    proto = protocol_of(meta)
+    rows = []
+    for step, p in ((60, (1.0, 4.0, 9.0)), (80, (3.0, 6.0, np.nan)), (90, (np.nan,) * 3), (150, (99.0,) * 3)):
+        for ring in range(3):
+            rows.append({"step": step, "ring": ring, "pressure": p[ring], "volume": (1.0, 3.0, 1.0)[ring],
+                         "n_contacts": 0 if np.isnan(p[ring]) else 5})
+    per_ring, inner = steady_ring_pressure(pd.DataFrame(rows), proto, 4)
+    np.testing.assert_allclose(per_ring[:3], [2.0, 5.0, 9.0])      # steady frames only (second half of phase 1)
+    assert np.isnan(per_ring[3])                                   # a ring without any contact
+    assert inner == pytest.approx(0.5 * ((1 + 12) / 4 + (3 + 18) / 4))
 
 
 def test_inertial_number():
@@ -53,6 +62,16 @@ def test_run_checks_on_the_smoke_run(smoke_run):
     assert 0 < chk["max_overlap_over_own_d_contact_frames"] <= chk["max_overlap_over_d"] * 1.5
     rel = chk["steady_ring_omega_over_wall"]
     assert len(rel) == 6 and 0 < rel[0] < 1 and abs(rel[-1]) < rel[0]
+
+
+def test_checks_and_analysis_share_the_steady_profile_and_jammed_rings(smoke_run, smoke_analysis):
+    """One steady profile (protocol.steady_profile of the rings table) and one 1 % rule for both consumers."""
+    from compare.runs.checks import run_checks
+    from compare.runs.run import open_run
+
+    chk = run_checks(open_run(smoke_run))
+    np.testing.assert_allclose(chk["steady_ring_omega_over_wall"], smoke_analysis.steady["omega_norm"], rtol=1e-12)
+    assert chk["steady_rings_below_1pct"] == smoke_analysis.obs["rings_jammed"]
     assert 0 < chk["inertial_number_inner"] < 0.1
 
 
@@ -76,7 +95,7 @@ def test_run_checks_give_the_wall_inertial_number(smoke_run):
     assert 0 < chk["inertial_number_wall"] < 0.5
     rings = chk["inertial_number_rings"]
     assert len(rings) == 6 and rings[0] is not None and rings[0] > 0
-    assert chk["torque_steady"] > 0 and chk["torque_end_of_reversal_over_steady"] > 0
+    assert chk["torque_steady_last_quarter"] > 0 and chk["torque_end_of_reversal_over_steady"] > 0
     assert "verdict" in chk["stationarity"] and chk["stationarity"]["table"]
     json.dumps(chk)                     # checks.json must be writable
 
@@ -84,18 +103,20 @@ def test_run_checks_give_the_wall_inertial_number(smoke_run):
 def test_torque_recovery_finds_the_travel_to_95_percent():
     from compare.runs.checks import torque_recovery
     spd = 100.0                                           # steps per d of wall travel
+    drive = {"omega": 1.0, "r_drive": 1.0, "d": 1.0, "timestep": 0.01}   # omega r dt / d = 1 / spd
     before = {"step_start": 0, "step_end": 400, "drive": -1, "wall_travel_d": 4.0}
     rev = {"step_start": 400, "step_end": 1000, "drive": 1, "wall_travel_d": 6.0}
     step = np.arange(0, 1001)
     travel = np.clip((step - 400) / spd, 0, None)
     # steady -2 N m; after the reversal +2 (1 - exp(-travel / 1 d)): 95 % at 3 d
     torque = np.where(step <= 400, -2.0, 2.0 * (1 - np.exp(-travel)))
-    out = torque_recovery(step, torque, before, rev, spd)
-    assert out["torque_steady"] == pytest.approx(2.0)
+    out = torque_recovery(pd.DataFrame({"step": step, "torque": torque}), before, rev, **drive)
+    assert out["torque_steady_last_quarter"] == pytest.approx(2.0)
     assert out["torque_end_of_reversal_over_steady"] == pytest.approx(1 - np.exp(-5.25), abs=0.01)
     # the first 0.25 d window whose mean reaches 1.9 ends a little after 3 d
     assert 3.0 <= out["travel_d_to_95pct_of_steady"] <= 3.0 + 0.25 + 0.06
-    short = torque_recovery(step[:700], torque[:700], before, {**rev, "step_end": 700, "wall_travel_d": 3.0}, spd)
+    short = torque_recovery(pd.DataFrame({"step": step[:700], "torque": torque[:700]}), before,
+                            {**rev, "step_end": 700, "wall_travel_d": 3.0}, **drive)
     assert short["travel_d_to_95pct_of_steady"] is None and short["torque_end_of_reversal_over_steady"] < 0.95
 
 

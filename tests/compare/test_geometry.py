@@ -7,8 +7,6 @@ from compare.geometry import (
     Rings,
     cylindrical_basis,
     polar,
-    tensor_to_cylindrical,
-    vector_to_cylindrical,
 )
 
 
@@ -44,21 +42,3 @@ def test_basis_is_counter_clockwise_and_orthonormal():
     r, th = polar(x, y)
     np.testing.assert_allclose(r, [1, 3, 2])
     np.testing.assert_allclose(th, [0, np.pi / 2, np.pi])
-
-
-def test_vectors_and_tensors_in_cylindrical_components():
-    rng = np.random.default_rng(0)
-    x, y = rng.normal(size=(2, 20))
-    th = np.arctan2(y, x)
-    v = np.stack([np.cos(th) * 2 - np.sin(th) * 3, np.sin(th) * 2 + np.cos(th) * 3, np.full(20, 4.0)], -1)
-    vr, vt, vz = vector_to_cylindrical(v, x, y)
-    np.testing.assert_allclose([vr, vt, vz], [np.full(20, 2), np.full(20, 3), np.full(20, 4)])
-    er, et = cylindrical_basis(x, y)
-    T = 5 * np.einsum("ni,nj->nij", er, et) + 5 * np.einsum("ni,nj->nij", et, er) + 7 * np.einsum("ni,nj->nij", er, er)
-    c = tensor_to_cylindrical(T, x, y)
-    np.testing.assert_allclose(c["rt"], 5)
-    np.testing.assert_allclose(c["rr"], 7)
-    np.testing.assert_allclose(c["tt"], 0, atol=1e-12)
-    iso = tensor_to_cylindrical(np.broadcast_to(np.eye(3), (20, 3, 3)), x, y)
-    np.testing.assert_allclose([iso["rr"], iso["tt"], iso["zz"]], 1)
-    np.testing.assert_allclose([iso["rt"], iso["rz"], iso["tz"]], 0, atol=1e-15)

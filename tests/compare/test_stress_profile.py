@@ -24,3 +24,28 @@ def test_noise_gives_an_honest_error_and_negative_rings_are_dropped():
     assert abs(fit["k"] - 2) < 4 * fit["k_se"] and 0 < fit["k_se"] < 1
     with pytest.raises(ValueError, match="at least 3 rings"):
         power_law_fit(r[:3], [-1.0, 1.0, np.nan])
+
+
+def test_the_wall_stress_from_the_torque_is_the_torque_balance_at_the_cell_inner_radius(monkeypatch):
+    """stress_law takes sigma_rtheta from the torque through observables.stress.torque_balance_sigma_rt only."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    import stz
+    from compare.models import stress_law
+    from compare.observables.stress import torque_balance_sigma_rt
+    from compare.runs import protocol
+
+    meta = {"drive": {"omega": 1.0}, "geometry": {"fill_height": 0.02}, "phases": [
+        {"kind": "shear", "drive": 1, "step_start": 0, "step_end": 100, "theta_start": 0.0, "theta_end": 1.0},
+        {"kind": "shear", "drive": -1, "step_start": 100, "step_end": 200, "theta_start": 1.0, "theta_end": 0.0}]}
+    r = np.array([0.012, 0.014, 0.016, 0.018])
+    stress = pd.DataFrame([{"step": s, "ring": i, "r_mid": ri, "sigma_rt": 5e-4 / ri ** 2}
+                           for s in (60, 80) for i, ri in enumerate(r)])
+    ra = SimpleNamespace(stress=stress, proto=protocol.protocol_of(meta), obs={"torque_steady": -0.3}, meta=meta,
+                         cell=stz.CouetteCell(r_in=0.011, r_out=0.02))
+    out = stress_law.stress_law_check(ra)
+    assert out["torque_sigma"] == pytest.approx(torque_balance_sigma_rt(0.3, 0.011, 0.02), rel=1e-14)
+    monkeypatch.setattr(stress_law, "torque_balance_sigma_rt", lambda T, r, h: 42.0)
+    assert stress_law.stress_law_check(ra)["torque_sigma"] == 42.0
