@@ -87,34 +87,34 @@ def law_k(data: FitData) -> float | None:
     return {"1/r": 1.0, "1/r2": 2.0}.get(data.stress_law, data.k)
 
 
-def _taus(data: FitData, extra_tau=None):
+def _theta_acc(data: FitData, extra_theta_acc=None):
     """The accumulated |Theta| the model is sampled at (reversal, displacement frames, torque), sorted, and
     the order that sorts them."""
-    taus = [np.array([data.t_rev]), data.t_rev + data.theta]
+    parts = [np.array([data.t_rev]), data.t_rev + data.theta]
     if data.torque_theta_acc is not None:
-        taus.append(data.torque_theta_acc)
-    if extra_tau is not None:
-        taus.append(np.asarray(extra_tau, float))
-    tau_all = np.concatenate(taus)
-    order = np.argsort(tau_all, kind="stable")
-    return tau_all[order], order
+        parts.append(data.torque_theta_acc)
+    if extra_theta_acc is not None:
+        parts.append(np.asarray(extra_theta_acc, float))
+    theta_acc = np.concatenate(parts)
+    order = np.argsort(theta_acc, kind="stable")
+    return theta_acc[order], order
 
 
 def choose_grid(values: dict, data: FitData, rtol: float):
     """The radial grid a fit holds fixed (stz.choose_grid at these parameters) and its estimated error."""
-    tau, _ = _taus(data)
-    return stz.choose_grid(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=tau,
+    theta_acc, _ = _theta_acc(data)
+    return stz.choose_grid(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=theta_acc,
                            radii=data.r, rtol=rtol)
 
 
-def predict(values: dict, data: FitData, rtol: float = 1e-5, radii=None, extra_tau=None, grid=None) -> Prediction:
+def predict(values: dict, data: FitData, rtol: float = 1e-5, radii=None, extra_theta_acc=None, grid=None) -> Prediction:
     """The model: STZ ring displacements after reversal and the normalised torque for parameter `values`.
     grid: a stz.GridSpec to hold fixed (a fit), or None for the solver's automatic grid."""
-    tau_sorted, order = _taus(data, extra_tau)
+    theta_acc, order = _theta_acc(data, extra_theta_acc)
     radii = data.r if radii is None else np.asarray(radii, float)
     kw = {} if grid is None else {"grid": grid}
     sol = stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments,
-                    tau=tau_sorted, radii=radii, rtol=rtol, **kw)
+                    tau=theta_acc, radii=radii, rtol=rtol, **kw)
     inv = np.empty_like(order)
     inv[order] = np.arange(order.size)
     u = sol.u[inv]

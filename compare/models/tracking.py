@@ -69,7 +69,7 @@ class MSeries:
     a_star_ideal: float
     r: np.ndarray                 # ring radii (m)
     steps: np.ndarray             # contact frames after the reversal
-    tau: np.ndarray               # accumulated |Theta| at those frames
+    theta_acc: np.ndarray         # accumulated |Theta| at those frames
     travel_d: np.ndarray          # wall travel since the reversal (d)
     m_dem: np.ndarray             # [frame, ring]
     m_model: np.ndarray           # [frame, ring]
@@ -128,8 +128,8 @@ def m_series(fabric: pd.DataFrame, values: dict, data: FitData, proto: protocol.
     keep = np.isfinite(a[steady | after]).all(axis=0)
     a, r = a[:, keep], r[keep]
     use = steady | after
-    tau = protocol.theta_acc_of_steps(proto, steps_all[use])
-    sol = stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=tau,
+    theta_acc = protocol.theta_acc_of_steps(proto, steps_all[use])
+    sol = stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=theta_acc,
                     radii=r, rtol=rtol)
     m_ss = sol.m[steady[use]].mean(axis=0)         # the model's m in the steady window (prepared negative)
     a_ss = np.nanmean(a[steady], axis=0)
@@ -139,16 +139,16 @@ def m_series(fabric: pd.DataFrame, values: dict, data: FitData, proto: protocol.
         a_star = fabric_to_m.a_star_from_transient(a[use], sol.m)
     m_ideal = fabric_to_m.m_steady(r, r_f, -1, data.cell, make_params(values, data))
     a_star_ideal = fabric_to_m.a_star_from_steady(a_ss, m_ideal)
-    t_after = tau[after[use]]
+    t_after = theta_acc[after[use]]
     strain = local_strain_at(disp, proto, r, steps_all[after], keep)
     return MSeries(variant=variant, a_star_rule=a_star_rule, a_star=a_star, a_star_ideal=a_star_ideal, r=r,
-                   steps=steps_all[after], tau=t_after, travel_d=(t_after - proto.t_rev) * data.cell.r_in / d,
+                   steps=steps_all[after], theta_acc=t_after, travel_d=(t_after - proto.t_rev) * data.cell.r_in / d,
                    m_dem=fabric_to_m.m_dem(a[after], a_star), m_model=sol.m[after[use]],
                    m_pre=fabric_to_m.m_dem(a_ss, a_star), strain=strain)
 
 
-def model_m(values: dict, data: FitData, tau, r, rtol: float = 1e-5) -> np.ndarray:
-    return stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=tau,
+def model_m(values: dict, data: FitData, theta_acc, r, rtol: float = 1e-5) -> np.ndarray:
+    return stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=theta_acc,
                      radii=r, rtol=rtol).m
 
 
@@ -156,7 +156,7 @@ def lambda_from_fabric(s: MSeries, values: dict, data: FitData) -> float:
     """lambda that best maps the model's m onto m_DEM, the other parameters and a* held at the kinematic fit."""
 
     def cost(loglam):
-        m = model_m({**values, "lam": float(np.exp(loglam))}, data, s.tau, s.r, rtol=1e-4)
+        m = model_m({**values, "lam": float(np.exp(loglam))}, data, s.theta_acc, s.r, rtol=1e-4)
         return float(np.mean((m - s.m_dem) ** 2))
 
     res = minimize_scalar(cost, bounds=(np.log(1e-4), np.log(0.5)), method="bounded", options={"xatol": 1e-3})
@@ -179,16 +179,16 @@ def m_tracking(ra) -> dict | None:
     if best is None:
         return None
     out = {"weighting": best.variant, "a_star": best.a_star, "a_star_ideal": best.a_star_ideal, "r": best.r,
-           "travel_d": best.travel_d, "m_dem": best.m_dem, "m_model": best.m_model, "tau": best.tau,
+           "travel_d": best.travel_d, "m_dem": best.m_dem, "m_model": best.m_model, "theta_acc": best.theta_acc,
            "agreement": agreement(best.m_model, best.m_dem), "series": best,
            "sign_change_dem_d": [sign_change_travel(best.travel_d, best.m_dem[:, j]) for j in range(best.r.size)],
            "sign_change_model_d": [sign_change_travel(best.travel_d, best.m_model[:, j])
                                    for j in range(best.r.size)]}
     out["lam_fabric"] = lambda_from_fabric(best, values, data)
-    out["m_model_lam_fabric"] = model_m({**values, "lam": out["lam_fabric"]}, data, best.tau, best.r)
-    tau_dense = ra.proto.t_rev + np.linspace(0, best.tau.max() - ra.proto.t_rev, 200)
-    out["m_model_dense"] = model_m(values, data, tau_dense, best.r)
-    out["travel_model_d"] = (tau_dense - ra.proto.t_rev) * data.cell.r_in / d
+    out["m_model_lam_fabric"] = model_m({**values, "lam": out["lam_fabric"]}, data, best.theta_acc, best.r)
+    theta_acc_dense = ra.proto.t_rev + np.linspace(0, best.theta_acc.max() - ra.proto.t_rev, 200)
+    out["m_model_dense"] = model_m(values, data, theta_acc_dense, best.r)
+    out["travel_model_d"] = (theta_acc_dense - ra.proto.t_rev) * data.cell.r_in / d
     out["variants"] = {k: {"a_star": s.a_star, "a_star_ideal": s.a_star_ideal, **agreement(s.m_model, s.m_dem)}
                        for k, s in series.items()}
     return out

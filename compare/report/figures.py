@@ -1,23 +1,11 @@
-"""Paper-style figures, PNG and PDF: per scene the DEM ensemble mean with a replica band, and the STZ lines.
+"""Paper-style figures, PNG and PDF: the drawing of what compare.report.figure_data computes.
 
-Reads nothing. Every figure takes *groups*: one group per scene (cell, grain size, protocol) holding its
-replicas, the RunAnalysis of runs that differ only in their random packing. A plain list of RunAnalysis is
-read as one single-replica group per run, a list of lists as one group per inner list (``as_groups``).
-
-Per group a figure draws the ensemble mean of the DEM data and the band mean +- one replica standard
-deviation (``ensemble.band``, kind "sd": the scatter of a single run, not the interval of the mean), and says
-"mean ± sd of N replicas" or "1 replica" (then the single run is drawn as it is, without a band). The STZ
-lines are the group's joint-fit curves when the group carries them (``Group.curves``, ``Group.m_track``),
-else the mean of the replicas' own fit curves (thin).
-
-The numbers behind each figure come from the ``*_bands`` functions (pure, no drawing), so that the tests can
-check the band against a known truth; the ``fig_*`` functions only draw what those return.
+Every ``fig_*`` function takes groups (``figure_data.as_groups``) and only draws the bands and lines the
+``*_bands`` functions of ``figure_data`` return; ``draw_all`` gives every figure of the report.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
 import matplotlib
 import matplotlib.ticker
@@ -26,8 +14,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from compare.observables.torque import wall_travel  # noqa: E402
-from compare.runs.protocol import time_of_theta_acc
+from compare.report.figure_data import (  # noqa: E402
+    torque_frame,
+    as_groups,
+    displacement_bands,
+    m_bands,
+    omega_bands,
+    replicas_text,
+    stress_band,
+    torque_bands,
+)
 from compare.stats import ensemble  # noqa: E402
 from compare.study.analysis import RunAnalysis  # noqa: E402
 
@@ -37,345 +33,12 @@ BAND_ALPHA = 0.25
 LOG_FLOOR = 1e-6          # |omega| / omega_wall below this is off the log panel (its axis starts at 1e-5)
 
 
-# --- groups of replicas ----------------------------------------------------------------------------------------
-
-
-@dataclass
-class Group:
-    """The replicas of one scene, drawn as one panel (or one row) of every figure.
-
-    runs: the replicas' RunAnalysis (same cell, grain size and protocol; different seeds).
-    label: panel title (default: the first replica's label).
-    curves: the joint fit's dense model curves in the layout of ``analysis.model_curves`` ({"tau", "s_in",
-        "u" [tau, ring], "m", ...}), at the radii ``curves["r"]`` if given, else at the first replica's fitted
-        rings (``data.r``). None: the figures draw the mean of the replicas' own ``curves``.
-    m_track: the joint fit's m tracking in the layout of ``tracking.m_tracking``; None: the replicas' own.
-    """
-
-    runs: list
-    label: str = ""
-    curves: dict | None = None
-    m_track: dict | None = None
-
-    def __post_init__(self):
-        self.runs = list(self.runs)
-        if not self.runs:
-            raise ValueError(f"Group {self.label!r}: no replicas (a group needs at least one RunAnalysis)")
-        for i, ra in enumerate(self.runs):
-            if not isinstance(ra, RunAnalysis):
-                raise TypeError(f"Group {self.label!r}: replica {i} is a {type(ra).__name__}, not a RunAnalysis")
-        if not self.label:
-            self.label = self.runs[0].label
-        _check_replicas(self)
-
-    @property
-    def n(self) -> int:
-        return len(self.runs)
-
-    @property
-    def first(self) -> RunAnalysis:
-        """The replica whose protocol, cell and grain size label the axes (all replicas share them)."""
-        return self.runs[0]
-
-
-def as_groups(groups) -> list[Group]:
-    """Groups from what a caller has: Group objects, any object with ``.runs`` (and optional ``.label``,
-    ``.curves``, ``.m_track``), lists of RunAnalysis (one group each), or bare RunAnalysis (a group of one)."""
-    if isinstance(groups, Group | RunAnalysis):
-        groups = [groups]
-    out = []
-    for i, g in enumerate(groups):
-        if isinstance(g, Group):
-            out.append(g)
-        elif isinstance(g, RunAnalysis):
-            out.append(Group([g]))
-        elif hasattr(g, "runs"):
-            out.append(Group(g.runs, label=getattr(g, "label", "") or "", curves=getattr(g, "curves", None),
-                             m_track=getattr(g, "m_track", None)))
-        elif isinstance(g, list | tuple):
-            out.append(Group(g))
-        else:
-            raise TypeError(f"figures: group {i} is a {type(g).__name__}; expected a Group, a list of RunAnalysis "
-                            f"or a RunAnalysis")
-    return out
-
-
-def _check_replicas(g: Group):
-    """Replicas must share what the figure's axes assume: the protocol's phases, the grain size, the rings."""
-    ref = g.first
-
-    def phases(ra):
-        return [(p["kind"], p["drive"]) for p in ra.proto.phases]
-
-    for ra in g.runs[1:]:
-        if phases(ra) != phases(ref):
-            raise ValueError(f"group {g.label!r}: replica {ra.name!r} has the phases (kind, drive) {phases(ra)}, "
-                             f"replica {ref.name!r} has {phases(ref)}; replicas must share the protocol")
-        d0, d1 = ref.meta["grains"]["d_mean"], ra.meta["grains"]["d_mean"]
-        if not np.isclose(d0, d1, rtol=1e-9):
-            raise ValueError(f"group {g.label!r}: replica {ra.name!r} has d_mean = {d1:g} m, replica {ref.name!r} "
-                             f"{d0:g} m; replicas must share the grain size")
-        n0, n1 = ref.rings["ring"].nunique(), ra.rings["ring"].nunique()
-        if n0 != n1:
-            raise ValueError(f"group {g.label!r}: replica {ra.name!r} has {n1} rings, replica {ref.name!r} {n0}; "
-                             f"analyse all replicas with the same ring count")
-
-
-def replicas_text(n: int) -> str:
-    return "1 replica" if n == 1 else f"mean ± sd of {n} replicas"
-
-
-class RingBand(NamedTuple):
-    """One ring's curve across replicas: its index, mid radius (m) and Band (mean, lo, hi on x)."""
-
-    ring: int
-    r: float
-    band: ensemble.Band
-
-
-def replica_band(xs, ys, what: str = "curve") -> ensemble.Band:
-    """Ensemble mean and sd band of one curve y_i(x_i) per replica.
-
-    Frames that align (every replica has the same x) are stacked as they are, dropping the x where any
-    replica has no finite value; otherwise each replica's finite points are interpolated onto the x range
-    they all cover (``ensemble.on_common_grid``, linear, no extrapolation). One replica: its finite points.
-    ``what`` names the curve in errors.
-    """
-    xs = [np.asarray(x, float) for x in xs]
-    ys = [np.asarray(y, float) for y in ys]
-    if not xs:
-        raise ValueError(f"{what}: no replicas")
-    if all(x.shape == xs[0].shape and np.array_equal(x, xs[0]) for x in xs):
-        x = xs[0]
-        c = np.vstack(ys)
-        ok = np.isfinite(x) & np.isfinite(c).all(axis=0)
-        if ok.sum() < 1:
-            raise ValueError(f"{what}: no x where every replica has a finite value")
-        return ensemble.band(c[:, ok], x[ok])
-    clean = []
-    for i, (x, y) in enumerate(zip(xs, ys)):
-        ok = np.isfinite(x) & np.isfinite(y)
-        if ok.sum() < 2:
-            raise ValueError(f"{what}: replica {i} has {int(ok.sum())} finite point(s); need 2 to interpolate")
-        clean.append((x[ok], y[ok]))
-    try:
-        grid, curves = ensemble.on_common_grid([c[0] for c in clean], [c[1] for c in clean])
-    except ValueError as exc:
-        raise ValueError(f"{what}: {exc}") from None
-    return ensemble.band(curves, grid)
-
-
-def _by_radius(rs_per_replica, what: str) -> list[list[int]]:
-    """Column indices, per replica, of the rings every replica has (matched by radius to 1e-9 m), in the
-    first replica's order. A ring one replica lacks (e.g. dropped for NaN) is left out of the ensemble."""
-    keys = [[int(round(float(r) * 1e9)) for r in rs] for rs in rs_per_replica]
-    shared = [k for k in keys[0] if all(k in ks for ks in keys[1:])]
-    if not shared:
-        raise ValueError(f"{what}: the replicas share no ring radius ({[list(r) for r in rs_per_replica]})")
-    return [[ks.index(k) for k in shared] for ks in keys]
-
-
 def _fill(ax, b: ensemble.Band, color, floor=None, **kw):
     """Shade the replica band (nothing for one replica: its band is NaN)."""
     if b.n < 2:
         return None
     lo = b.lo if floor is None else np.maximum(b.lo, floor)
     return ax.fill_between(b.x, lo, b.hi, color=color, alpha=BAND_ALPHA, lw=0, **kw)
-
-
-# --- the numbers behind each figure (pure) ---------------------------------------------------------------------
-
-
-def omega_bands(group: Group, absolute: bool = False) -> list[RingBand]:
-    """Fig. 1: per ring, omega_ring / omega_wall (|omega| if ``absolute``: the mean of |omega|, whose band
-    the log panel needs) against time since the first shear (s), across the replicas."""
-    per_ring: dict[int, list] = {}
-    for ra in group.runs:
-        dt = ra.meta["timestep"]
-        t_first = ra.proto.phases[0]["step_start"] * dt
-        rings = ra.rings[ra.rings["step"] * dt >= t_first]
-        for ring, g in rings.groupby("ring"):
-            g = g.sort_values("step")
-            w = g["omega"].to_numpy(float) / ra.proto.omega
-            per_ring.setdefault(int(ring), []).append((g["time"].to_numpy(float) - t_first,
-                                                       np.abs(w) if absolute else w, float(g["r_mid"].iloc[0])))
-    out = []
-    for ring, items in sorted(per_ring.items()):
-        if len(items) != group.n:
-            continue    # a ring with no frame in some replica has no ensemble
-        b = replica_band([i[0] for i in items], [i[1] for i in items], f"{group.label}: fig 1, ring {ring}")
-        out.append(RingBand(ring, items[0][2], b))
-    return out
-
-
-def displacement_bands(group: Group) -> tuple[list[RingBand], list[RingBand] | None]:
-    """Fig. 2: per ring, the displacement u / d since the reversal against the inner wall's travel
-    r_in Theta / d, across replicas (DEM), and the model's (the joint fit's, else the mean of the replicas'
-    own fits; None without any fit)."""
-    runs = [ra for ra in group.runs if ra.data is not None]
-    if not runs:
-        return [], None
-    cols = _by_radius([ra.data.r for ra in runs], f"{group.label}: fig 2")
-    dem = []
-    for k in range(len(cols[0])):
-        xs, ys = [], []
-        for ra, c in zip(runs, cols):
-            d = ra.meta["grains"]["d_mean"]
-            xs.append(ra.data.theta * ra.cell.r_in / d)
-            ys.append(ra.data.u[:, c[k]] / d)
-        dem.append(RingBand(k, float(runs[0].data.r[cols[0][k]]),
-                            replica_band(xs, ys, f"{group.label}: fig 2, ring at r = {runs[0].data.r[cols[0][k]]:g}")))
-
-    def model_u(ra, cv, r):
-        d = ra.meta["grains"]["d_mean"]
-        after = cv["tau"] >= ra.data.t_rev
-        i0 = int(np.argmin(np.abs(cv["tau"] - ra.data.t_rev)))
-        x = (cv["tau"][after] - ra.data.t_rev) * ra.cell.r_in / d
-        return x, (np.asarray(cv["u"])[after] - np.asarray(cv["u"])[i0]) / d, np.asarray(r, float)
-
-    if group.curves is not None:
-        x, u, r = model_u(runs[0], group.curves, group.curves.get("r", runs[0].data.r))
-        if u.shape[1] != r.size:
-            raise ValueError(f"group {group.label!r}: curves['u'] has {u.shape[1]} rings but the curves' radii "
-                             f"are {r.size}; give curves['r']")
-        dem_c, cv_c = _by_radius([[rb.r for rb in dem], r], f"{group.label}: fig 2 joint-fit curves")
-        return dem, [RingBand(k, dem[k].r, ensemble.band(u[None, :, j], x)) for k, j in zip(dem_c, cv_c)]
-    fitted = [(ra, c) for ra, c in zip(runs, cols) if ra.curves is not None]
-    if not fitted:
-        return dem, None
-    lines = [model_u(ra, ra.curves, ra.data.r) for ra, _ in fitted]
-    model = []
-    for k in range(len(cols[0])):
-        b = replica_band([ln[0] for ln in lines], [ln[1][:, c[k]] for ln, (_, c) in zip(lines, fitted)],
-                         f"{group.label}: fig 2 model, ring {k}")
-        model.append(RingBand(k, dem[k].r, b))
-    return dem, model
-
-
-def _torque_frame(ra: RunAnalysis):
-    """Fig. 3's frame of one run: t0 (s, start of the steady phase before the reversal) and the d of inner
-    wall travel per second (``observables.torque.wall_travel`` with the drive radius)."""
-    d = ra.meta["grains"]["d_mean"]
-    t0 = ra.proto.phase_before["step_start"] * ra.meta["timestep"]
-    return t0, wall_travel(1.0, ra.proto.omega, ra.run.r_drive) / d
-
-
-def torque_bands(group: Group) -> tuple[ensemble.Band | None, ensemble.Band | None]:
-    """Fig. 3: torque / steady torque (paper's sign frame) against omega r_drive t / d from the start of the
-    steady phase before the reversal, across replicas; and the model's s_in / s_in(reversal) on the same
-    axis (joint fit, else the mean of the replicas' own fits). None where there is nothing to draw."""
-    runs = [ra for ra in group.runs if ra.torque is not None and len(ra.torque)]
-    if len(runs) != group.n:
-        return None, None        # the torque was not dumped (in some replica): no ensemble to draw
-    xs, ys = [], []
-    for ra in runs:
-        t0, scale = _torque_frame(ra)
-        tq = ra.torque[ra.torque["step"] >= ra.proto.phase_before["step_start"]].sort_values("step")
-        xs.append((tq["time"].to_numpy(float) - t0) * scale)
-        ys.append(ra.proto.paper_frame(tq["torque"].to_numpy(float)) / abs(ra.obs["torque_steady"]))
-    dem = replica_band(xs, ys, f"{group.label}: fig 3 torque")
-
-    def model_s(ra, cv):
-        t0, scale = _torque_frame(ra)
-        t = time_of_theta_acc(cv["tau"], ra.proto, ra.meta)
-        s_ref = abs(np.interp(ra.data.t_rev, cv["tau"], cv["s_in"]))
-        ok = np.isfinite(t) & (t >= t0)
-        return (t[ok] - t0) * scale, np.asarray(cv["s_in"])[ok] / s_ref
-
-    if group.curves is not None:
-        x, s = model_s(runs[0], group.curves)
-        return dem, ensemble.band(s[None, :], x)
-    fitted = [ra for ra in runs if ra.curves is not None and ra.data is not None]
-    if not fitted:
-        return dem, None
-    lines = [model_s(ra, ra.curves) for ra in fitted]
-    return dem, replica_band([ln[0] for ln in lines], [ln[1] for ln in lines], f"{group.label}: fig 3 model")
-
-
-@dataclass
-class MBands:
-    """Fig. 4 data of one group: per ring m_DEM (band), the model's m on a dense grid and at the DEM's frames
-    (interpolated onto the band's travel), plus what the titles quote."""
-
-    dem: list[RingBand]
-    model_dense: list[RingBand]
-    model_at_frames: list[np.ndarray]
-    weightings: list[str]          # fabric weighting each replica's tracking kept
-    a_star: list[float]
-    rms: list[float]
-    pearson_r: list[float]
-    empty_rings: list[float]       # radii (m) left out: no finite m_DEM in some replica
-
-
-def m_bands(group: Group) -> MBands | None:
-    """Fig. 4: per ring after the reversal, m_DEM = a_rt / a* against inner wall travel / d across replicas,
-    and m_STZ (the joint fit's tracking, else the mean of the replicas' own). None if no replica has one."""
-    runs = [ra for ra in group.runs if ra.m_track is not None]
-    if not runs:
-        return None
-    mts = [ra.m_track for ra in runs]
-    joint = [group.m_track] if group.m_track is not None else []
-    allcols = _by_radius([mt["r"] for mt in mts + joint], f"{group.label}: fig 4")
-    cols = allcols[:len(mts)]
-    model_src, mcols = (joint, allcols[len(mts):]) if joint else (mts, cols)
-    dem, dense, at_frames, empty = [], [], [], []
-    for k in range(len(cols[0])):
-        r = float(mts[0]["r"][cols[0][k]])
-        if any(np.isfinite(np.asarray(mt["m_dem"])[:, c[k]]).sum() < 2 for mt, c in zip(mts, cols)):
-            empty.append(r)     # a ring without contacts (NaN fabric) in some replica: no m_DEM to draw
-            continue
-        b = replica_band([mt["travel_d"] for mt in mts], [np.asarray(mt["m_dem"])[:, c[k]] for mt, c in zip(mts, cols)],
-                         f"{group.label}: fig 4, m_DEM at r = {r:g}")
-        dem.append(RingBand(k, r, b))
-        bd = replica_band([mt["travel_model_d"] for mt in model_src],
-                          [np.asarray(mt["m_model_dense"])[:, c[k]] for mt, c in zip(model_src, mcols)],
-                          f"{group.label}: fig 4, m_STZ at r = {r:g}")
-        dense.append(RingBand(k, r, bd))
-        bf = replica_band([mt["travel_d"] for mt in model_src],
-                          [np.asarray(mt["m_model"])[:, c[k]] for mt, c in zip(model_src, mcols)],
-                          f"{group.label}: fig 4, m_STZ at the frames, r = {r:g}")
-        at_frames.append(np.interp(b.x, bf.x, bf.mean))
-    if not dem:
-        return None
-    return MBands(dem, dense, at_frames, [mt["weighting"] for mt in mts], [float(mt["a_star"]) for mt in mts],
-                  [float(mt["agreement"]["rms"]) for mt in mts], [float(mt["agreement"]["pearson_r"]) for mt in mts],
-                  empty)
-
-
-@dataclass
-class StressBand:
-    """Fig. 6 data of one group: the steady sigma_rtheta(r) across replicas (band over r; ``sem`` the
-    within-run batch-means error, shown for a single replica), the laws fitted to the mean profile, the
-    exponent k across replicas (Interval), the fit's within-run k_se and the wall stress from the torque.
-    law: {"A1", "A2"}, the 1/r and 1/r^2 amplitudes (mean over the replicas' own fits)."""
-
-    band: ensemble.Band
-    sem: np.ndarray
-    law: dict
-    k: ensemble.Interval
-    k_se: float
-    torque_sigma: float | None
-
-
-def stress_band(group: Group) -> StressBand | None:
-    """Fig. 6: the steady sigma_rtheta per ring, mean and sd across replicas; exponent k per replica and its
-    ensemble interval (``ensemble.interval``: Student-t for 2-9 replicas, none for one). None without data."""
-    runs = [ra for ra in group.runs if ra.stress_law is not None]
-    if not runs:
-        return None
-    sls = [ra.stress_law for ra in runs]
-    cols = _by_radius([sl["r"] for sl in sls], f"{group.label}: fig 6")
-    r = np.asarray(sls[0]["r"], float)[cols[0]]
-    sig = np.array([np.asarray(sl["sigma_rt"], float)[c] for sl, c in zip(sls, cols)])
-    sem = np.array([np.asarray(sl["sigma_rt_sem"], float)[c] for sl, c in zip(sls, cols)]).mean(axis=0)
-    b = replica_band([r] * len(sls), list(sig), f"{group.label}: fig 6 sigma_rtheta")
-    k = ensemble.interval([sl["k"] for sl in sls], name=f"{group.label}: stress exponent k")
-    ts = [sl["torque_sigma"] for sl in sls if sl.get("torque_sigma") is not None]
-    # the 1/r and 1/r^2 amplitudes are linear least squares in sigma: the mean of the replicas' own fits
-    # (stress_law.power_law_fit, once per replica) is the fit to the mean profile
-    law = {a: float(np.mean([sl[a] for sl in sls])) for a in ("A1", "A2")}
-    return StressBand(b, np.interp(b.x, r, sem), law, k,
-                      float(np.mean([sl["k_se"] for sl in sls])), float(np.mean(ts)) if ts else None)
 
 
 # --- drawing ---------------------------------------------------------------------------------------------------
@@ -480,7 +143,7 @@ def fig_torque(groups):
             continue
         ra = g.first
         dt = ra.meta["timestep"]
-        t0, scale = _torque_frame(ra)
+        t0, scale = torque_frame(ra)
         # the mean is the axis' first line (its x is the one wall-travel definition the tests compare)
         ax.plot(dem.x, dem.mean, ".", ms=1.5, color="tab:blue", label=f"DEM, {replicas_text(g.n)}")
         _fill(ax, dem, "tab:blue")

@@ -24,17 +24,17 @@ def fit_data(meta, disp: pd.DataFrame, torque: pd.DataFrame | None, proto: Proto
     after = theta > 0
     u = piv_u[keep].to_numpy()[after]
     r = r_mid[np.searchsorted(piv_u.columns, keep)]
-    t_tau = t_norm = None
+    t_theta_acc = t_norm = None
     if torque is not None and len(torque):
         tq = torque.sort_values("step")
-        tau = accumulated_rotation(tq["theta"].to_numpy())
+        theta_acc = accumulated_rotation(tq["theta"].to_numpy())
         ph = proto.phase_before
         t_ss = steady_torque_of(tq, proto)
         start = tq["step"].to_numpy() > ph["step_start"] if torque_from == "phase_before" else np.ones(len(tq), bool)
-        t_tau = tau[start]
+        t_theta_acc = theta_acc[start]
         t_norm = proto.paper_frame(tq["torque"].to_numpy()[start]) / t_ss
     return FitData(cell=cell, segments=proto.segments, t_rev=proto.t_rev, theta=theta[after], r=r, u=u,
-                   torque_theta_acc=t_tau, torque_norm=t_norm, m0=0.0, stress_law=stress_law)
+                   torque_theta_acc=t_theta_acc, torque_norm=t_norm, m0=0.0, stress_law=stress_law)
 
 def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, proto: Protocol,
                  steady: pd.DataFrame, jam_threshold=JAM_THRESHOLD, window_d=1.0, transient_d=0.5) -> dict:
@@ -94,16 +94,17 @@ def _torque_observations(torque: pd.DataFrame, proto: Protocol, d: float, r_driv
 
 
 def model_curves(values: dict, data: FitData, proto: Protocol, radii, n_per_phase=120) -> dict:
-    """Dense STZ curves over the whole protocol at `radii` (for the figures): tau, theta, s_in, u, m, s."""
-    taus = []
+    """Dense STZ curves over the whole protocol at `radii` (for the figures): theta_acc (accumulated |Theta|),
+    theta, s_in, u, m, s."""
+    parts = []
     for i, p in enumerate(proto.phases):
         t0 = proto.theta_acc_start[i]
         t1 = t0 + abs(p["theta_end"] - p["theta_start"])
-        taus.append(np.linspace(t0, t1, n_per_phase if t1 > t0 else 1))
-    tau = np.unique(np.concatenate(taus))
+        parts.append(np.linspace(t0, t1, n_per_phase if t1 > t0 else 1))
+    theta_acc = np.unique(np.concatenate(parts))
     sol = stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments,
-                    tau=tau, radii=np.asarray(radii, float), rtol=1e-6)
-    return {"tau": tau, "theta": sol.theta, "s_in": sol.s_in, "u": sol.u, "m": sol.m, "s": sol.s}
+                    tau=theta_acc, radii=np.asarray(radii, float), rtol=1e-6)
+    return {"theta_acc": theta_acc, "theta": sol.theta, "s_in": sol.s_in, "u": sol.u, "m": sol.m, "s": sol.s}
 
 @dataclass
 class RunAnalysis:

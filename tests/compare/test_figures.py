@@ -12,8 +12,8 @@ import pytest
 from figure_checks import _finite_artists
 from matplotlib.collections import PolyCollection
 
-from compare.report import figures
-from compare.report.figures import Group
+from compare.report import figure_data, figures
+from compare.report.figure_data import Group
 from compare.study.error_cost import dem_error_cost, solver_error_cost
 
 C = 1.5
@@ -41,24 +41,24 @@ def scaled(ra, c=C):
 def _ring_bands(group):
     """Every DEM band of every figure of a group, by name, for comparisons between groups."""
     out = {}
-    for rb in figures.omega_bands(group):
+    for rb in figure_data.omega_bands(group):
         out[f"fig1 ring {rb.ring}"] = rb.band
-    for rb in figures.omega_bands(group, absolute=True):
+    for rb in figure_data.omega_bands(group, absolute=True):
         out[f"fig1 |omega| ring {rb.ring}"] = rb.band
-    dem, _ = figures.displacement_bands(group)
+    dem, _ = figure_data.displacement_bands(group)
     for rb in dem:
         out[f"fig2 ring {rb.ring}"] = rb.band
-    out["fig3"] = figures.torque_bands(group)[0]
-    for rb in figures.m_bands(group).dem:
+    out["fig3"] = figure_data.torque_bands(group)[0]
+    for rb in figure_data.m_bands(group).dem:
         out[f"fig4 ring {rb.ring}"] = rb.band
-    out["fig6"] = figures.stress_band(group).band
+    out["fig6"] = figure_data.stress_band(group).band
     return out
 
 
 def _model_lines(group):
-    _, model = figures.displacement_bands(group)
-    mb = figures.m_bands(group)
-    return {"fig2": [rb.band.mean for rb in model], "fig3": figures.torque_bands(group)[1].mean,
+    _, model = figure_data.displacement_bands(group)
+    mb = figure_data.m_bands(group)
+    return {"fig2": [rb.band.mean for rb in model], "fig3": figure_data.torque_bands(group)[1].mean,
             "fig4 dense": [rb.band.mean for rb in mb.model_dense], "fig4 frames": mb.model_at_frames}
 
 
@@ -97,7 +97,7 @@ def test_a_scaled_replica_gives_the_known_mean_and_band(ra):
     for key in m1:
         np.testing.assert_allclose(np.asarray(m2[key]), np.asarray(m1[key]), rtol=1e-12, err_msg=key)
     # the stress exponent across the two replicas: k and k + 0.2, Student-t with one degree of freedom
-    k = figures.stress_band(Group([ra, scaled(ra)])).k
+    k = figure_data.stress_band(Group([ra, scaled(ra)])).k
     assert k.n == 2 and k.method == "student-t"
     assert k.mean == pytest.approx(ra.stress_law["k"] + 0.1, rel=1e-12)
     assert k.half_width == pytest.approx(12.7062047 * 0.2 / np.sqrt(2) / np.sqrt(2), rel=1e-6)
@@ -108,9 +108,9 @@ def test_torque_ratio_does_not_see_a_common_scale(ra):
     tq = ra.torque.copy()
     tq["torque"] *= C
     twin = replace(ra, torque=tq, obs={**ra.obs, "torque_steady": ra.obs["torque_steady"] * C})
-    b = figures.torque_bands(Group([ra, twin]))[0]
+    b = figure_data.torque_bands(Group([ra, twin]))[0]
     np.testing.assert_allclose(b.hi - b.lo, 0.0, atol=1e-12)
-    np.testing.assert_allclose(b.mean, figures.torque_bands(Group([ra]))[0].mean, rtol=1e-12)
+    np.testing.assert_allclose(b.mean, figure_data.torque_bands(Group([ra]))[0].mean, rtol=1e-12)
 
 
 def test_the_joint_fit_curves_replace_the_replicas_own(ra):
@@ -126,7 +126,7 @@ def test_the_joint_fit_curves_replace_the_replicas_own(ra):
     for a, b in zip(joint["fig4 frames"], own["fig4 frames"]):
         np.testing.assert_allclose(a, -b, rtol=1e-12)
     # s_in is normalised by its own value at the reversal, so a scaled s_in gives the same fig. 3 line
-    joint3 = figures.torque_bands(Group([ra], curves={**ra.curves, "s_in": 3.0 * np.asarray(ra.curves["s_in"])}))
+    joint3 = figure_data.torque_bands(Group([ra], curves={**ra.curves, "s_in": 3.0 * np.asarray(ra.curves["s_in"])}))
     np.testing.assert_allclose(joint3[1].mean, own["fig3"], rtol=1e-12)
 
 
@@ -159,7 +159,7 @@ def test_every_figure_draws_finite_data_and_says_how_many_replicas(ra):
         text = " ".join(_texts(a) for a in drawn[key].axes)
         assert "mean ± sd of 2 replicas" in text and "1 replica" in text, f"{key}: {text!r}"
     # the shaded band of fig. 3 is torque_bands' lo .. hi
-    b = figures.torque_bands(Group([ra, scaled(ra)]))[0]
+    b = figure_data.torque_bands(Group([ra, scaled(ra)]))[0]
     verts = np.vstack([p.vertices for p in _bands_drawn(drawn["fig3"].axes[0])[0].get_paths()])
     assert verts[:, 1].min() == pytest.approx(b.lo.min(), rel=1e-9)
     assert verts[:, 1].max() == pytest.approx(b.hi.max(), rel=1e-9)
@@ -172,36 +172,36 @@ def test_every_figure_draws_finite_data_and_says_how_many_replicas(ra):
 def test_frames_that_do_not_align_are_interpolated_onto_the_shared_range():
     x1 = np.linspace(0.0, 10.0, 41)
     x2 = np.linspace(1.0, 12.0, 23)
-    b = figures.replica_band([x1, x2], [3.0 * x1 - 1.0, 3.0 * x2 + 1.0])     # lines: interpolation is exact
+    b = figure_data.replica_band([x1, x2], [3.0 * x1 - 1.0, 3.0 * x2 + 1.0])     # lines: interpolation is exact
     assert b.x.min() == 1.0 and b.x.max() == 10.0 and b.x.size == 41
     np.testing.assert_allclose(b.mean, 3.0 * b.x, rtol=1e-12)
     np.testing.assert_allclose(b.hi - b.mean, np.sqrt(2.0), rtol=1e-12)       # sd of {y - 1, y + 1}
     # a NaN frame in one replica is dropped before the interpolation, not averaged
     y2 = 3.0 * x2 + 1.0
     y2[5] = np.nan
-    np.testing.assert_allclose(figures.replica_band([x1, x2], [3.0 * x1 - 1.0, y2]).mean, 3.0 * b.x, rtol=1e-12)
+    np.testing.assert_allclose(figure_data.replica_band([x1, x2], [3.0 * x1 - 1.0, y2]).mean, 3.0 * b.x, rtol=1e-12)
     # aligned frames: a NaN drops that frame for every replica
     y = np.arange(5.0)
     yn = y.copy()
     yn[2] = np.nan
-    ba = figures.replica_band([y, y], [y, yn])
+    ba = figure_data.replica_band([y, y], [y, yn])
     np.testing.assert_array_equal(ba.x, [0.0, 1.0, 3.0, 4.0])
     with pytest.raises(ValueError, match="share no x range"):
-        figures.replica_band([np.arange(3.0), np.arange(3.0) + 5.0], [np.ones(3), np.ones(3)], "test curve")
+        figure_data.replica_band([np.arange(3.0), np.arange(3.0) + 5.0], [np.ones(3), np.ones(3)], "test curve")
     with pytest.raises(ValueError, match="test curve: replica 1 has 1 finite point"):
-        figures.replica_band([np.arange(3.0), np.arange(1.0, 4.0)], [np.ones(3), [np.nan, np.nan, 1.0]],
+        figure_data.replica_band([np.arange(3.0), np.arange(1.0, 4.0)], [np.ones(3), [np.nan, np.nan, 1.0]],
                              "test curve")
 
 
 def test_groups_from_what_the_caller_has_and_replicas_that_are_not(ra):
-    gs = figures.as_groups([ra, ra])
+    gs = figure_data.as_groups([ra, ra])
     assert [g.n for g in gs] == [1, 1] and gs[0].label == ra.label
-    assert [g.n for g in figures.as_groups([[ra, ra], [ra]])] == [2, 1]
+    assert [g.n for g in figure_data.as_groups([[ra, ra], [ra]])] == [2, 1]
     lead = SimpleNamespace(runs=[ra, ra], label="joint", curves=ra.curves, m_track=None)
-    (g,) = figures.as_groups([lead])
+    (g,) = figure_data.as_groups([lead])
     assert g.n == 2 and g.label == "joint" and g.curves is ra.curves
     with pytest.raises(TypeError, match="group 0 is a str"):
-        figures.as_groups(["smoke"])
+        figure_data.as_groups(["smoke"])
     with pytest.raises(ValueError, match="no replicas"):
         Group([])
     flipped = replace(ra.proto, phases=[{**p, "drive": -p["drive"]} for p in ra.proto.phases])

@@ -1,0 +1,222 @@
+"""Report sections on the models: m against fabric, the stress law, STZ against NGF, convergence, error
+against cost, run time per stage."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from compare.report.text import (
+    beats,
+    Doc,
+    fmt,
+    interval_text,
+    mean_interval_text,
+    plus_minus,
+    png_of,
+    ReportInputs,
+    skill_interval_text,
+)
+
+
+def section_m_fabric(doc: Doc, inputs: ReportInputs):
+    groups, figs = inputs.groups, inputs.figs
+    doc.h(2, "Does m track the contact anisotropy?")
+    doc.p("m_DEM = a_rt / a* (number-weighted fabric, a* the least-squares scale between the steady fabric before the "
+          "reversal and the fitted model's m there; fixed in advance, not chosen after looking). The skill "
+          "1 - MSE_STZ / MSE_null says what the model's m adds over a null model on the same points: frozen (m "
+          "keeps its value from before the reversal), instant (m jumps to the mirror of its old steady value at the "
+          "reversal: no memory), relax (m relaxes from the old to the new value with the ring's own accumulated "
+          "local strain, exp(-strain/eps_c), eps_c fitted: a memory with a fitted scale but no STZ dynamics). "
+          "Intervals: block bootstrap over frames (blocks from the autocorrelation) and over replicas; never "
+          "frames as independent points. Pearson r and rms are descriptive only.")
+    for g in groups:
+        if g.skill is None:
+            doc.p(f"{g.label}: no m-against-fabric series (no contact dumps, or rings differ across replicas).")
+            continue
+        rows = []
+        for label, rep in (("STZ, kinematic fit", g.skill), ("STZ, lambda from fabric", g.skill_lam_fabric)):
+            if rep is None:
+                continue
+            for name, r in rep.results.items():
+                ar = r.across_replicas
+                rows.append([label, name, skill_interval_text(r, rep.n_rep), beats(r, rep.n_rep),
+                             f"{fmt(ar.mean, '.2f')} [{fmt(ar.lo, '.2f')}, {fmt(ar.hi, '.2f')}]",
+                             ", ".join(f"{fmt(p.mean, '.2f')}" for p in r.per_ring),
+                             fmt(r.eps_c, ".2g") if r.eps_c is not None else ""])
+        doc.p(f"{g.label}: {g.skill.n_rep} replica(s), {g.skill.n_rings} rings, frames per replica "
+              f"{g.skill.n_frames}, bootstrap blocks {g.skill.block_length}.")
+        doc.table(["model", "null", "skill [95 %] (quoted interval)", "STZ is", "skill across replicas [95 %]",
+                   "skill per ring (inner to outer)", "eps_c (relax)"], rows)
+        doc.table(["quantity", "mean [95 %] across replicas"],
+                  [[k, interval_text(g, k)] for k in ("a*", "m-fabric Pearson r", "m-fabric rms", "lambda from fabric",
+                                            "lambda from fabric / from kinematics")])
+        mt = g.runs[0].m_track
+        if mt:
+            doc.p("Sign change of m after the reversal, replica 0 (d of wall travel, inner to outer ring): DEM "
+                  + ", ".join(fmt(v, ".2g") for v in mt["sign_change_dem_d"]) + "; STZ "
+                  + ", ".join(fmt(v, ".2g") for v in mt["sign_change_model_d"]) + ".")
+            doc.table(["fabric variant", "a* (ideal profile)", "Pearson r", "rms"],
+                      [[k + (" (primary)" if k == mt["weighting"] else ""),
+                        f"{fmt(v['a_star'])} ({fmt(v['a_star_ideal'])})", fmt(v["pearson_r"], ".3f"),
+                        fmt(v["rms"], ".3f")] for k, v in mt["variants"].items()])
+        if g.sensitivity is not None and len(g.sensitivity):
+            doc.p(f"Sensitivity, {g.label}: one choice changed at a time from the primary analysis.")
+            rows = []
+            for r in g.sensitivity.itertuples(index=False):
+                if r.is_primary and r.factor != "rings":
+                    continue                       # the primary row once (under rings: 6)
+                sk = [mean_interval_text(getattr(r, f"skill_{n}"), getattr(r, f"skill_{n}_lo"),
+                                         getattr(r, f"skill_{n}_hi"), ".2f") for n in ("frozen", "instant", "relax")]
+                rows.append([r.label, mean_interval_text(r.a_star, r.a_star_lo, r.a_star_hi), fmt(r.pearson_r, ".2f"),
+                             *sk,
+                             r.verdict if isinstance(r.verdict, str) else (r.note or "–"),
+                             "yes" if r.verdict_holds else "NO"])
+            doc.table(["row", "a* [95 %]", "Pearson r", "skill vs frozen", "skill vs instant", "skill vs relax",
+                       "verdict", "same as primary"], rows)
+    if png_of(figs.get("fig4")):
+        doc.img(png_of(figs["fig4"]), "Fig. 4: m of the fitted STZ model (lines) and a_rt/a* of the DEM (points).")
+
+
+def section_stress_law(doc: Doc, inputs: ReportInputs):
+    groups, figs = inputs.groups, inputs.figs
+    doc.h(2, "Stress law: 1/r (eq. 15), 1/r^2 (torque balance) or r^-k?")
+    rows = []
+    for g in groups:
+        for ra in g.runs:
+            sl = ra.stress_law
+            if sl is None:
+                continue
+            better = "1/r" if sl["rms_1_over_r"] < sl["rms_1_over_r2"] else "1/r^2"
+            rows.append([g.label, ra.meta["scene"].get("replica", 0), plus_minus(sl["k"], sl["k_se"]),
+                         fmt(sl["rms_1_over_r"]), fmt(sl["rms_1_over_r2"]), better])
+    if rows:
+        doc.table(["scene", "replica", "exponent k (within-run SE)", "rms of A/r (Pa)", "rms of A/r^2 (Pa)",
+                   "closer law"], rows)
+        doc.p("Across replicas: " + "; ".join(f"{g.label}: k = {interval_text(g, 'stress exponent k', '.2f')}"
+                                              for g in groups if "stress exponent k" in g.summary) + ".")
+    for g in groups:
+        if g.stress_fits:
+            doc.p(f"{g.label}: the STZ fit (joint over {g.n} replica(s)) with each stress law; chi-square at the "
+                  "1/r fit's noise level, AIC = chi2 + 2 x (fitted parameters); the law with delta AIC = 0 is the "
+                  "one the data prefer (a difference below about 2 does not discriminate).")
+            doc.table(["stress law", "lambda", "gamma", "zeta", "mu/s_f", "r_f (mm)", "displacement rms (d)",
+                       "chi2", "delta AIC"],
+                      [[r["law"], fmt(r.get("lam")), fmt(r.get("gamma")), fmt(r.get("zeta")), fmt(r.get("mu_over_sf")),
+                        fmt(r.get("r_f_mm")), fmt(r.get("displacement_rms_d"), ".2g"), fmt(r.get("chi2"), ".4g"),
+                        fmt(r.get("delta_aic"), ".3g") if "error" not in r else r["error"]] for r in g.stress_fits])
+            best = [r for r in g.stress_fits if r.get("delta_aic") == 0]
+            if best:
+                doc.p(f"Preferred stress law for {g.label}: {best[0]['law']}.")
+    if png_of(figs.get("fig6")):
+        doc.img(png_of(figs["fig6"]), "Fig. 6: steady sigma_rtheta(r) from contacts against the laws.")
+
+
+def section_models(doc: Doc, inputs: ReportInputs):
+    groups, figs = inputs.groups, inputs.figs
+    doc.h(2, "STZ against nonlocal granular fluidity (NGF)")
+    doc.p("NGF (Kamrin & Koval 2012; Henann & Kamrin 2013; docs/ngf.md) has no orientation variable, so it has no "
+          "memory of the shear direction. It is fitted to each replica's steady ring profile (mu_s and A; b fixed "
+          "at 0.9377, since in quasi-static flow only (mu - mu_s)/b enters), with the wall stress from the measured "
+          "torque and the pressure from the ring stress, and then predicts the reversal with the STZ fit's elastic "
+          "stiffness. STZ's parameters come from its fit to the displacements after the reversal and the torque. "
+          "So each model predicts what the other was fitted to: NGF the reversal, STZ the steady profile. "
+          "Values: mean [95 % interval] across replicas; 'closer' counts the replicas in which each model is "
+          "closer to the DEM.")
+    for g in groups:
+        tab = g.models
+        if tab is None:
+            errs = [p.get("error") for p in g.model_runs if p and "error" in p]
+            doc.p(f"{g.label}: no comparison" + (f" ({errs[0]})" if errs else " (needs the torque and contact "
+                                                                                "stress dumps)") + ".")
+            continue
+        rows = []
+        for r in tab.itertuples():
+            ring = "" if not np.isfinite(r.ring) else f" (ring {int(r.ring) + 1})"
+            cell = [mean_interval_text(getattr(r, c), getattr(r, c + "_lo"), getattr(r, c + "_hi"))
+                    for c in ("dem", "stz", "ngf")]
+            rows.append([r.quantity + ring, r.unit or ""] + cell + [r.better])
+        doc.p(f"{g.label}, {g.n} replica(s):")
+        doc.table(["quantity", "unit", "DEM", "STZ", "NGF", "closer"], rows)
+        fits = tab.attrs.get("ngf_fits", [])
+        if fits:
+            doc.p("NGF fits per replica (within-run standard errors): " + "; ".join(
+                f"mu_s = {plus_minus(f['mu_s'], f.get('mu_s_stderr'))}, A = {plus_minus(f['A'], f.get('A_stderr'))}"
+                for f in fits) + ".")
+        doc.p(_models_conclusion(tab))
+    if png_of(figs.get("fig7")):
+        doc.img(png_of(figs["fig7"]), "Fig. 7: steady ring profile (log scale) and the torque after the reversal: DEM, "
+                "STZ, NGF.")
+
+
+def _models_conclusion(tab) -> str:
+    """One sentence per kind of observation: which model is closer and by how much (means over replicas)."""
+    def row(q):
+        m = tab[tab["quantity"] == q]
+        return None if m.empty else m.iloc[0]
+    out = []
+    chi = row("steady chi2 (pooled)")
+    if chi is not None and np.isfinite(chi["stz"]) and np.isfinite(chi["ngf"]):
+        w = "NGF" if chi["ngf"] < chi["stz"] else "STZ"
+        out.append(f"Steady profile: {w} is closer (pooled chi2 {fmt(chi['stz'], '.3g')} for STZ against "
+                   f"{fmt(chi['ngf'], '.3g')} for NGF).")
+    rms = row("torque rms error after reversal (normalised)")
+    if rms is not None and np.isfinite(rms["stz"]) and np.isfinite(rms["ngf"]):
+        w = "STZ" if rms["stz"] < rms["ngf"] else "NGF"
+        out.append(f"Reversal transient: {w} is closer (torque rms error {fmt(rms['stz'], '.2g')} for STZ against "
+                   f"{fmt(rms['ngf'], '.2g')} for NGF, in units of the steady torque).")
+    rec = row("recovery length (torque to 0.9)")
+    if rec is not None:
+        out.append(f"Torque back to 0.9 of steady after {fmt(rec['dem'], '.2g')} rad of wall travel in the DEM, "
+                   f"{fmt(rec['stz'], '.2g')} in STZ, {fmt(rec['ngf'], '.2g')} in NGF.")
+    return " ".join(out) or "No comparison numbers."
+
+
+def section_convergence(doc: Doc, inputs: ReportInputs):
+    tab = inputs.conv_tab
+    if tab is None or not len(tab):
+        return
+    doc.h(2, "Numerical convergence on ensemble means")
+    doc.p("Each twin set (same scene, one numerical setting changed) against its base, quantity by quantity: the "
+          "difference of the ensemble means with its 95 % interval (Welch). 'changed' only where the interval "
+          "excludes 0: a change within the replica scatter is not a change.")
+    doc.table(["base", "twin", "change", "quantity", "base mean", "twin mean", "difference [95 %]", "changed"],
+              [[r.base, r.twin, r.change, r.quantity, fmt(r.base_mean, ".4g"), fmt(r.twin_mean, ".4g"),
+                f"{fmt(r.diff, '.3g')} [{fmt(r.lo, '.3g')}, {fmt(r.hi, '.3g')}]",
+                {True: "changed", False: "within scatter", None: "no scatter to judge (1 replica)"}[r.changed]]
+               for r in tab.itertuples()])
+
+
+def section_error_cost(doc: Doc, inputs: ReportInputs):
+    figs, solver_tab, dem_tab, bench_dir = inputs.figs, inputs.solver_tab, inputs.dem_tab, inputs.bench_dir
+    doc.h(2, "Error against run time")
+    doc.p("STZ solver, paper 1 mm case (prepared negative, reversed), error against a converged reference, "
+          "timed in this run:")
+    doc.table(["rtol", "CPU time per solve (s)", "max error"],
+              [[fmt(r.rtol, ".0e"), fmt(r.time_s), fmt(r.error, ".2e")] for r in solver_tab.itertuples()])
+    doc.p("DEM: the error of a steady observable averaged over a window (scatter of independent windows' means, "
+          "relative to the mean) against the DEM cost of the window:")
+    doc.table(["run", "observable", "frames per window", "independent windows", "cost (CPU s)",
+               "relative error of one window"],
+              [[r.run, r.observable, r.frames, r.windows, fmt(r.cost_s), fmt(r.sem_rel)] for r in dem_tab.itertuples()])
+    doc.p("DEM numerical settings (timestep, stiffness): see 'Numerical convergence on ensemble means'.")
+    if png_of(figs.get("fig5")):
+        doc.img(png_of(figs["fig5"]), "Fig. 5: error against run time.")
+    bench = sorted(Path(bench_dir).glob("*.md")) if Path(bench_dir).exists() else []
+    if bench:
+        doc.p(f"Benchmarks (make bench, results in {bench_dir}):")
+        for b in bench:
+            doc.h(3, b.stem)
+            # nest the benchmark's own headings under this section
+            doc.pre(re.sub(r"^(#+) ", lambda m: "#" * (len(m.group(1)) + 2) + " ", b.read_text(), flags=re.M))
+            for png in sorted(b.parent.glob(f"{b.stem}*.png")):
+                doc.img(png, f"make bench: {png.stem}")
+    else:
+        doc.p("No benchmark results yet: run `make bench` and then `make dem` again to include them.")
+
+
+def section_stages(doc: Doc, inputs: ReportInputs):
+    stages = inputs.stages
+    doc.h(2, "Run time per stage (this invocation; cached stages cost little)")
+    doc.table(["stage", "wall time (s)"], [[k, fmt(v, ".2f")] for k, v in stages.items()])

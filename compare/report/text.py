@@ -1,0 +1,196 @@
+"""The report's building blocks: number formatting, interval text, the block document (Markdown and HTML)."""
+from __future__ import annotations
+
+import base64
+import html
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from compare.stats.stationarity import PROFILE
+from compare.study import replicas
+from compare.study.sensitivity import quoted_interval, side
+
+
+def fmt(x, fmt=".3g"):
+    if x is None:
+        return "–"
+    try:
+        if not np.isfinite(x):
+            return "–"
+    except TypeError:
+        return str(x)
+    return format(x, fmt)
+
+
+def plus_minus(v, e, fmt=".3g"):
+    return f"{fmt(v, fmt)} ± {fmt(e, '.2g')}" if e is not None else fmt(v, fmt)
+
+
+class Doc:
+    def __init__(self):
+        self.blocks = []
+
+    def h(self, level, text):
+        self.blocks.append(("h", level, text))
+
+    def p(self, text):
+        self.blocks.append(("p", text))
+
+    def table(self, header, rows):
+        self.blocks.append(("table", header, [[str(c) for c in r] for r in rows]))
+
+    def img(self, path: Path, caption: str):
+        self.blocks.append(("img", path, caption))
+
+    def pre(self, text):
+        self.blocks.append(("pre", text))
+
+    def warn(self, text):
+        """A finding that limits what the report may claim: bold in Markdown, red in HTML."""
+        self.blocks.append(("warn", text))
+
+    def markdown(self, base: Path) -> str:
+        out = []
+        for b in self.blocks:
+            if b[0] == "h":
+                out.append("#" * b[1] + " " + b[2])
+            elif b[0] == "p":
+                out.append(b[1])
+            elif b[0] == "table":
+                out.append("| " + " | ".join(b[1]) + " |")
+                out.append("|" + "---|" * len(b[1]))
+                out.extend("| " + " | ".join(r) + " |" for r in b[2])
+            elif b[0] == "img":
+                out.append(f"![{b[2]}]({Path(os.path.relpath(b[1], base)).as_posix()})\n\n*{b[2]}*")
+            elif b[0] == "pre":
+                out.append(b[1])
+            elif b[0] == "warn":
+                out.append(f"**WARNING: {b[1]}**")
+            out.append("")
+        return "\n".join(out)
+
+    def html(self, title: str) -> str:
+        out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
+               "<style>body{font-family:sans-serif;max-width:60em;margin:auto;padding:1em}"
+               "table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #bbb;padding:2px 6px;"
+               "font-size:90%}img{max-width:100%}figcaption{font-size:90%;color:#444}</style></head><body>"]
+        for b in self.blocks:
+            if b[0] == "h":
+                out.append(f"<h{b[1]}>{html.escape(b[2])}</h{b[1]}>")
+            elif b[0] == "p":
+                out.append(f"<p>{html.escape(b[1])}</p>")
+            elif b[0] == "table":
+                out.append("<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in b[1]) + "</tr>")
+                out.extend("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in b[2])
+                out.append("</table>")
+            elif b[0] == "img":
+                data = base64.b64encode(b[1].read_bytes()).decode()
+                out.append(f"<figure><img src='data:image/png;base64,{data}'><figcaption>{html.escape(b[2])}"
+                           "</figcaption></figure>")
+            elif b[0] == "pre":
+                out.append(f"<pre>{html.escape(b[1])}</pre>")
+            elif b[0] == "warn":
+                out.append(f"<p style='color:#b00;font-weight:bold'>WARNING: {html.escape(b[1])}</p>")
+        out.append("</body></html>")
+        return "\n".join(out)
+
+
+@dataclass
+class ReportInputs:
+    groups: list                  # compare.study.replicas.Group, one per scene (convergence twins excluded)
+    figs: dict
+    solver_tab: object
+    dem_tab: object
+    stages: dict
+    bench_dir: Path
+    conv_tab: object = None
+
+
+def png_of(paths):
+    return next((p for p in paths if p.suffix == ".png"), None) if paths else None
+
+
+def interval_text(g, key, fmt=".3g"):
+    """'mean [lo, hi]' of a quantity across the replicas of group g ('mean (1 replica)' for one)."""
+    iv = g.summary.get(key)
+    if iv is None:
+        return "–"
+    if not np.isfinite(iv.lo):
+        return f"{fmt(iv.mean, fmt)} (1 replica)"
+    return f"{fmt(iv.mean, fmt)} [{fmt(iv.lo, fmt)}, {fmt(iv.hi, fmt)}]"
+
+
+def method_text(g) -> str:
+    iv = next(iter(g.summary.values()), None)
+    if iv is None:
+        return "no numbers"
+    if iv.n == 1:
+        return "one replica: no run-to-run scatter, so no interval; numbers are one realisation"
+    return (f"{iv.n} replicas, 95 % intervals by {iv.method.replace(' on log (geometric mean)', '')} across replicas "
+            "(on log values for the scale parameters lambda, gamma, zeta, mu/s_f and a*: a geometric mean with a "
+            "multiplicative interval)")
+
+
+def skill_interval_text(res, n_rep: int) -> str:
+    """The skill against one null with the interval the verdict reads (`sensitivity.quoted_interval`: across
+    replicas with 3 or more, else the pooled block bootstrap)."""
+    pi = quoted_interval(res, n_rep)
+    return f"{fmt(pi.mean, '.2f')} [{fmt(pi.lo, '.2f')}, {fmt(pi.hi, '.2f')}]"
+
+
+def beats(res, n_rep: int) -> str:
+    return {1: "better", -1: "worse", 0: "not distinguishable"}[side(quoted_interval(res, n_rep))]
+
+
+def failing_text(f) -> str:
+    return ", ".join(f"{ring_text(r)} {q}" for r, q in f)
+
+
+def ring_text(r) -> str:
+    """Rings are numbered from 1 at the inner wall in the report; PROFILE rows test the whole profile."""
+    return "profile" if int(r) == PROFILE else f"ring {int(r) + 1}"
+
+
+def profile_drift(st) -> str:
+    names = {"omega_beyond_ring1": "the flow beyond ring 1", "a_rt_ring_mean": "the ring-mean fabric a_rt"}
+    return "; ".join(f"{names.get(q, q)} {100 * lo:+.0f} % to {100 * hi:+.0f} %"
+                     for q, (lo, hi) in st.get("profile_drift", {}).items())
+
+
+def stationarity_warning(g) -> str | None:
+    """Red: the preparation's drift test failed (the state is not called steady)."""
+    st = replicas.stationarity(g)
+    if st.get("stationary") is not False:
+        return None
+    where = "over the replicas" if st["test"] == "replicas" else "in the single run"
+    return (f"{g.label}: the preparation did not reach a measured steady state {where} "
+            f"({failing_text(st['failing'])}; test: {st['rule']}). The 'steady state' below is the second half of "
+            "the same-drive shear before the reversal, not a state shown to be stationary; numbers that rest on "
+            "it (the steady profile, a*, m before the reversal) carry that caveat.")
+
+
+def stationarity_sentence(g) -> str:
+    """What the stationarity tests show, for the Verdict: the drift test and how small a drift it excludes."""
+    st = replicas.stationarity(g)
+    if st.get("stationary") is None:
+        return f"The preparation was not tested for a steady state ({st.get('why')})."
+    if st["stationary"] is False:
+        return "The preparation did not reach a measured steady state (the warning above)."
+    how = "over the replicas" if st["test"] == "replicas" else "in the single run, within-run test only"
+    s = (f"The preparation is steady as far as the test sees ({how}: no ring and neither profile measure drifts "
+         "between its last two quarters)")
+    if st.get("within_margin") is None:
+        return s + "."
+    drift = profile_drift(st)
+    if st["within_margin"]:
+        return s + f", and steady within {100 * st['margin']:.0f} % per quarter ({drift}; 90 % intervals)."
+    return (s + f"; steady within {100 * st['margin']:.0f} % per quarter is not shown ({drift}; 90 % intervals "
+            "from quarter 3 to 4): a drift of that size is not excluded, and the intervals narrow as "
+            "1/sqrt(replicas).")
+
+
+def mean_interval_text(m, lo, hi, fmt=".3g") -> str:
+    return f"{fmt(m, fmt)} [{fmt(lo, fmt)}, {fmt(hi, fmt)}]" if np.isfinite(lo) else fmt(m, fmt)
