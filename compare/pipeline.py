@@ -120,23 +120,22 @@ def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalys
     with timer("tables"):
         tb = load_tables(run, n_rings, proto)
     steady = protocol.steady_profile(tb["rings"], meta, proto)
+    data = analysis.fit_data(meta, tb["disp"], tb["torque"], proto, cell)
     ra = RunAnalysis(name=meta["scene"]["name"], label=_label(meta), run=run, meta=meta, proto=proto, cell=cell,
                      rings=tb["rings"], steady=steady, disp=tb["disp"], torque=tb["torque"], fabric=tb["fabric"],
-                     stress=tb["stress"], checks=checks)
-    ra.obs = analysis.observations(ra.rings, ra.torque, meta, proto, steady)
-    ra.data = analysis.fit_data(meta, ra.disp, ra.torque, proto, cell)
+                     stress=tb["stress"], checks=checks, data=data,
+                     obs=analysis.observations(tb["rings"], tb["torque"], meta, proto, steady))
     with timer("fit"):
-        starts = initial_estimates(ra.data, steady["r_mid"].to_numpy(), steady["omega_norm"].to_numpy())
+        starts = initial_estimates(data, steady["r_mid"].to_numpy(), steady["omega_norm"].to_numpy())
         try:
-            ra.fit = cached_fit([ra.data], starts, Path(run.path) / "analysis" / "fit", fit_options)
+            fit_res = cached_fit([data], starts, Path(run.path) / "analysis" / "fit", fit_options)
         except FitError as exc:
             raise FitError(f"{run.path}: {exc}") from exc
     with timer("model curves"):
-        ra.curves = analysis.model_curves(ra.fit.values, ra.data, proto, ra.data.r)
+        ra = dataclasses.replace(ra, fit=fit_res, curves=analysis.model_curves(fit_res.values, data, proto, data.r))
     with timer("m vs fabric"):
-        ra.m_track = m_tracking(ra)
-    ra.stress_law = stress_law_check(ra)
-    return ra
+        ra = dataclasses.replace(ra, m_track=m_tracking(ra))
+    return dataclasses.replace(ra, stress_law=stress_law_check(ra))
 
 
 def run_pipeline(name: str, runs_root="runs", ranks=None, launcher=None, jobs=None, n_rings=6,
@@ -175,7 +174,7 @@ def stress_law_fits(g: replicas.Group, cache_dir: Path, fit_options: dict) -> li
         rows.append({"law": law if law != "power" else f"r^-{k:.2f} (measured)", "k": kk, **res.values,
                      "r_f_mm": 1e3 * res.r_f, "chi2": c2, "n_data": res.n_data, "n_params": len(res.free),
                      "aic": c2 + 2 * len(res.free),
-                     "displacement_rms_d": res.sigma_u / g.runs[0].meta["grains"]["d_mean"]})
+                     "displacement_rms_d": res.sigma_u / g.runs[0].d_mean})
     ok = [r for r in rows if "aic" in r]
     if ok:
         best = min(r["aic"] for r in ok)
@@ -184,29 +183,34 @@ def stress_law_fits(g: replicas.Group, cache_dir: Path, fit_options: dict) -> li
     return rows
 
 
-def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options: dict, n_boot: int = 2000):
-    """Across the replicas of one scene: numbers with intervals, the joint fit, skill against the nulls."""
-    replicas.summarize(g)
+def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options: dict,
+                  n_boot: int = 2000) -> replicas.Group:
+    """Across the replicas of one scene: numbers with intervals, the joint fit, skill against the nulls, the
+    stress-law fits and STZ against NGF; a new Group (the one given is not changed)."""
+    g = replicas.summarize(g)
+    joint = None
     if g.n >= 2:
         with timer("joint fit"):
             starts = [ra.fit.values for ra in g.runs]      # every replica's own optimum is a start
             try:
-                g.joint = cached_fit([ra.data for ra in g.runs], starts, cache_dir / g.name, fit_options)
+                joint = cached_fit([ra.data for ra in g.runs], starts, cache_dir / g.name, fit_options)
             except FitError as exc:
                 raise FitError(f"joint fit of {g.name} ({g.n} replicas): {exc}") from exc
-    fit0 = g.joint or g.runs[0].fit
+    fit0 = joint or g.first.fit
     with timer("model curves"):
-        g.curves = analysis.model_curves(fit0.values, g.runs[0].data, g.runs[0].proto, g.runs[0].data.r)
+        curves = analysis.model_curves(fit0.values, g.first.data, g.first.proto, g.first.data.r)
+    g = dataclasses.replace(g, joint=joint, curves=curves)
     with timer("m vs fabric"):
-        replicas.skill(g, n_boot=n_boot)
+        g = replicas.skill(g, n_boot=n_boot)
     if g.skill is not None:
         with timer("sensitivity"):
-            g.sensitivity = sensitivity_table(g.runs)
+            g = dataclasses.replace(g, sensitivity=sensitivity_table(list(g.runs)))
     with timer("stress-law fits"):
-        g.stress_fits = stress_law_fits(g, cache_dir / g.name, fit_options)
+        g = dataclasses.replace(g, stress_fits=stress_law_fits(g, cache_dir / g.name, fit_options))
     with timer("STZ vs NGF"):
-        g.model_runs = [contest.compare_run(ra) for ra in g.runs]
-        g.models = contest.compare_group(g.runs, g.model_runs)
+        model_runs = tuple(contest.compare_run(ra) for ra in g.runs)
+        return dataclasses.replace(g, model_runs=model_runs, models=contest.compare_group(list(g.runs),
+                                                                                          list(model_runs)))
 
 
 def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None, timer: Timer | None = None,
@@ -217,10 +221,8 @@ def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None
     timer = timer or Timer()
     fit_options = fit_options or {}
     analysed = [analyse_run(open_run(p), n_rings, timer, fit_options) for p in run_dirs]
-    groups = replicas.group_runs(analysed)
-    for g in groups:
-        analyse_group(g, Path(out_dir) / "fits", timer, fit_options)
-    main = sorted((g for g in groups if not g.convergence_of), key=lambda g: g.runs[0].meta["grains"]["d_mean"])
+    groups = [analyse_group(g, Path(out_dir) / "fits", timer, fit_options) for g in replicas.group_runs(analysed)]
+    main = sorted((g for g in groups if not g.convergence_of), key=lambda g: g.runs[0].d_mean)
     by_name = {g.name: g for g in groups}
     conv_rows = []
     for tw in (g for g in groups if g.convergence_of):

@@ -50,8 +50,7 @@ def stress_law_check(ra) -> dict | None:
     r, sig, sem = prof
     out = {"r": r.tolist(), "sigma_rt": sig.tolist(), "sigma_rt_sem": sem.tolist(), **power_law_fit(r, sig),
            "torque_sigma": None}
-    if ra.obs and "torque_steady" in ra.obs:
+    if ra.torque_steady is not None:
         # at the STZ cell's inner edge (r_drive, the glued layer's centres), the radius fig. 6 scales from
-        out["torque_sigma"] = float(torque_balance_sigma_rt(abs(ra.obs["torque_steady"]), ra.cell.r_in,
-                                                            ra.meta["geometry"]["fill_height"]))
+        out["torque_sigma"] = float(torque_balance_sigma_rt(ra.torque_steady, ra.cell.r_in, ra.fill_height))
     return out

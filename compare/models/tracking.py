@@ -168,7 +168,7 @@ def m_tracking(ra) -> dict | None:
     agreement; dense model lines for the figure."""
     if ra.fabric is None or ra.fit is None:
         return None
-    d = ra.meta["grains"]["d_mean"]
+    d = ra.d_mean
     values, data = ra.fit.values, ra.data
     series = {}
     for v in FABRIC_NAMES:

@@ -24,44 +24,7 @@ from compare.observables.torque import wall_travel_d
 from compare.runs.protocol import time_of_theta_acc
 from compare.stats import ensemble
 from compare.study.analysis import RunAnalysis
-
-@dataclass
-class Group:
-    """The replicas of one scene, drawn as one panel (or one row) of every figure.
-
-    runs: the replicas' RunAnalysis (same cell, grain size and protocol; different seeds).
-    label: panel title (default: the first replica's label).
-    curves: the joint fit's dense model curves in the layout of ``analysis.model_curves`` ({"theta_acc", "s_in",
-        "u" [theta_acc, ring], "m", ...}), at the radii ``curves["r"]`` if given, else at the first replica's fitted
-        rings (``data.r``). None: the figures draw the mean of the replicas' own ``curves``.
-    m_track: the joint fit's m tracking in the layout of ``tracking.m_tracking``; None: the replicas' own.
-    """
-
-    runs: list
-    label: str = ""
-    curves: dict | None = None
-    m_track: dict | None = None
-
-    def __post_init__(self):
-        self.runs = list(self.runs)
-        if not self.runs:
-            raise ValueError(f"Group {self.label!r}: no replicas (a group needs at least one RunAnalysis)")
-        for i, ra in enumerate(self.runs):
-            if not isinstance(ra, RunAnalysis):
-                raise TypeError(f"Group {self.label!r}: replica {i} is a {type(ra).__name__}, not a RunAnalysis")
-        if not self.label:
-            self.label = self.runs[0].label
-        _check_replicas(self)
-
-    @property
-    def n(self) -> int:
-        return len(self.runs)
-
-    @property
-    def first(self) -> RunAnalysis:
-        """The replica whose protocol, cell and grain size label the axes (all replicas share them)."""
-        return self.runs[0]
-
+from compare.study.replicas import Group
 
 def as_groups(groups) -> list[Group]:
     """Groups from what a caller has: Group objects, any object with ``.runs`` (and optional ``.label``,
@@ -75,7 +38,7 @@ def as_groups(groups) -> list[Group]:
         elif isinstance(g, RunAnalysis):
             out.append(Group([g]))
         elif hasattr(g, "runs"):
-            out.append(Group(g.runs, label=getattr(g, "label", "") or "", curves=getattr(g, "curves", None),
+            out.append(Group(tuple(g.runs), label=getattr(g, "label", "") or "", curves=getattr(g, "curves", None),
                              m_track=getattr(g, "m_track", None)))
         elif isinstance(g, list | tuple):
             out.append(Group(g))
@@ -83,27 +46,6 @@ def as_groups(groups) -> list[Group]:
             raise TypeError(f"figures: group {i} is a {type(g).__name__}; expected a Group, a list of RunAnalysis "
                             f"or a RunAnalysis")
     return out
-
-
-def _check_replicas(g: Group):
-    """Replicas must share what the figure's axes assume: the protocol's phases, the grain size, the rings."""
-    ref = g.first
-
-    def phases(ra):
-        return [(p["kind"], p["drive"]) for p in ra.proto.phases]
-
-    for ra in g.runs[1:]:
-        if phases(ra) != phases(ref):
-            raise ValueError(f"group {g.label!r}: replica {ra.name!r} has the phases (kind, drive) {phases(ra)}, "
-                             f"replica {ref.name!r} has {phases(ref)}; replicas must share the protocol")
-        d0, d1 = ref.meta["grains"]["d_mean"], ra.meta["grains"]["d_mean"]
-        if not np.isclose(d0, d1, rtol=1e-9):
-            raise ValueError(f"group {g.label!r}: replica {ra.name!r} has d_mean = {d1:g} m, replica {ref.name!r} "
-                             f"{d0:g} m; replicas must share the grain size")
-        n0, n1 = ref.rings["ring"].nunique(), ra.rings["ring"].nunique()
-        if n0 != n1:
-            raise ValueError(f"group {g.label!r}: replica {ra.name!r} has {n1} rings, replica {ref.name!r} {n0}; "
-                             f"analyse all replicas with the same ring count")
 
 
 def replicas_text(n: int) -> str:
@@ -197,14 +139,14 @@ def displacement_bands(group: Group) -> tuple[list[RingBand], list[RingBand] | N
     for k in range(len(cols[0])):
         xs, ys = [], []
         for ra, c in zip(runs, cols):
-            d = ra.meta["grains"]["d_mean"]
+            d = ra.d_mean
             xs.append(ra.data.theta * ra.cell.r_in / d)
             ys.append(ra.data.u[:, c[k]] / d)
         dem.append(RingBand(k, float(runs[0].data.r[cols[0][k]]),
                             replica_band(xs, ys, f"{group.label}: fig 2, ring at r = {runs[0].data.r[cols[0][k]]:g}")))
 
     def model_u(ra, cv, r):
-        d = ra.meta["grains"]["d_mean"]
+        d = ra.d_mean
         after = cv["theta_acc"] >= ra.data.t_rev
         i0 = int(np.argmin(np.abs(cv["theta_acc"] - ra.data.t_rev)))
         x = (cv["theta_acc"][after] - ra.data.t_rev) * ra.cell.r_in / d
@@ -233,7 +175,7 @@ def torque_frame(ra: RunAnalysis):
     """Fig. 3's frame of one run: t0 (s, start of the steady phase before the reversal) and the d of inner
     wall travel per second (``observables.torque.wall_travel_d`` with the drive radius)."""
     t0 = ra.proto.phase_before["step_start"] * ra.meta["timestep"]
-    return t0, wall_travel_d(1.0, ra.proto.omega, ra.run.r_drive, ra.meta["grains"]["d_mean"])
+    return t0, wall_travel_d(1.0, ra.proto.omega, ra.run.r_drive, ra.d_mean)
 
 
 def torque_bands(group: Group) -> tuple[ensemble.Band | None, ensemble.Band | None]:
@@ -248,7 +190,7 @@ def torque_bands(group: Group) -> tuple[ensemble.Band | None, ensemble.Band | No
         t0, scale = torque_frame(ra)
         tq = ra.torque[ra.torque["step"] >= ra.proto.phase_before["step_start"]].sort_values("step")
         xs.append((tq["time"].to_numpy(float) - t0) * scale)
-        ys.append(ra.proto.paper_frame(tq["torque"].to_numpy(float)) / abs(ra.obs["torque_steady"]))
+        ys.append(ra.proto.paper_frame(tq["torque"].to_numpy(float)) / ra.torque_steady)
     dem = replica_band(xs, ys, f"{group.label}: fig 3 torque")
 
     def model_s(ra, cv):

@@ -269,14 +269,14 @@ def fig_stress(groups):
 def fig_models(groups):
     """Fig. 7: STZ against NGF over the DEM: (a) the steady ring profile on a log scale, (b) the torque after
     the reversal. Each group's replicas: DEM mean +- sd, and the mean of the models' predictions."""
-    groups = [g for g in groups if any(p and "table" in p for p in (getattr(g, "model_runs", None) or []))]
+    groups = [g for g in as_groups(groups) if any(p and "table" in p for p in g.model_runs)]
     if not groups:
         return None
     fig, axes = plt.subplots(len(groups), 2, figsize=(8.0, 3.0 * len(groups)), squeeze=False, layout="constrained")
     for (a, b), g in zip(axes, groups):
         per = [p for p in g.model_runs if p and "table" in p]
         w = g.runs[0].proto.omega
-        d = g.runs[0].meta["grains"]["d_mean"]
+        d = g.runs[0].d_mean
         r = per[0]["r"] * 1e3
         for key, style, label in (("omega_dem", "o", "DEM"), ("omega_stz", "-", "STZ"), ("omega_ngf", "--", "NGF")):
             y = np.abs(np.array([p[key] for p in per])) / w
@@ -303,7 +303,6 @@ def fig_models(groups):
 
 def draw_all(groups, solver_table, dem_points, conv_table=None):
     """(key, file name, Figure or None) for every figure of the report; groups as ``as_groups`` reads them."""
-    given = groups if isinstance(groups, list | tuple) else [groups]
     groups = as_groups(groups)
     return [("fig1", "fig1_ring_omega", fig_ring_omega(groups)),
             ("fig2", "fig2_displacement", fig_displacement(groups)),
@@ -311,4 +310,4 @@ def draw_all(groups, solver_table, dem_points, conv_table=None):
             ("fig4", "fig4_m_fabric", fig_m_fabric(groups)),
             ("fig5", "fig5_error_cost", fig_error_cost(solver_table, dem_points, conv_table)),
             ("fig6", "fig6_stress", fig_stress(groups)),
-            ("fig7", "fig7_stz_vs_ngf", fig_models(given))]
+            ("fig7", "fig7_stz_vs_ngf", fig_models(groups))]

@@ -106,9 +106,11 @@ def model_curves(values: dict, data: FitData, proto: Protocol, radii, n_per_phas
                     tau=theta_acc, radii=np.asarray(radii, float), rtol=1e-6)
     return {"theta_acc": theta_acc, "theta": sol.theta, "s_in": sol.s_in, "u": sol.u, "m": sol.m, "s": sol.s}
 
-@dataclass
+@dataclass(frozen=True)
 class RunAnalysis:
-    """Everything the figures and the report need from one run (a container; filled by the pipeline)."""
+    """Everything the figures and the report need from one run. Frozen: the pipeline builds it from the run's
+    tables, and each later stage (fit, model curves, m tracking, stress law) returns a new one
+    (`dataclasses.replace`), so no reader sees a half-filled result."""
 
     name: str
     label: str
@@ -126,6 +128,22 @@ class RunAnalysis:
     fit: object = None             # FitResult
     curves: dict | None = None     # model_curves at ring mids
     m_track: dict | None = None    # see compare.models.tracking / pipeline
-    obs: dict | None = None
+    obs: dict | None = None        # `observations`
     stress_law: dict | None = None
     checks: dict | None = None     # compare.runs.checks (overlap, inertial number, steady profile) + the log's counts
+
+    @property
+    def d_mean(self) -> float:
+        """Mean grain diameter (m), the unit of wall travel."""
+        return float(self.meta["grains"]["d_mean"])
+
+    @property
+    def fill_height(self) -> float:
+        """Height of the grain column (m), from meta.json's geometry."""
+        return float(self.meta["geometry"]["fill_height"])
+
+    @property
+    def torque_steady(self) -> float | None:
+        """|Steady torque| before the reversal (N m), `protocol.steady_torque_of`; None without a torque series."""
+        v = (self.obs or {}).get("torque_steady")
+        return None if v is None else abs(float(v))

@@ -30,31 +30,76 @@ def replica_index(ra: RunAnalysis) -> int:
     return int(ra.meta["scene"].get("replica", 0) or 0)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Group:
-    """The replicas of one scene and what is computed across them."""
+    """The replicas of one scene and what is computed across them; one panel (or row) of every figure.
 
-    name: str
-    label: str
-    runs: list                                   # RunAnalysis, in replica order
+    Frozen: `group_runs` builds it, and each stage across the replicas (`summarize`, `skill`, the pipeline's
+    joint fit, sensitivity, stress laws, STZ vs NGF) returns a new one (`dataclasses.replace`).
+    runs: the replicas' RunAnalysis (same cell, grain size, protocol and ring count; different seeds).
+    curves: the joint fit's dense model curves (layout of ``analysis.model_curves``, at the first replica's
+        fitted rings, or at ``curves["r"]``); None: the figures draw the mean of the replicas' own.
+    m_track: the joint fit's m tracking (layout of ``tracking.m_tracking``); None: the replicas' own.
+    """
+
+    runs: tuple                                  # RunAnalysis, in replica order
+    name: str = ""
+    label: str = ""                              # panel title (default: the first replica's label)
     convergence_of: str | None = None
     joint: object = None                         # FitResult of the joint fit (shared parameters)
     curves: dict | None = None                   # model curves of the joint fit (first replica's protocol)
+    m_track: dict | None = None                  # m tracking of the joint fit, for the figures (None: replicas')
     numbers: dict = field(default_factory=dict)  # quantity -> list of per-replica values
     summary: dict = field(default_factory=dict)  # quantity -> ensemble.Interval
+    preparation: dict | None = None              # the preparation's stationarity over the replicas (summarize)
     skill: object = None                         # nulls.SkillReport, STZ with the kinematic fit
     skill_lam_fabric: object = None              # nulls.SkillReport, STZ with lambda fitted to the fabric
     sensitivity: object = None                   # DataFrame (compare.study.sensitivity), when computed
     stress_fits: object = None                   # STZ fits with 1/r, 1/r^2 and the measured power law
-    model_runs: list = field(default_factory=list)  # compare.models.contest.compare_run per replica (STZ vs NGF)
+    model_runs: tuple = ()                       # compare.models.contest.compare_run per replica (STZ vs NGF)
     models: object = None                        # compare.models.contest.compare_group: the STZ-vs-NGF table
+
+    def __post_init__(self):
+        object.__setattr__(self, "runs", tuple(self.runs))
+        if not self.runs:
+            raise ValueError(f"Group {self.label or self.name!r}: no replicas (a group needs at least one "
+                             "RunAnalysis)")
+        if not self.label:
+            object.__setattr__(self, "label", self.runs[0].label)
+        if not self.name:
+            object.__setattr__(self, "name", self.label)
+        _check_replicas(self)
 
     @property
     def n(self) -> int:
         return len(self.runs)
 
-    m_track: dict | None = None                  # m tracking of the joint fit, for the figures (None: replicas')
-    preparation: dict | None = None              # stationarity(g), once: the report reads it in three sections
+    @property
+    def first(self) -> RunAnalysis:
+        """The replica whose protocol, cell and grain size label the axes (all replicas share them)."""
+        return self.runs[0]
+
+
+def _check_replicas(g: Group):
+    """Replicas must share what the figures' axes and the pooled numbers assume: the protocol's phases, the
+    grain size, the rings."""
+    ref = g.first
+
+    def phases(ra):
+        return [(p["kind"], p["drive"]) for p in ra.proto.phases]
+
+    for ra in g.runs[1:]:
+        if phases(ra) != phases(ref):
+            raise ValueError(f"group {g.label!r}: replica {ra.name!r} has the phases (kind, drive) {phases(ra)}, "
+                             f"replica {ref.name!r} has {phases(ref)}; replicas must share the protocol")
+        d0, d1 = ref.d_mean, ra.d_mean
+        if not np.isclose(d0, d1, rtol=1e-9):
+            raise ValueError(f"group {g.label!r}: replica {ra.name!r} has d_mean = {d1:g} m, replica {ref.name!r} "
+                             f"{d0:g} m; replicas must share the grain size")
+        n0, n1 = ref.rings["ring"].nunique(), ra.rings["ring"].nunique()
+        if n0 != n1:
+            raise ValueError(f"group {g.label!r}: replica {ra.name!r} has {n1} rings, replica {ref.name!r} {n0}; "
+                             f"analyse all replicas with the same ring count")
 
 
 def group_runs(analysed: list[RunAnalysis]) -> list[Group]:
@@ -72,23 +117,23 @@ def group_runs(analysed: list[RunAnalysis]) -> list[Group]:
         conv = {ra.meta["scene"].get("convergence_of_base", ra.meta["scene"].get("convergence_of")) for ra in runs}
         if len(conv) != 1:
             raise ValueError(f"scene {name}: replicas disagree on convergence_of ({sorted(map(str, conv))})")
-        groups.append(Group(name=name, label=runs[0].label, runs=runs, convergence_of=conv.pop() or None))
+        groups.append(Group(runs=tuple(runs), name=name, label=runs[0].label, convergence_of=conv.pop() or None))
     return groups
 
 
 def stationarity(g: Group) -> dict:
     """The preparation's stationarity over the replicas (`compare.stats.stationarity.set_verdict` on the checks):
     the test over replicas from two, the within-run test for one; each replica's own failures beside."""
-    if g.preparation is None:
-        g.preparation = set_verdict([(ra.checks or {}).get("stationarity", {}) for ra in g.runs],
-                                    [ra.meta["scene"]["name"] for ra in g.runs])
-    return g.preparation
+    if g.preparation is not None:
+        return g.preparation                     # computed once by `summarize`
+    return set_verdict([(ra.checks or {}).get("stationarity", {}) for ra in g.runs],
+                       [ra.meta["scene"]["name"] for ra in g.runs])
 
 
 def replica_numbers(ra: RunAnalysis) -> dict[str, float]:
     """Every number the report gives for one replica, flat (quantity -> value)."""
     q: dict[str, float] = {}
-    d = ra.meta["grains"]["d_mean"]
+    d = ra.d_mean
     if ra.fit is not None:
         for p in PARAMS:
             q[p] = ra.fit.values[p]
@@ -147,30 +192,32 @@ def interval_of(key: str, values, level: float = 0.95, name: str = "") -> ensemb
     return ensemble.interval(v, level=level, name=name)
 
 
-def summarize(g: Group, level: float = 0.95) -> None:
-    """g.numbers (per replica) and g.summary (mean and interval) of every quantity all replicas have."""
+def summarize(g: Group, level: float = 0.95) -> Group:
+    """The group with numbers (per replica), summary (mean and interval) of every quantity all replicas have,
+    and the preparation's stationarity over the replicas."""
     per = [replica_numbers(ra) for ra in g.runs]
     keys = [k for k in per[0] if all(k in p for p in per)]
-    g.numbers = {k: [p[k] for p in per] for k in keys}
-    g.summary = {k: interval_of(k, v, level, name=f"{g.name}: {k}") for k, v in g.numbers.items()
-                 if np.all(np.isfinite(v))}
+    numbers = {k: [p[k] for p in per] for k in keys}
+    summary = {k: interval_of(k, v, level, name=f"{g.name}: {k}") for k, v in numbers.items()
+               if np.all(np.isfinite(v))}
+    return dataclasses.replace(g, numbers=numbers, summary=summary, preparation=stationarity(g))
 
 
-def skill(g: Group, n_boot: int = 2000, seed: int = 0) -> None:
+def skill(g: Group, n_boot: int = 2000, seed: int = 0) -> Group:
     """Skill of m_STZ against the null models, pooled over the replicas (block bootstrap over frames and
     replicas), for the kinematic fit and for lambda fitted to the fabric (one fitted number, like the relax
     null's eps_c)."""
     series = [(ra.name, ra.m_track) for ra in g.runs if ra.m_track]
     if len(series) != g.n:
-        return
+        return g
     shapes = {mt["series"].m_dem.shape[1] for _, mt in series}
     if len(shapes) != 1:
-        return                                   # rings dropped differently: no common pooling
+        return g                                 # rings dropped differently: no common pooling
     reps = [mt["series"].replica(f"{name}-{i}") for i, (name, mt) in enumerate(series)]
-    g.skill = nulls.skill_scores(reps, n_boot=n_boot, seed=seed)
     reps_lf = [mt["series"].replica(f"{name}-{i}", m_model=mt["m_model_lam_fabric"])
                for i, (name, mt) in enumerate(series)]
-    g.skill_lam_fabric = nulls.skill_scores(reps_lf, n_boot=n_boot, seed=seed)
+    return dataclasses.replace(g, skill=nulls.skill_scores(reps, n_boot=n_boot, seed=seed),
+                               skill_lam_fabric=nulls.skill_scores(reps_lf, n_boot=n_boot, seed=seed))
 
 
 def _cost(g: Group) -> float:

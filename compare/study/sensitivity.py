@@ -108,7 +108,7 @@ def series_for(ra, v: Variation, memo: dict | None = None) -> tracking.MSeries |
     """m_DEM and m_STZ of one replica under one row's choices (None when the run has too few frames)."""
     memo = {} if memo is None else memo
     fabric, disp = _tables_for(ra, v.n_rings, v.exclude_wall, memo)
-    d = ra.meta["grains"]["d_mean"]
+    d = ra.d_mean
     s = tracking.m_series(fabric, ra.fit.values, ra.data, ra.proto, d, ra.fit.r_f, disp, variant=v.variant,
                           a_star_rule=v.a_star_rule)
     if s is not None and s.strain is None and disp is not None and not disp.empty:

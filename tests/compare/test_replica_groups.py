@@ -6,14 +6,14 @@ from compare.study import replicas
 
 
 def _ra(meta_extra=None, checks=None):
-    """The parts of a RunAnalysis that these functions read."""
-    class RA:
-        pass
-    ra = RA()
-    ra.meta = {"scene": {"name": "x_r1", "base": "x"}, "timestep": 1e-4, "grains": {"youngs_modulus": 7e5},
-               "performance": {"loop_time_s": 10.0}, **(meta_extra or {})}
-    ra.checks = checks or {}
-    return ra
+    """The parts of a RunAnalysis that these functions (and the Group's replica check) read."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+    meta = {"scene": {"name": "x_r1", "base": "x"}, "timestep": 1e-4, "grains": {"youngs_modulus": 7e5},
+            "performance": {"loop_time_s": 10.0}, **(meta_extra or {})}
+    return SimpleNamespace(meta=meta, checks=checks or {}, name="x_r1", label="x", d_mean=1e-3,
+                           proto=SimpleNamespace(phases=[]), rings=pd.DataFrame({"ring": [0, 1]}))
 
 
 def test_scale_parameters_get_a_multiplicative_interval_that_stays_positive():
@@ -42,31 +42,33 @@ def _prep_checks(drift: float, seed: int, fail_within: bool = False) -> dict:
 
 
 def test_stationarity_of_a_group_is_the_test_over_replicas():
-    g = replicas.Group("x", "x", [_ra(checks=_prep_checks(0.0, k)) for k in range(3)])
+    g = replicas.Group(name="x", label="x", runs=[_ra(checks=_prep_checks(0.0, k)) for k in range(3)])
     st = replicas.stationarity(g)
     assert st["stationary"] is True and st["test"] == "replicas" and st["replica_failing"] == {}
     # one replica's within-run test flags a ring: kept as a diagnostic, the set's verdict stays with the replicas
-    g = replicas.Group("x", "x", g.runs[:2] + [_ra(checks=_prep_checks(0.0, 2, fail_within=True))])
+    g = replicas.Group(name="x", label="x", runs=[*g.runs[:2], _ra(checks=_prep_checks(0.0, 2, fail_within=True))])
     st = replicas.stationarity(g)
     assert st["stationary"] is True and st["replica_failing"] == {"x_r1": [(1, "omega_over_wall")]}
     # ring 0 drifts in every replica: the set is not stationary, and says where
-    g = replicas.Group("x", "x", [_ra(checks=_prep_checks(-0.2, k)) for k in range(3)])
+    g = replicas.Group(name="x", label="x", runs=[_ra(checks=_prep_checks(-0.2, k)) for k in range(3)])
     st = replicas.stationarity(g)
     assert st["stationary"] is False and st["failing"] == [(0, "omega_over_wall")]
-    assert replicas.stationarity(replicas.Group("x", "x", g.runs + [_ra()]))["stationary"] is None
+    assert replicas.stationarity(replicas.Group(name="x", label="x", runs=[*g.runs, _ra()]))["stationary"] is None
 
 
 def test_a_single_replica_falls_back_to_its_within_run_test():
-    st = replicas.stationarity(replicas.Group("x", "x", [_ra(checks=_prep_checks(-0.2, 0))]))
+    st = replicas.stationarity(replicas.Group(name="x", label="x", runs=[_ra(checks=_prep_checks(-0.2, 0))]))
     assert st["test"] == "within-run" and st["stationary"] is False and st["failing"] == [(0, "omega_over_wall")]
 
 
 def test_convergence_says_changed_only_beyond_the_scatter():
     rng = np.random.default_rng(1)
-    base = replicas.Group("x", "x", [_ra() for _ in range(5)])
-    twin = replicas.Group("x_dt2", "x", [_ra({"timestep": 5e-5}) for _ in range(5)], convergence_of="x")
-    base.numbers = {"same": list(1 + 0.01 * rng.normal(size=5)), "moved": list(1 + 0.01 * rng.normal(size=5))}
-    twin.numbers = {"same": list(1 + 0.01 * rng.normal(size=5)), "moved": list(1.2 + 0.01 * rng.normal(size=5))}
+    base = replicas.Group(name="x", label="x", runs=[_ra() for _ in range(5)],
+                          numbers={"same": list(1 + 0.01 * rng.normal(size=5)),
+                                   "moved": list(1 + 0.01 * rng.normal(size=5))})
+    twin = replicas.Group(name="x_dt2", label="x", runs=[_ra({"timestep": 5e-5}) for _ in range(5)], convergence_of="x",
+                          numbers={"same": list(1 + 0.01 * rng.normal(size=5)),
+                                   "moved": list(1.2 + 0.01 * rng.normal(size=5))})
     rows = {r["quantity"]: r for r in replicas.convergence(base, twin)}
     assert rows["same"]["changed"] is False and rows["moved"]["changed"] is True
     assert rows["moved"]["lo"] < rows["moved"]["diff"] < rows["moved"]["hi"] and rows["moved"]["lo"] > 0
@@ -74,13 +76,10 @@ def test_convergence_says_changed_only_beyond_the_scatter():
 
 
 def test_replicas_of_one_scene_are_grouped_and_repeated_indices_refused():
-    class A:
-        pass
-
     def ra(name, base, k, conv=None):
-        a = A()
+        a = _ra()
         a.meta = {"scene": {"name": name, "base": base, "replica": k, "convergence_of_base": conv}}
-        a.label = base
+        a.label, a.name = base, name
         return a
     groups = replicas.group_runs([ra("x_r2", "x", 2), ra("x_r1", "x", 1), ra("t_r1", "t", 1, "x")])
     assert [g.name for g in groups] == ["x", "t"] and [r.meta["scene"]["name"] for r in groups[0].runs] == \
