@@ -106,7 +106,7 @@ def need_inputs(args):
 
 
 def emit(df, out: str) -> int:
-    from compare.runs.tables import write_table
+    from compare.runs.table_cache import write_table
     if out == "-":
         try:
             df.to_csv(sys.stdout, index=False, float_format="%.10g")

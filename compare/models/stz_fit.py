@@ -138,9 +138,8 @@ class FitResult:
     cost: float
     n_data: int
     sigma_u: float
-    sigma_torque: float | None
+    sigma_torque: float | None    # torque RMS residual (of steady), the noise scale of the torque
     ring_rms: np.ndarray          # displacement RMS residual per ring (m)
-    torque_rms: float | None
     r_f: float
     r_f_stderr: float
     starts: list
@@ -156,7 +155,7 @@ class FitResult:
         return cls(values={k: d[k] for k in PARAMS}, stderr={k: d[f"{k}_stderr"] for k in d["free"]},
                    corr=np.array(d["correlation"]["matrix"]), free=tuple(d["free"]), fixed=d["fixed"],
                    cost=d["cost"], n_data=d["n_data"], sigma_u=d["sigma_u"], sigma_torque=d["sigma_torque"],
-                   ring_rms=np.array(d["ring_rms_u"]), torque_rms=d["torque_rms"], r_f=d["r_f"],
+                   ring_rms=np.array(d["ring_rms_u"]), r_f=d["r_f"],
                    r_f_stderr=d["r_f_stderr"], starts=d["starts"], nfev=d["nfev"], wall_time_s=d["wall_time_s"],
                    message=d["message"], n_replicas=d.get("n_replicas", 1), grid=d.get("grid"))
 
@@ -168,7 +167,7 @@ class FitResult:
             "free": list(self.free), "fixed": self.fixed,
             "correlation": {"names": list(self.free), "matrix": np.round(self.corr, 6).tolist()},
             "sigma_u": self.sigma_u, "sigma_torque": self.sigma_torque,
-            "ring_rms_u": self.ring_rms.tolist(), "torque_rms": self.torque_rms,
+            "ring_rms_u": self.ring_rms.tolist(),
             "cost": self.cost, "n_data": self.n_data, "nfev": self.nfev,
             "wall_time_s": self.wall_time_s, "message": self.message,
             "starts": self.starts, "n_replicas": self.n_replicas, "grid": self.grid,
@@ -218,6 +217,62 @@ def _values(params: lmfit.Parameters) -> dict:
     return {p: float(params[p].value) for p in PARAMS}
 
 
+def _residuals(params, datas, scales, rtol, grid, n_data, nfev):
+    """Residuals of every data set, each scaled by its own noise (displacement, torque); a solver failure gives
+    a large constant so the minimiser keeps out of that region."""
+    nfev[0] += 1
+    parts = []
+    for d, sc in zip(datas, scales):
+        try:
+            pr = predict(_values(params), d, rtol=rtol, grid=grid[0])
+        except (stz.SolverError, FitError):
+            return np.full(n_data, 1e3)
+        parts.append(((pr.u - d.u) / sc["u"]).ravel())
+        if pr.torque_norm is not None:
+            parts.append((pr.torque_norm - d.torque_norm) / sc["t"])
+    res = np.concatenate(parts)
+    return np.where(np.isfinite(res), res, 1e3)
+
+
+def _noise(values, datas, rtol, grid):
+    """Per data set: displacement and torque RMS residuals, and the displacement RMS per ring."""
+    out = []
+    for d in datas:
+        pr = predict(values, d, rtol=rtol, grid=grid)
+        tq = None if pr.torque_norm is None else float(np.sqrt(np.mean((pr.torque_norm - d.torque_norm) ** 2)))
+        out.append((float(np.sqrt(np.mean((pr.u - d.u) ** 2))), tq, np.sqrt(np.mean((pr.u - d.u) ** 2, axis=0))))
+    return out
+
+
+def _grid_info(values, data, grid, rtol) -> dict:
+    """The held grid and its error at the optimum: the same solve on the automatic (error-controlled) grid."""
+    pr_auto = predict(values, data, rtol=rtol)
+    pr_held = predict(values, data, rtol=rtol, grid=grid)
+    scale_u = max(float(np.max(np.abs(pr_auto.u))), 1e-300)
+    return {"n_intervals": grid.n_intervals, "r_f": grid.r_f, "width": grid.width,
+            "err_space_at_choice": float(grid.err_space),
+            "u_diff_vs_auto_rel": float(np.max(np.abs(pr_held.u - pr_auto.u)) / scale_u)}
+
+
+def _log_covariance(best, free):
+    """lmfit's covariance of the log-parameters ((J^T J)^-1 scaled by the reduced chi-square) and correlations."""
+    order = [best.var_names.index(f"log_{p}") for p in free]
+    cov_log = np.array(best.covar)[np.ix_(order, order)]
+    se_log = np.sqrt(np.clip(np.diag(cov_log), 0, None))
+    return cov_log, cov_log / np.outer(se_log, se_log)
+
+
+def _count_data(datas, free) -> int:
+    if not datas:
+        raise FitError("no data to fit")
+    if not free:
+        raise FitError("no free parameter to fit")
+    n_data = sum(d.u.size + (d.torque_norm.size if d.torque_norm is not None else 0) for d in datas)
+    if n_data <= len(free):
+        raise FitError(f"{n_data} data points cannot determine {len(free)} parameters")
+    return n_data
+
+
 def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: dict | None = None,
         rtol: float = 1e-5, n_refine: int = 3, max_nfev: int = 200) -> FitResult:
     """Bounded least squares (lmfit, scipy's trf) in log-parameters from several starts; the best is kept.
@@ -230,51 +285,22 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
     """
     t0 = time.perf_counter()
     datas = list(data) if isinstance(data, list | tuple) else [data]
-    if not datas:
-        raise FitError("no data to fit")
     fixed = dict(fixed or {})
     free = tuple(p for p in free if p not in fixed)
-    if not free:
-        raise FitError("no free parameter to fit")
-    n_data = sum(d.u.size + (d.torque_norm.size if d.torque_norm is not None else 0) for d in datas)
-    if n_data <= len(free):
-        raise FitError(f"{n_data} data points cannot determine {len(free)} parameters")
+    n_data = _count_data(datas, free)
     # pass-1 scales: displacement by its range, torque by 1 (it is normalised)
     scales = [{"u": max(np.ptp(d.u), 1e-12) * 0.01, "t": 0.05} for d in datas]
     nfev = [0]
-
     grid = [None]                # held fixed inside a minimisation: the model stays smooth in the parameters
 
-    def residuals(params):
-        nfev[0] += 1
-        parts = []
-        for d, sc in zip(datas, scales):
-            try:
-                pr = predict(_values(params), d, rtol=rtol, grid=grid[0])
-            except (stz.SolverError, FitError):
-                return np.full(n_data, 1e3)  # keeps the minimiser out of a region the solver cannot handle
-            parts.append(((pr.u - d.u) / sc["u"]).ravel())
-            if pr.torque_norm is not None:
-                parts.append((pr.torque_norm - d.torque_norm) / sc["t"])
-        res = np.concatenate(parts)
-        return np.where(np.isfinite(res), res, 1e3)
-
     def minimise(params):
-        return lmfit.minimize(residuals, params, method="least_squares", diff_step=1e-4, max_nfev=max_nfev)
-
-    def noise(values):
-        """Per replica: displacement and torque RMS residuals, and the displacement RMS per ring."""
-        out = []
-        for d in datas:
-            pr = predict(values, d, rtol=rtol, grid=grid[0])
-            tq = None if pr.torque_norm is None else float(np.sqrt(np.mean((pr.torque_norm - d.torque_norm) ** 2)))
-            out.append((float(np.sqrt(np.mean((pr.u - d.u) ** 2))), tq, np.sqrt(np.mean((pr.u - d.u) ** 2, axis=0))))
-        return out
+        return lmfit.minimize(_residuals, params, method="least_squares", diff_step=1e-4, max_nfev=max_nfev,
+                              args=(datas, scales, rtol, grid, n_data, nfev))
 
     tried = []
     for st in starts:
         ps = parameters(st, free, fixed)
-        r = residuals(ps)
+        r = _residuals(ps, datas, scales, rtol, grid, n_data, nfev)
         tried.append((0.5 * float(r @ r), ps, _values(ps)))
     tried.sort(key=lambda t: t[0])
     grid[0], _ = choose_grid(tried[0][2], datas[0], rtol)      # from the best start (issue: smooth model)
@@ -282,7 +308,7 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
     # the grid's r_f zone belongs to the parameters it was chosen for: choose again at the pass-1 optimum
     grid[0], _ = choose_grid(_values(best.params), datas[0], rtol)
     # pass 2: per-set noise from pass-1 residuals, then refit from the optimum
-    for sc, (sig_u, sig_t, _) in zip(scales, noise(_values(best.params))):
+    for sc, (sig_u, sig_t, _) in zip(scales, _noise(_values(best.params), datas, rtol, grid[0])):
         sc["u"] = max(sig_u, 1e-15)
         if sig_t is not None:
             sc["t"] = max(sig_t, 1e-12)
@@ -293,30 +319,18 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
         raise FitError("singular Jacobian at the optimum: a parameter is not determined by the data; "
                        "fix it with --fix")
     values = _values(best.params)
-    names = [f"log_{p}" for p in free]
-    order = [best.var_names.index(n) for n in names]
-    cov_log = np.array(best.covar)[np.ix_(order, order)]   # lmfit: (J^T J)^-1 scaled by the reduced chi-square
-    se_log = np.sqrt(np.clip(np.diag(cov_log), 0, None))
-    corr = cov_log / np.outer(se_log, se_log)
-    stderr = {p: float(best.params[p].stderr) for p in free}
-    final = noise(values)
-    sig_u = float(np.sqrt(np.mean([n[0] ** 2 for n in final])))
+    cov_log, corr = _log_covariance(best, free)
+    final = _noise(values, datas, rtol, grid[0])
     tq = [n[1] for n in final if n[1] is not None]
-    sig_t = float(np.sqrt(np.mean(np.square(tq)))) if tq else None
-    ring_rms = np.sqrt(np.mean([n[2] ** 2 for n in final], axis=0))
     r_f, r_f_se = _r_f_with_error(values, datas[0], free, cov_log)
-    # the error of the held grid at the optimum: the same solve on the automatic (error-controlled) grid
-    pr_auto = predict(values, datas[0], rtol=rtol)
-    pr_held = predict(values, datas[0], rtol=rtol, grid=grid[0])
-    scale_u = max(float(np.max(np.abs(pr_auto.u))), 1e-300)
-    grid_info = {"n_intervals": grid[0].n_intervals, "r_f": grid[0].r_f, "width": grid[0].width,
-                 "err_space_at_choice": float(grid[0].err_space),
-                 "u_diff_vs_auto_rel": float(np.max(np.abs(pr_held.u - pr_auto.u)) / scale_u)}
-    return FitResult(values=values, stderr=stderr, corr=corr, free=free, fixed=fixed,
-                     cost=0.5 * float(best.chisqr), n_data=n_data, sigma_u=sig_u, sigma_torque=sig_t,
-                     ring_rms=ring_rms, torque_rms=sig_t, r_f=r_f, r_f_stderr=r_f_se,
+    return FitResult(values=values, stderr={p: float(best.params[p].stderr) for p in free}, corr=corr, free=free,
+                     fixed=fixed, cost=0.5 * float(best.chisqr), n_data=n_data,
+                     sigma_u=float(np.sqrt(np.mean([n[0] ** 2 for n in final]))),
+                     sigma_torque=float(np.sqrt(np.mean(np.square(tq)))) if tq else None,
+                     ring_rms=np.sqrt(np.mean([n[2] ** 2 for n in final], axis=0)), r_f=r_f, r_f_stderr=r_f_se,
                      starts=[t[2] for t in tried], nfev=nfev[0], wall_time_s=time.perf_counter() - t0,
-                     message=str(best.message), n_replicas=len(datas), grid=grid_info)
+                     message=str(best.message), n_replicas=len(datas),
+                     grid=_grid_info(values, datas[0], grid[0], rtol))
 
 
 def chi2(values: dict, datas: list[FitData], sigma_u: float, sigma_t: float | None, rtol: float = 1e-5) -> float:

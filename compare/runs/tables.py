@@ -5,17 +5,13 @@ Two layers:
 - ``rings(run)``, ``displacement(run, start_step)``, ``torque(run)``, ``fabric(run)``, ``stress(run)`` do the
   same for a run directory and cache the result under ``<run>/analysis/tables/`` as CSV plus a columnar
   ``.npz`` (one array per column), keyed by a hash of the inputs (dump files' size and mtime, options,
-  geometry, this module's CACHE_VERSION). A cache hit reads the ``.npz`` only.
+  geometry, CACHE_VERSION: compare.runs.table_cache). A cache hit reads the ``.npz`` only.
 
 Empty rings give NaN and one warning per table (never a shortened table).
 """
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -35,8 +31,8 @@ from compare.observables.fabric import (
 )
 from compare.observables.rings import ring_omega
 from compare.observables.stress import ring_stress
+from compare.runs.table_cache import CACHE_VERSION, cached_table, read_cached, write_table
 from dem_inputs.formats import TORQUE_COLUMNS
-from dem_inputs.meta import atomic_write
 
 __all__ = [
     "CACHE_VERSION",
@@ -60,7 +56,6 @@ __all__ = [
     "write_table",
 ]
 
-CACHE_VERSION = 1
 RINGS_COLUMNS = ["step", "time", "ring", "r_lo", "r_hi", "r_mid", "n", "omega", "omega_sem"]
 DISPLACEMENT_COLUMNS = ["step", "time", "theta_wall", "ring", "r_lo", "r_hi", "r_mid", "n", "phi", "u"]
 STRESS_COLUMNS = ["step", "time", "ring", "r_lo", "r_hi", "r_mid", "volume", "n_contacts"] + \
@@ -340,46 +335,6 @@ def stress_table(contacts, cell: Cell, rings: Rings, height: float, dt: float | 
     return df
 
 
-# ---------------------------------------------------------------------------------------------------------
-# cache
-
-def write_table(df: pd.DataFrame, csv_path, npz_path=None):
-    """CSV (full precision) and, if asked, the columnar .npz; each written to a temporary name, then renamed."""
-    atomic_write(csv_path, lambda tmp: df.to_csv(tmp, index=False, float_format="%.17g"))
-    if npz_path is not None:
-        atomic_write(npz_path, lambda tmp: np.savez(tmp, __columns__=np.array(list(df.columns)),
-                                                    **{f"c{i}": df[c].to_numpy() for i, c in enumerate(df.columns)}))
-
-
-def read_cached(npz_path) -> pd.DataFrame:
-    with np.load(npz_path, allow_pickle=False) as z:
-        cols = [str(c) for c in z["__columns__"]]
-        return pd.DataFrame({c: z[f"c{i}"] for i, c in enumerate(cols)}, columns=cols)
-
-
-def _file_key(p: Path):
-    st = os.stat(p)
-    return [p.name, st.st_size, st.st_mtime_ns]
-
-
-def _cached(run, name: str, options: dict, inputs, build) -> pd.DataFrame:
-    key = {"table": name, "version": CACHE_VERSION, "options": options,
-           "geometry": run.meta.get("geometry"), "types": run.meta.get("types"), "timestep": run.timestep,
-           "inputs": [_file_key(Path(p)) for p in inputs]}
-    h = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
-    tdir = run.analysis_dir / "tables"
-    npz, csv = tdir / f"{name}-{h}.npz", tdir / f"{name}-{h}.csv"
-    if npz.is_file() and csv.is_file():
-        return read_cached(npz)
-    df = build()
-    try:
-        write_table(df, csv, npz)
-        (tdir / f"{name}-{h}.json").write_text(json.dumps(key, indent=1, sort_keys=True, default=str))
-    except OSError as e:      # e.g. someone else's read-only run: the table is still right, just not cached
-        warnings.warn(f"{tdir}: cannot write the table cache ({e}); the next call parses again", stacklevel=3)
-    return df
-
-
 def _types(run):
     t = run.meta.get("types", {}).get("mobile")
     return tuple(t) if t else None
@@ -388,14 +343,14 @@ def _types(run):
 def rings(run, n_rings: int = 6) -> pd.DataFrame:
     """Ring angular velocity of a run (particles dump), cached."""
     rg = run.cell.rings(n_rings)
-    return _cached(run, "rings", {"n_rings": n_rings}, run.input_files("particles"),
+    return cached_table(run, "rings", {"n_rings": n_rings}, run.input_files("particles"),
                    lambda: rings_table(run.particles(), run.cell, rg, run.timestep, _types(run)))
 
 
 def displacement(run, start_step: int, n_rings: int = 6) -> pd.DataFrame:
     """Ring displacement since start_step (e.g. a reversal's step_start), against the wall's rotation."""
     rg = run.cell.rings(n_rings)
-    return _cached(run, "displacement", {"n_rings": n_rings, "start_step": int(start_step)},
+    return cached_table(run, "displacement", {"n_rings": n_rings, "start_step": int(start_step)},
                    run.input_files("particles"),
                    lambda: displacement_table(run.particles(), run.cell, rg, int(start_step), run.timestep,
                                               run.theta_wall, _types(run)))
@@ -403,7 +358,7 @@ def displacement(run, start_step: int, n_rings: int = 6) -> pd.DataFrame:
 
 def torque(run) -> pd.DataFrame:
     """The torque series (fix print) with the contract's columns, cached."""
-    return _cached(run, "torque", {}, run.input_files("torque"),
+    return cached_table(run, "torque", {}, run.input_files("torque"),
                    lambda: torque_table(run.torque_series(), run.timestep))
 
 
@@ -442,7 +397,7 @@ def fabric(run, n_rings: int = 6, weighting: str = "number", strong: bool = Fals
     inputs = run.input_files("contacts") + (run.input_files("particles") if "particles" in run.dumps else [])
     options = {"n_rings": n_rings, "weighting": weighting, "strong": bool(strong),
                "exclude_wall": bool(exclude_wall)}
-    return _cached(run, "fabric", options, inputs,
+    return cached_table(run, "fabric", options, inputs,
                    lambda: fabric_table(run.contacts(), run.cell, rg, run.timestep, weighting, strong,
                                         run.particles() if "particles" in run.dumps else None, _types(run),
                                         wall_ids(run) if exclude_wall else None))
@@ -454,5 +409,5 @@ def stress(run, n_rings: int = 6) -> pd.DataFrame:
     h = run.cell.fill_height
     if not h:
         raise ValueError(f"{run.path}/meta.json: geometry.fill_height is missing, needed for the ring volume")
-    return _cached(run, "stress", {"n_rings": n_rings, "height": h}, run.input_files("contacts"),
+    return cached_table(run, "stress", {"n_rings": n_rings, "height": h}, run.input_files("contacts"),
                    lambda: stress_table(run.contacts(), run.cell, rg, h, run.timestep))

@@ -281,17 +281,8 @@ def _stack(reps, picks):
     return d, pre, post, g
 
 
-def skill_scores(replicas: Sequence[Replica], level: float = 0.95, n_boot: int = 2000, block: float | None = None,
-                 nulls: Sequence[str] | None = None, refit_eps_c: bool = True, seed=0) -> SkillReport:
-    """Skill of m_model over each null, pooled and per ring, with block-bootstrap intervals.
-
-    replicas: one ``Replica`` per run (all with the same rings; frame counts may differ). nulls: default all
-    of NULLS, "relax" only if every replica has a strain. block: frames per block for every replica (default:
-    Politis-White on each replica's loss-differential series, the largest over the nulls, rounded up).
-    refit_eps_c: refit the relax null's eps_c in every bootstrap draw (its fitting uncertainty enters the
-    interval). Each draw resamples the replicas with replacement (n_rep >= 2), then frames in circular blocks
-    within each drawn replica; the same frames enter the model's and the null's MSE.
-    """
+def _checked(replicas, nulls, level, n_boot) -> tuple[list, list]:
+    """The replicas and nulls of `skill_scores`, checked; ValueError/TypeError naming what is wrong."""
     reps = list(replicas)
     if not reps:
         raise ValueError("skill_scores: no replica")
@@ -313,28 +304,12 @@ def skill_scores(replicas: Sequence[Replica], level: float = 0.95, n_boot: int =
         raise ValueError(f"level must be in (0, 1), got {level!r}")
     if int(n_boot) < 10:
         raise ValueError(f"skill_scores: n_boot must be >= 10 bootstrap draws (2000 for a report), got {n_boot!r}")
-    n_boot = int(n_boot)
-    n_rep = len(reps)
-    all_frames = [(i, np.arange(r.n_frames)) for i, r in enumerate(reps)]
+    return reps, list(nulls)
 
-    # full-data nulls (eps_c fitted once over everything)
-    eps_c = None
-    if "relax" in nulls:
-        eps_c = fit_eps_c(*_stack(reps, all_frames))
-    preds = {n: [_null_prediction(n, r, eps_c) for r in reps] for n in nulls}
-    e_mod = [(r.m_model - r.m_dem) ** 2 for r in reps]
-    e_nul = {n: [(p - r.m_dem) ** 2 for p, r in zip(preds[n], reps)] for n in nulls}
 
-    # block length per replica: the most persistent loss differential over the nulls
-    if block is None:
-        blocks = [max(blockboot.block_length((e_mod[i] - e_nul[n][i]).mean(axis=1)) for n in nulls)
-                  for i in range(n_rep)]
-    else:
-        if not float(block) >= 1:
-            raise ValueError(f"skill_scores: block must be >= 1 frame, got {block!r}")
-        blocks = [float(block)] * n_rep
-    b_int = [min(math.ceil(b), r.n_frames) for b, r in zip(blocks, reps)]
-
+def _bootstrap_sums(reps, e_mod, e_nul, nulls, b_int, n_boot, refit_eps_c, seed):
+    """Per draw: the model's and each null's squared errors summed per ring, and the points drawn."""
+    n_rep, n_ring = len(reps), reps[0].n_rings
     rng = np.random.default_rng(seed)
     sums_mod = np.empty((n_boot, n_ring))
     sums_nul = {n: np.empty((n_boot, n_ring)) for n in nulls}
@@ -351,8 +326,67 @@ def skill_scores(replicas: Sequence[Replica], level: float = 0.95, n_boot: int =
                 sums_nul[n][k] = ((post + (pre - post) * np.exp(-g / ec) - d) ** 2).sum(axis=0)
             else:
                 sums_nul[n][k] = sum(e_nul[n][i][ix].sum(axis=0) for i, ix in picks)
+    return sums_mod, sums_nul, counts
 
+
+def _intervals(full, sums_mod, sums_nul_n, counts, n_rep, level) -> tuple[Interval, list, int]:
+    """The pooled and per-ring skill intervals (percentile) of one null from the bootstrap sums, and the
+    number of draws without a finite pooled skill."""
     q = 0.5 * (1.0 - level)
+    n_boot, n_ring = sums_mod.shape
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_pool = 1.0 - sums_mod.sum(axis=1) / sums_nul_n.sum(axis=1)
+        s_ring = 1.0 - sums_mod / sums_nul_n
+    ok = np.isfinite(s_pool)
+    lo, hi = np.quantile(s_pool[ok], [q, 1.0 - q]) if ok.any() else (math.nan, math.nan)
+    pooled = Interval(full.pooled, float(lo), float(hi), n_rep, "block-bootstrap", level,
+                      float(np.std(s_pool[ok], ddof=1)) if ok.sum() > 1 else math.nan,
+                      f"{int(counts.mean())} points per draw")
+    per_ring = []
+    for j in range(n_ring):
+        okj = np.isfinite(s_ring[:, j])
+        if not np.isfinite(full.per_ring[j]) or okj.sum() < 0.99 * n_boot:
+            per_ring.append(Interval(float(full.per_ring[j]), math.nan, math.nan, n_rep, "undefined", level,
+                                     math.nan, "the null fits this ring exactly in some draws"))
+            continue
+        rl, rh = np.quantile(s_ring[okj, j], [q, 1.0 - q])
+        per_ring.append(Interval(float(full.per_ring[j]), float(rl), float(rh), n_rep, "block-bootstrap", level,
+                                 float(np.std(s_ring[okj, j], ddof=1))))
+    return pooled, per_ring, int((~ok).sum())
+
+
+def skill_scores(replicas: Sequence[Replica], level: float = 0.95, n_boot: int = 2000, block: float | None = None,
+                 nulls: Sequence[str] | None = None, refit_eps_c: bool = True, seed=0) -> SkillReport:
+    """Skill of m_model over each null, pooled and per ring, with block-bootstrap intervals.
+
+    replicas: one ``Replica`` per run (all with the same rings; frame counts may differ). nulls: default all
+    of NULLS, "relax" only if every replica has a strain. block: frames per block for every replica (default:
+    Politis-White on each replica's loss-differential series, the largest over the nulls, rounded up).
+    refit_eps_c: refit the relax null's eps_c in every bootstrap draw (its fitting uncertainty enters the
+    interval). Each draw resamples the replicas with replacement (n_rep >= 2), then frames in circular blocks
+    within each drawn replica; the same frames enter the model's and the null's MSE.
+    """
+    reps, nulls = _checked(replicas, nulls, level, n_boot)
+    n_boot, n_rep, n_ring = int(n_boot), len(reps), reps[0].n_rings
+    all_frames = [(i, np.arange(r.n_frames)) for i, r in enumerate(reps)]
+
+    # full-data nulls (eps_c fitted once over everything)
+    eps_c = fit_eps_c(*_stack(reps, all_frames)) if "relax" in nulls else None
+    preds = {n: [_null_prediction(n, r, eps_c) for r in reps] for n in nulls}
+    e_mod = [(r.m_model - r.m_dem) ** 2 for r in reps]
+    e_nul = {n: [(p - r.m_dem) ** 2 for p, r in zip(preds[n], reps)] for n in nulls}
+
+    # block length per replica: the most persistent loss differential over the nulls
+    if block is None:
+        blocks = [max(blockboot.block_length((e_mod[i] - e_nul[n][i]).mean(axis=1)) for n in nulls)
+                  for i in range(n_rep)]
+    else:
+        if not float(block) >= 1:
+            raise ValueError(f"skill_scores: block must be >= 1 frame, got {block!r}")
+        blocks = [float(block)] * n_rep
+    b_int = [min(math.ceil(b), r.n_frames) for b, r in zip(blocks, reps)]
+    sums_mod, sums_nul, counts = _bootstrap_sums(reps, e_mod, e_nul, nulls, b_int, n_boot, refit_eps_c, seed)
+
     method = (f"circular block bootstrap over frames (block = {b_int} frames"
               f"{', Politis-White' if block is None else ''})" + (", replicas resampled" if n_rep >= 2 else "")
               + f", {n_boot} draws, percentile interval")
@@ -361,27 +395,9 @@ def skill_scores(replicas: Sequence[Replica], level: float = 0.95, n_boot: int =
     results = {}
     for n in nulls:
         full = skill(d_all, mo_all, np.concatenate(preds[n]))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_pool = 1.0 - sums_mod.sum(axis=1) / sums_nul[n].sum(axis=1)
-            s_ring = 1.0 - sums_mod / sums_nul[n]
-        ok = np.isfinite(s_pool)
-        lo, hi = np.quantile(s_pool[ok], [q, 1.0 - q]) if ok.any() else (math.nan, math.nan)
-        pooled = Interval(full.pooled, float(lo), float(hi), n_rep, "block-bootstrap", level,
-                          float(np.std(s_pool[ok], ddof=1)) if ok.sum() > 1 else math.nan,
-                          f"{int(counts.mean())} points per draw")
-        per_ring = []
-        for j in range(n_ring):
-            okj = np.isfinite(s_ring[:, j])
-            if not np.isfinite(full.per_ring[j]) or okj.sum() < 0.99 * n_boot:
-                per_ring.append(Interval(float(full.per_ring[j]), math.nan, math.nan, n_rep, "undefined", level,
-                                         math.nan, "the null fits this ring exactly in some draws"))
-                continue
-            rl, rh = np.quantile(s_ring[okj, j], [q, 1.0 - q])
-            per_ring.append(Interval(float(full.per_ring[j]), float(rl), float(rh), n_rep, "block-bootstrap", level,
-                                     float(np.std(s_ring[okj, j], ddof=1))))
+        pooled, per_ring, n_undefined = _intervals(full, sums_mod, sums_nul[n], counts, n_rep, level)
         per_rep = [skill(r.m_dem, r.m_model, p).pooled for r, p in zip(reps, preds[n])]
         n_eff = [blockboot.effective_sample_size((e_mod[i] - e_nul[n][i]).mean(axis=1)) for i in range(n_rep)]
         results[n] = SkillResult(n, pooled, per_ring, per_rep, interval(per_rep, level, name=f"skill vs {n}"),
-                                 full.mse_model, full.mse_null, n_eff, eps_c if n == "relax" else None,
-                                 int((~ok).sum()))
+                                 full.mse_model, full.mse_null, n_eff, eps_c if n == "relax" else None, n_undefined)
     return SkillReport(results, blocks, [r.n_frames for r in reps], n_ring, n_rep, n_boot, level, method)

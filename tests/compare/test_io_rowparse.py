@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from parse_paths import require_kernel
 
-from compare.io import _rowparse, _textdump
+from compare.io import _rowparse, _textrows
 from compare.io.dump_custom import DumpCustomText
 
 
@@ -171,7 +171,7 @@ def test_readers_use_the_kernel(tmp_path, monkeypatch):
     # with pandas' path broken, a well-formed dump still reads: the compiled kernel parsed it
     def broken(*args, **kwargs):
         raise AssertionError("pandas path used although the compiled kernel is available")
-    monkeypatch.setattr(_textdump, "_fast", broken)
+    monkeypatch.setattr(_textrows, "_fast", broken)
     p = tmp_path / "d.txt"
     p.write_text("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS ff ff ff\n0 1\n0 1\n0 1\n"
                  "ITEM: ATOMS id x \n1 0.25 \n2 -1.5e-3 \n")

@@ -43,7 +43,7 @@ def test_the_wall_stress_from_the_torque_is_the_torque_balance_at_the_cell_inner
     r = np.array([0.012, 0.014, 0.016, 0.018])
     stress = pd.DataFrame([{"step": s, "ring": i, "r_mid": ri, "sigma_rt": 5e-4 / ri ** 2}
                            for s in (60, 80) for i, ri in enumerate(r)])
-    ra = SimpleNamespace(stress=stress, proto=protocol.protocol_of(meta), obs={"torque_steady": -0.3}, meta=meta,
+    ra = SimpleNamespace(stress=stress, proto=protocol.protocol_of(meta), torque_steady=0.3, fill_height=0.02,
                          cell=stz.CouetteCell(r_in=0.011, r_out=0.02))
     out = stress_law.stress_law_check(ra)
     assert out["torque_sigma"] == pytest.approx(torque_balance_sigma_rt(0.3, 0.011, 0.02), rel=1e-14)

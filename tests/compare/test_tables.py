@@ -183,7 +183,8 @@ def test_read_only_run_still_gives_the_table(synthetic_run, monkeypatch):
 
     def refuse(*a, **k):
         raise PermissionError("read-only file system")
-    monkeypatch.setattr(tables, "write_table", refuse)
+    from compare.runs import table_cache
+    monkeypatch.setattr(table_cache, "write_table", refuse)
     with pytest.warns(UserWarning, match="cannot write the table cache"):
         df = tables.stress(run, n_rings=2)
     assert len(df) == 3 * 2
