@@ -9,7 +9,7 @@ Layers, bottom to top; a module imports only from its own layer and the ones abo
     compare.runs         one run directory: run + metadata, tidy tables (cached), protocol and windows, checks
     compare.models       STZ fit, section-IV estimates, NGF fit, STZ vs NGF, stress law, fabric-to-m, m tracking
     compare.study        one run's analysis, groups of replicas, sensitivity, error against run time
-    compare.report       figures and the Markdown/HTML report
+    compare.report       figure_data (the numbers behind each figure), figures (drawing), the Markdown/HTML report
     compare.pipeline     the one place that orchestrates stages and caches
     compare.commands     the command line, one module per subcommand
 """

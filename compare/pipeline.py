@@ -1,7 +1,12 @@
 """The one place that orchestrates: DEM runs -> tables -> fit -> m vs fabric -> figures -> report.
 
-The stages' computations live in their own modules (analysis, fit, tracking, stress_law, error_cost,
-figures, report); this module only sequences them, caches and times them.
+Per run (`analyse_run`, a frozen compare.study.analysis.RunAnalysis): checks (compare.runs.checks), tables
+(compare.runs.tables), observations and fit data (compare.study.analysis), the STZ fit (compare.models.stz_fit),
+model curves, m tracking (compare.models.tracking), the stress law (compare.models.stress_law). Per group
+(`analyse_group`, a frozen compare.study.replicas.Group): intervals, the joint fit, skill against the nulls,
+sensitivity, stress-law fits, STZ against NGF (compare.models.contest). Then error against cost
+(compare.study.error_cost), figures (compare.report.figures) and the report (compare.report.document). This
+module only sequences the stages, caches and times them.
 
 Each stage's result is cached by its inputs: DEM runs by scene hash (dem_inputs), tables by dump files and
 options (compare.runs.tables), the fit by a hash of its data and options (here). Figures and the report are
