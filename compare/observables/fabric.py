@@ -20,7 +20,6 @@ __all__ = [
     "coordination_number",
     "fabric_deviator",
     "normal_force",
-    "ring_fabric",
     "strong_mask",
 ]
 
@@ -89,24 +88,20 @@ def contact_products(l, cp, rings: Rings, center=(0.0, 0.0)):
 
 
 def fabric_from_products(prod: dict, ring, n_rings: int, weights=None, mask=None):
-    """F per ring from contact_products; weights (clipped at zero) and mask as in ring_fabric."""
+    """Fabric per ring from `contact_products`: {rr, rt, tt, zz, rz, tz} -> (n_rings,) arrays and the contact
+    count per ring.
+
+    F_ab = sum_c w_c n_a n_b / sum_c w_c over the contacts c whose point is in the ring; w = 1 (number-
+    weighted) or e.g. the normal force (force-weighted; negative weights count as zero, so F stays a
+    fabric with trace 1); mask keeps a subset (the strong network). NaN where a ring has no contacts (or zero
+    total weight). The products are computed once per frame and weighted several ways (compare.runs.tables).
+    """
     if mask is not None:
         ring = np.where(np.asarray(mask), ring, -1)
     w = None if weights is None else np.clip(np.asarray(weights, dtype=float), 0.0, None)
     wsum = ring_count(ring, n_rings).astype(float) if w is None else ring_sum(ring, w, n_rings)
     F = {k: safe_div(ring_sum(ring, v if w is None else w * v, n_rings), wsum) for k, v in prod.items()}
     return F, ring_count(ring, n_rings)
-
-
-def ring_fabric(l, cp, rings: Rings, center=(0.0, 0.0), weights=None, mask=None):
-    """Fabric per ring: {rr, rt, tt, zz, rz, tz} -> (n_rings,) arrays and the contact count per ring.
-
-    F_ab = sum_c w_c n_a n_b / sum_c w_c over the contacts c whose point is in the ring; w = 1 (number-
-    weighted) or e.g. the normal force (force-weighted; negative weights count as zero, so F stays a
-    fabric with trace 1). NaN where a ring has no contacts (or zero total weight).
-    """
-    prod, ring = contact_products(l, cp, rings, center)
-    return fabric_from_products(prod, ring, rings.n, weights, mask)
 
 
 def fabric_deviator(F: dict):

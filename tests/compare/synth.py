@@ -125,3 +125,11 @@ def make_run(root, *, particles=None, contacts=None, torque=None, geometry=None,
     if done:
         (root / "DONE").write_text("0" * 64 + "\n")
     return root
+
+
+def ring_fabric(l, cp, rings, center=(0.0, 0.0), weights=None, mask=None):
+    """Fabric per ring of one contact set, as compare.runs.tables forms it (contact_products, then
+    fabric_from_products)."""
+    from compare.observables.fabric import contact_products, fabric_from_products
+    prod, ring = contact_products(l, cp, rings, center)
+    return fabric_from_products(prod, ring, rings.n, weights, mask)

@@ -1,7 +1,7 @@
 """Fabric from contacts with prescribed orientations."""
 import numpy as np
 import pytest
-from synth import ring_points
+from synth import ring_fabric, ring_points
 
 from compare.geometry import Rings, cylindrical_basis
 from compare.observables.fabric import (
@@ -11,7 +11,6 @@ from compare.observables.fabric import (
     coordination_number,
     fabric_deviator,
     normal_force,
-    ring_fabric,
     strong_mask,
 )
 

@@ -1,10 +1,9 @@
 """Love-Weber stress from known forces (compression-positive, sign of the drive)."""
 import numpy as np
 import pytest
-from synth import ring_points
+from synth import ring_fabric, ring_points
 
 from compare.geometry import Rings, cylindrical_basis
-from compare.observables.fabric import ring_fabric
 from compare.observables.stress import ring_stress, torque_balance_sigma_rt
 
 C = (0.01, 0.02)
