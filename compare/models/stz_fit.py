@@ -68,6 +68,11 @@ class FitData:
             if not np.all(np.isfinite(self.torque_norm)):
                 raise FitError("torque data contain NaN or inf")
 
+    @property
+    def torque_tau(self) -> np.ndarray | None:
+        """Old name of torque_theta_acc, read by compare.models.contest until that file is renamed too."""
+        return self.torque_theta_acc
+
 
 @dataclass
 class Prediction:

@@ -10,7 +10,7 @@ import numpy as np
 from compare.report.text import (
     beats,
     Doc,
-    fmt,
+    num,
     interval_text,
     mean_interval_text,
     plus_minus,
@@ -42,9 +42,9 @@ def section_m_fabric(doc: Doc, inputs: ReportInputs):
             for name, r in rep.results.items():
                 ar = r.across_replicas
                 rows.append([label, name, skill_interval_text(r, rep.n_rep), beats(r, rep.n_rep),
-                             f"{fmt(ar.mean, '.2f')} [{fmt(ar.lo, '.2f')}, {fmt(ar.hi, '.2f')}]",
-                             ", ".join(f"{fmt(p.mean, '.2f')}" for p in r.per_ring),
-                             fmt(r.eps_c, ".2g") if r.eps_c is not None else ""])
+                             f"{num(ar.mean, '.2f')} [{num(ar.lo, '.2f')}, {num(ar.hi, '.2f')}]",
+                             ", ".join(f"{num(p.mean, '.2f')}" for p in r.per_ring),
+                             num(r.eps_c, ".2g") if r.eps_c is not None else ""])
         doc.p(f"{g.label}: {g.skill.n_rep} replica(s), {g.skill.n_rings} rings, frames per replica "
               f"{g.skill.n_frames}, bootstrap blocks {g.skill.block_length}.")
         doc.table(["model", "null", "skill [95 %] (quoted interval)", "STZ is", "skill across replicas [95 %]",
@@ -55,12 +55,12 @@ def section_m_fabric(doc: Doc, inputs: ReportInputs):
         mt = g.runs[0].m_track
         if mt:
             doc.p("Sign change of m after the reversal, replica 0 (d of wall travel, inner to outer ring): DEM "
-                  + ", ".join(fmt(v, ".2g") for v in mt["sign_change_dem_d"]) + "; STZ "
-                  + ", ".join(fmt(v, ".2g") for v in mt["sign_change_model_d"]) + ".")
+                  + ", ".join(num(v, ".2g") for v in mt["sign_change_dem_d"]) + "; STZ "
+                  + ", ".join(num(v, ".2g") for v in mt["sign_change_model_d"]) + ".")
             doc.table(["fabric variant", "a* (ideal profile)", "Pearson r", "rms"],
                       [[k + (" (primary)" if k == mt["weighting"] else ""),
-                        f"{fmt(v['a_star'])} ({fmt(v['a_star_ideal'])})", fmt(v["pearson_r"], ".3f"),
-                        fmt(v["rms"], ".3f")] for k, v in mt["variants"].items()])
+                        f"{num(v['a_star'])} ({num(v['a_star_ideal'])})", num(v["pearson_r"], ".3f"),
+                        num(v["rms"], ".3f")] for k, v in mt["variants"].items()])
         if g.sensitivity is not None and len(g.sensitivity):
             doc.p(f"Sensitivity, {g.label}: one choice changed at a time from the primary analysis.")
             rows = []
@@ -69,7 +69,7 @@ def section_m_fabric(doc: Doc, inputs: ReportInputs):
                     continue                       # the primary row once (under rings: 6)
                 sk = [mean_interval_text(getattr(r, f"skill_{n}"), getattr(r, f"skill_{n}_lo"),
                                          getattr(r, f"skill_{n}_hi"), ".2f") for n in ("frozen", "instant", "relax")]
-                rows.append([r.label, mean_interval_text(r.a_star, r.a_star_lo, r.a_star_hi), fmt(r.pearson_r, ".2f"),
+                rows.append([r.label, mean_interval_text(r.a_star, r.a_star_lo, r.a_star_hi), num(r.pearson_r, ".2f"),
                              *sk,
                              r.verdict if isinstance(r.verdict, str) else (r.note or "–"),
                              "yes" if r.verdict_holds else "NO"])
@@ -90,7 +90,7 @@ def section_stress_law(doc: Doc, inputs: ReportInputs):
                 continue
             better = "1/r" if sl["rms_1_over_r"] < sl["rms_1_over_r2"] else "1/r^2"
             rows.append([g.label, ra.meta["scene"].get("replica", 0), plus_minus(sl["k"], sl["k_se"]),
-                         fmt(sl["rms_1_over_r"]), fmt(sl["rms_1_over_r2"]), better])
+                         num(sl["rms_1_over_r"]), num(sl["rms_1_over_r2"]), better])
     if rows:
         doc.table(["scene", "replica", "exponent k (within-run SE)", "rms of A/r (Pa)", "rms of A/r^2 (Pa)",
                    "closer law"], rows)
@@ -103,9 +103,9 @@ def section_stress_law(doc: Doc, inputs: ReportInputs):
                   "one the data prefer (a difference below about 2 does not discriminate).")
             doc.table(["stress law", "lambda", "gamma", "zeta", "mu/s_f", "r_f (mm)", "displacement rms (d)",
                        "chi2", "delta AIC"],
-                      [[r["law"], fmt(r.get("lam")), fmt(r.get("gamma")), fmt(r.get("zeta")), fmt(r.get("mu_over_sf")),
-                        fmt(r.get("r_f_mm")), fmt(r.get("displacement_rms_d"), ".2g"), fmt(r.get("chi2"), ".4g"),
-                        fmt(r.get("delta_aic"), ".3g") if "error" not in r else r["error"]] for r in g.stress_fits])
+                      [[r["law"], num(r.get("lam")), num(r.get("gamma")), num(r.get("zeta")), num(r.get("mu_over_sf")),
+                        num(r.get("r_f_mm")), num(r.get("displacement_rms_d"), ".2g"), num(r.get("chi2"), ".4g"),
+                        num(r.get("delta_aic"), ".3g") if "error" not in r else r["error"]] for r in g.stress_fits])
             best = [r for r in g.stress_fits if r.get("delta_aic") == 0]
             if best:
                 doc.p(f"Preferred stress law for {g.label}: {best[0]['law']}.")
@@ -159,17 +159,17 @@ def _models_conclusion(tab) -> str:
     chi = row("steady chi2 (pooled)")
     if chi is not None and np.isfinite(chi["stz"]) and np.isfinite(chi["ngf"]):
         w = "NGF" if chi["ngf"] < chi["stz"] else "STZ"
-        out.append(f"Steady profile: {w} is closer (pooled chi2 {fmt(chi['stz'], '.3g')} for STZ against "
-                   f"{fmt(chi['ngf'], '.3g')} for NGF).")
+        out.append(f"Steady profile: {w} is closer (pooled chi2 {num(chi['stz'], '.3g')} for STZ against "
+                   f"{num(chi['ngf'], '.3g')} for NGF).")
     rms = row("torque rms error after reversal (normalised)")
     if rms is not None and np.isfinite(rms["stz"]) and np.isfinite(rms["ngf"]):
         w = "STZ" if rms["stz"] < rms["ngf"] else "NGF"
-        out.append(f"Reversal transient: {w} is closer (torque rms error {fmt(rms['stz'], '.2g')} for STZ against "
-                   f"{fmt(rms['ngf'], '.2g')} for NGF, in units of the steady torque).")
+        out.append(f"Reversal transient: {w} is closer (torque rms error {num(rms['stz'], '.2g')} for STZ against "
+                   f"{num(rms['ngf'], '.2g')} for NGF, in units of the steady torque).")
     rec = row("recovery length (torque to 0.9)")
     if rec is not None:
-        out.append(f"Torque back to 0.9 of steady after {fmt(rec['dem'], '.2g')} rad of wall travel in the DEM, "
-                   f"{fmt(rec['stz'], '.2g')} in STZ, {fmt(rec['ngf'], '.2g')} in NGF.")
+        out.append(f"Torque back to 0.9 of steady after {num(rec['dem'], '.2g')} rad of wall travel in the DEM, "
+                   f"{num(rec['stz'], '.2g')} in STZ, {num(rec['ngf'], '.2g')} in NGF.")
     return " ".join(out) or "No comparison numbers."
 
 
@@ -182,8 +182,8 @@ def section_convergence(doc: Doc, inputs: ReportInputs):
           "difference of the ensemble means with its 95 % interval (Welch). 'changed' only where the interval "
           "excludes 0: a change within the replica scatter is not a change.")
     doc.table(["base", "twin", "change", "quantity", "base mean", "twin mean", "difference [95 %]", "changed"],
-              [[r.base, r.twin, r.change, r.quantity, fmt(r.base_mean, ".4g"), fmt(r.twin_mean, ".4g"),
-                f"{fmt(r.diff, '.3g')} [{fmt(r.lo, '.3g')}, {fmt(r.hi, '.3g')}]",
+              [[r.base, r.twin, r.change, r.quantity, num(r.base_mean, ".4g"), num(r.twin_mean, ".4g"),
+                f"{num(r.diff, '.3g')} [{num(r.lo, '.3g')}, {num(r.hi, '.3g')}]",
                 {True: "changed", False: "within scatter", None: "no scatter to judge (1 replica)"}[r.changed]]
                for r in tab.itertuples()])
 
@@ -194,12 +194,12 @@ def section_error_cost(doc: Doc, inputs: ReportInputs):
     doc.p("STZ solver, paper 1 mm case (prepared negative, reversed), error against a converged reference, "
           "timed in this run:")
     doc.table(["rtol", "CPU time per solve (s)", "max error"],
-              [[fmt(r.rtol, ".0e"), fmt(r.time_s), fmt(r.error, ".2e")] for r in solver_tab.itertuples()])
+              [[num(r.rtol, ".0e"), num(r.time_s), num(r.error, ".2e")] for r in solver_tab.itertuples()])
     doc.p("DEM: the error of a steady observable averaged over a window (scatter of independent windows' means, "
           "relative to the mean) against the DEM cost of the window:")
     doc.table(["run", "observable", "frames per window", "independent windows", "cost (CPU s)",
                "relative error of one window"],
-              [[r.run, r.observable, r.frames, r.windows, fmt(r.cost_s), fmt(r.sem_rel)] for r in dem_tab.itertuples()])
+              [[r.run, r.observable, r.frames, r.windows, num(r.cost_s), num(r.sem_rel)] for r in dem_tab.itertuples()])
     doc.p("DEM numerical settings (timestep, stiffness): see 'Numerical convergence on ensemble means'.")
     if png_of(figs.get("fig5")):
         doc.img(png_of(figs["fig5"]), "Fig. 5: error against run time.")
@@ -219,4 +219,4 @@ def section_error_cost(doc: Doc, inputs: ReportInputs):
 def section_stages(doc: Doc, inputs: ReportInputs):
     stages = inputs.stages
     doc.h(2, "Run time per stage (this invocation; cached stages cost little)")
-    doc.table(["stage", "wall time (s)"], [[k, fmt(v, ".2f")] for k, v in stages.items()])
+    doc.table(["stage", "wall time (s)"], [[k, num(v, ".2f")] for k, v in stages.items()])

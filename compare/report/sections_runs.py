@@ -11,7 +11,7 @@ from compare.report.text import (
     beats,
     Doc,
     failing_text,
-    fmt,
+    num,
     interval_text,
     method_text,
     plus_minus,
@@ -37,7 +37,7 @@ def section_verdict(doc: Doc, inputs: ReportInputs):
               f"lambda = {interval_text(g, 'lam')}, gamma = {interval_text(g, 'gamma')}, "
               f"zeta = {interval_text(g, 'zeta')}, "
               f"mu/s_f = {interval_text(g, 'mu_over_sf')} (mean of the per-replica fits [95 % interval]; {kind}: "
-              f"lambda {fmt(fit.values['lam'])}, r_f = {fmt(1e3 * fit.r_f)} mm = {fmt(fit.r_f / g.runs[0].cell.r_in)} "
+              f"lambda {num(fit.values['lam'])}, r_f = {num(1e3 * fit.r_f)} mm = {num(fit.r_f / g.runs[0].cell.r_in)} "
               f"r_in), leaving a displacement rms of {interval_text(g, 'displacement rms (d)', '.2g')} d.")
         if g.skill is not None:
             res = g.skill.results
@@ -77,9 +77,9 @@ def section_dem_runs(doc: Doc, inputs: ReportInputs):
             m = ra.meta
             perf, chk = m.get("performance", {}), ra.checks or {}
             rows.append([ra.label, m["scene"]["name"], m["scene"].get("replica", 0), m["grains"]["n_mobile"],
-                         fmt(m["timestep"]), m["launch"]["ranks"], fmt(perf.get("wall_time_s"), ".0f"),
-                         fmt(perf.get("grain_steps_per_s")), fmt(chk.get("max_overlap_over_d")),
-                         fmt(chk.get("inertial_number_inner"))])
+                         num(m["timestep"]), m["launch"]["ranks"], num(perf.get("wall_time_s"), ".0f"),
+                         num(perf.get("grain_steps_per_s")), num(chk.get("max_overlap_over_d")),
+                         num(chk.get("inertial_number_inner"))])
     doc.table(["scene", "run", "replica", "mobile grains", "dt (s)", "ranks", "wall time (s)", "grain-steps/s",
                "max overlap / d", "inertial number (inner)"], rows)
     for g in inputs.groups:
@@ -106,7 +106,7 @@ def _replica_checks(doc: Doc, g):
           "omega / omega_wall (ring 1 is the slip at the wall layer); 'torque end / steady' is the torque at the "
           "end of the reversal over the steady one; k from the contact stress.")
     doc.table(["run"] + [c[1] for c in cols],
-              [[r["run"]] + [fmt(r.get(c[0]), c[2]) for c in cols] for r in tab.to_dict(orient="records")])
+              [[r["run"]] + [num(r.get(c[0]), c[2]) for c in cols] for r in tab.to_dict(orient="records")])
 
 
 def _stationarity_tables(doc: Doc, g):
@@ -126,8 +126,8 @@ def _stationarity_tables(doc: Doc, g):
               "rely on.")
         doc.table(["ring", "quantity", "drift Q4 - Q3 ± se", "resolves", "error / batch error", "p (Holm)", "test"],
                   [[ring_text(r["ring"]), r["quantity"], plus_minus(r["diff"], r["se_diff"], ".2g"),
-                    fmt(r["tol"], ".2g"),
-                    fmt(r["scatter_over_se"], ".2g"), fmt(r["p_holm"], ".2g"),
+                    num(r["tol"], ".2g"),
+                    num(r["scatter_over_se"], ".2g"), num(r["p_holm"], ".2g"),
                     ("ok" if r["stationary"] else "FAILS") if r["flowing"] else "not flowing"] for r in st["table"]])
         rf = st["replica_failing"]
         doc.p("Within-run test of each replica (" + st["within_rule"] + "): " +
@@ -143,7 +143,7 @@ def _stationarity_tables(doc: Doc, g):
         for r in (ra.checks or {}).get("stationarity", {}).get("table", []):
             rows.append([ra.meta["scene"]["name"], ring_text(r["ring"]), r["quantity"],
                          plus_minus(r["mean_q3"], r["sem_q3"]), plus_minus(r["mean_q4"], r["sem_q4"]),
-                         fmt(r["tol"], ".2g"), fmt(r.get("p_holm"), ".2g"),
+                         num(r["tol"], ".2g"), num(r.get("p_holm"), ".2g"),
                          ("ok" if r["stationary"] else "FAILS") if r["flowing"] else "not flowing"])
     if rows:
         doc.table(["run", "ring", "quantity", "Q3 mean ± se", "Q4 mean ± se", "resolves", "p (Holm)",
@@ -191,7 +191,7 @@ def section_fit(doc: Doc, inputs: ReportInputs):
         fit0 = g.joint or ra.fit
         names = list(fit0.free)
         doc.p(f"Parameter correlations of the {'joint ' if g.joint else ''}fit, {g.label}:")
-        doc.table([""] + names, [[n] + [fmt(c, ".2f") for c in row] for n, row in zip(names, fit0.corr)])
+        doc.table([""] + names, [[n] + [num(c, ".2f") for c in row] for n, row in zip(names, fit0.corr)])
 
 
 _OBS = [("rings jammed (< 1 % of wall)", "1. localisation: rings turning below 1 % of the wall"),

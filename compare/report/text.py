@@ -14,7 +14,7 @@ from compare.study import replicas
 from compare.study.sensitivity import quoted_interval, side
 
 
-def fmt(x, fmt=".3g"):
+def num(x, fmt=".3g"):
     if x is None:
         return "–"
     try:
@@ -26,7 +26,7 @@ def fmt(x, fmt=".3g"):
 
 
 def plus_minus(v, e, fmt=".3g"):
-    return f"{fmt(v, fmt)} ± {fmt(e, '.2g')}" if e is not None else fmt(v, fmt)
+    return f"{num(v, fmt)} ± {num(e, '.2g')}" if e is not None else num(v, fmt)
 
 
 class Doc:
@@ -119,8 +119,8 @@ def interval_text(g, key, fmt=".3g"):
     if iv is None:
         return "–"
     if not np.isfinite(iv.lo):
-        return f"{fmt(iv.mean, fmt)} (1 replica)"
-    return f"{fmt(iv.mean, fmt)} [{fmt(iv.lo, fmt)}, {fmt(iv.hi, fmt)}]"
+        return f"{num(iv.mean, fmt)} (1 replica)"
+    return f"{num(iv.mean, fmt)} [{num(iv.lo, fmt)}, {num(iv.hi, fmt)}]"
 
 
 def method_text(g) -> str:
@@ -138,7 +138,7 @@ def skill_interval_text(res, n_rep: int) -> str:
     """The skill against one null with the interval the verdict reads (`sensitivity.quoted_interval`: across
     replicas with 3 or more, else the pooled block bootstrap)."""
     pi = quoted_interval(res, n_rep)
-    return f"{fmt(pi.mean, '.2f')} [{fmt(pi.lo, '.2f')}, {fmt(pi.hi, '.2f')}]"
+    return f"{num(pi.mean, '.2f')} [{num(pi.lo, '.2f')}, {num(pi.hi, '.2f')}]"
 
 
 def beats(res, n_rep: int) -> str:
@@ -193,4 +193,4 @@ def stationarity_sentence(g) -> str:
 
 
 def mean_interval_text(m, lo, hi, fmt=".3g") -> str:
-    return f"{fmt(m, fmt)} [{fmt(lo, fmt)}, {fmt(hi, fmt)}]" if np.isfinite(lo) else fmt(m, fmt)
+    return f"{num(m, fmt)} [{num(lo, fmt)}, {num(hi, fmt)}]" if np.isfinite(lo) else num(m, fmt)

@@ -53,23 +53,25 @@ def test_inertial_number():
     assert inertial_number(2.0, 1e-3, 100.0, 2500.0) == pytest.approx(2e-3 / 0.2)
 
 
-def test_run_checks_on_the_smoke_run(smoke_run):
+@pytest.fixture(scope="module")
+def smoke_checks(smoke_run):
+    """run_checks of the smoke run, once for this module (it reads the contact dump for the overlaps)."""
     from compare.runs.checks import run_checks
     from compare.runs.run import open_run
+    return run_checks(open_run(smoke_run))
 
-    chk = run_checks(open_run(smoke_run))
+
+def test_run_checks_on_the_smoke_run(smoke_checks):
+    chk = smoke_checks
     assert 0 < chk["max_overlap_over_d"] < 0.2
     assert 0 < chk["max_overlap_over_own_d_contact_frames"] <= chk["max_overlap_over_d"] * 1.5
     rel = chk["steady_ring_omega_over_wall"]
     assert len(rel) == 6 and 0 < rel[0] < 1 and abs(rel[-1]) < rel[0]
 
 
-def test_checks_and_analysis_share_the_steady_profile_and_jammed_rings(smoke_run, smoke_analysis):
+def test_checks_and_analysis_share_the_steady_profile_and_jammed_rings(smoke_checks, smoke_analysis):
     """One steady profile (protocol.steady_profile of the rings table) and one 1 % rule for both consumers."""
-    from compare.runs.checks import run_checks
-    from compare.runs.run import open_run
-
-    chk = run_checks(open_run(smoke_run))
+    chk = smoke_checks
     np.testing.assert_allclose(chk["steady_ring_omega_over_wall"], smoke_analysis.steady["omega_norm"], rtol=1e-12)
     assert chk["steady_rings_below_1pct"] == smoke_analysis.obs["rings_jammed"]
     assert 0 < chk["inertial_number_inner"] < 0.1
@@ -87,11 +89,8 @@ def test_inertial_numbers_at_the_wall_and_per_ring():
     assert i_wall == pytest.approx(0.0205 * 0.5 / 0.001 * 1e-3 / 0.2)
 
 
-def test_run_checks_give_the_wall_inertial_number(smoke_run):
-    from compare.runs.checks import run_checks
-    from compare.runs.run import open_run
-
-    chk = run_checks(open_run(smoke_run))
+def test_run_checks_give_the_wall_inertial_number(smoke_checks):
+    chk = smoke_checks
     assert 0 < chk["inertial_number_wall"] < 0.5
     rings = chk["inertial_number_rings"]
     assert len(rings) == 6 and rings[0] is not None and rings[0] > 0
