@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
-from compare.commands._common import parse_fixed, read_csv_columns
+from compare.commands._common import parse_fixed_or_exit, read_csv_columns
 
 HELP = ("Fit the STZ model (lam, gamma, zeta, mu_over_sf) to ring displacements after a shear reversal, "
         "optionally with the normalised torque. The material is taken as prepared by steady shear in the "
@@ -32,26 +32,22 @@ def run(args) -> int:
     import stz
     from compare.models.stz_fit import PARAMS, FitData, FitError, fit, initial_estimates
 
-    try:
-        fixed = parse_fixed(args.fix, PARAMS)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    fixed = parse_fixed_or_exit(args.fix, PARAMS)
     disp = read_csv_columns(args.displacement, ["theta", "r", "u"])
     piv = disp.pivot_table(index="theta", columns="r", values="u")
     if piv.isna().any().any():
         print(f"error: {args.displacement}: every ring needs a value at every theta (a full grid)", file=sys.stderr)
         return 2
-    tq_tau = tq = None
+    tq_theta_acc = tq = None
     if args.torque:
         t = read_csv_columns(args.torque, ["theta", "torque_norm"]).sort_values("theta")
-        tq_tau = args.prep_theta + t["theta"].to_numpy()
+        tq_theta_acc = args.prep_theta + t["theta"].to_numpy()
         tq = t["torque_norm"].to_numpy()
     try:
         cell = stz.CouetteCell(r_in=args.r_in, r_out=args.r_out)
         data = FitData(cell=cell, segments=[-args.prep_theta, float(piv.index.max())], t_rev=args.prep_theta,
                        theta=piv.index.to_numpy(float), r=piv.columns.to_numpy(float), u=piv.to_numpy(float),
-                       torque_tau=tq_tau, torque_norm=tq, m0=0.0, stress_law=args.stress_law)
+                       torque_theta_acc=tq_theta_acc, torque_norm=tq, m0=0.0, stress_law=args.stress_law)
         if args.steady:
             st = read_csv_columns(args.steady, ["r", "omega_norm"])
             starts = initial_estimates(data, st["r"].to_numpy(), st["omega_norm"].to_numpy())

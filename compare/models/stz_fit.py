@@ -33,7 +33,7 @@ class FitData:
     t_rev: accumulated |Theta| at the start of the reversal; displacement data are measured from there.
     theta: (n_theta,) inner rotation since the reversal (rad, >= 0); r: (n_r,) ring radii (m);
     u: (n_theta, n_r) ring displacement r*phi since the reversal (m).
-    torque_tau, torque_norm: optional normalised torque (torque / steady torque, signed) at accumulated |Theta|.
+    torque_theta_acc, torque_norm: optional normalised torque (torque / steady torque, signed) at accumulated |Theta|.
     """
 
     cell: stz.CouetteCell
@@ -42,7 +42,7 @@ class FitData:
     theta: np.ndarray
     r: np.ndarray
     u: np.ndarray
-    torque_tau: np.ndarray | None = None
+    torque_theta_acc: np.ndarray | None = None
     torque_norm: np.ndarray | None = None
     m0: float = 0.0
     stress_law: str = "1/r"       # stz.Params.stress_law: "1/r", "1/r2" or "power" (with k)
@@ -62,11 +62,16 @@ class FitData:
             raise FitError("displacement data contain NaN or inf (an empty ring?); drop those rings first")
         if np.any((self.r <= self.cell.r_in) | (self.r >= self.cell.r_out)):
             raise FitError(f"ring radii must lie strictly inside the cell ({self.cell.r_in}, {self.cell.r_out}) m")
-        if self.torque_tau is not None:
-            self.torque_tau = np.asarray(self.torque_tau, float)
+        if self.torque_theta_acc is not None:
+            self.torque_theta_acc = np.asarray(self.torque_theta_acc, float)
             self.torque_norm = np.asarray(self.torque_norm, float)
             if not np.all(np.isfinite(self.torque_norm)):
                 raise FitError("torque data contain NaN or inf")
+
+    @property
+    def torque_tau(self) -> np.ndarray | None:
+        """Old name of torque_theta_acc, read by compare.models.contest until that file is renamed too."""
+        return self.torque_theta_acc
 
 
 @dataclass
@@ -87,34 +92,34 @@ def law_k(data: FitData) -> float | None:
     return {"1/r": 1.0, "1/r2": 2.0}.get(data.stress_law, data.k)
 
 
-def _taus(data: FitData, extra_tau=None):
+def _theta_acc(data: FitData, extra_theta_acc=None):
     """The accumulated |Theta| the model is sampled at (reversal, displacement frames, torque), sorted, and
     the order that sorts them."""
-    taus = [np.array([data.t_rev]), data.t_rev + data.theta]
-    if data.torque_tau is not None:
-        taus.append(data.torque_tau)
-    if extra_tau is not None:
-        taus.append(np.asarray(extra_tau, float))
-    tau_all = np.concatenate(taus)
-    order = np.argsort(tau_all, kind="stable")
-    return tau_all[order], order
+    parts = [np.array([data.t_rev]), data.t_rev + data.theta]
+    if data.torque_theta_acc is not None:
+        parts.append(data.torque_theta_acc)
+    if extra_theta_acc is not None:
+        parts.append(np.asarray(extra_theta_acc, float))
+    theta_acc = np.concatenate(parts)
+    order = np.argsort(theta_acc, kind="stable")
+    return theta_acc[order], order
 
 
 def choose_grid(values: dict, data: FitData, rtol: float):
     """The radial grid a fit holds fixed (stz.choose_grid at these parameters) and its estimated error."""
-    tau, _ = _taus(data)
-    return stz.choose_grid(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=tau,
+    theta_acc, _ = _theta_acc(data)
+    return stz.choose_grid(make_params(values, data), data.cell, m0=data.m0, segments=data.segments, tau=theta_acc,
                            radii=data.r, rtol=rtol)
 
 
-def predict(values: dict, data: FitData, rtol: float = 1e-5, radii=None, extra_tau=None, grid=None) -> Prediction:
+def predict(values: dict, data: FitData, rtol: float = 1e-5, radii=None, extra_theta_acc=None, grid=None) -> Prediction:
     """The model: STZ ring displacements after reversal and the normalised torque for parameter `values`.
     grid: a stz.GridSpec to hold fixed (a fit), or None for the solver's automatic grid."""
-    tau_sorted, order = _taus(data, extra_tau)
+    theta_acc, order = _theta_acc(data, extra_theta_acc)
     radii = data.r if radii is None else np.asarray(radii, float)
     kw = {} if grid is None else {"grid": grid}
     sol = stz.solve(make_params(values, data), data.cell, m0=data.m0, segments=data.segments,
-                    tau=tau_sorted, radii=radii, rtol=rtol, **kw)
+                    tau=theta_acc, radii=radii, rtol=rtol, **kw)
     inv = np.empty_like(order)
     inv[order] = np.arange(order.size)
     u = sol.u[inv]
@@ -124,7 +129,7 @@ def predict(values: dict, data: FitData, rtol: float = 1e-5, radii=None, extra_t
     if not np.isfinite(s_ref) or s_ref == 0:
         raise FitError(f"model gives no steady stress before the reversal for {values}")
     du = u[1:1 + n_th, : data.r.size] - u[0, : data.r.size]
-    tq = s_in[1 + n_th: 1 + n_th + data.torque_tau.size] / s_ref if data.torque_tau is not None else None
+    tq = s_in[1 + n_th: 1 + n_th + data.torque_theta_acc.size] / s_ref if data.torque_theta_acc is not None else None
     return Prediction(u=du, torque_norm=tq, s_in_steady=s_ref, solution=(sol, inv))
 
 
@@ -138,9 +143,8 @@ class FitResult:
     cost: float
     n_data: int
     sigma_u: float
-    sigma_torque: float | None
+    sigma_torque: float | None    # torque RMS residual (of steady), the noise scale of the torque
     ring_rms: np.ndarray          # displacement RMS residual per ring (m)
-    torque_rms: float | None
     r_f: float
     r_f_stderr: float
     starts: list
@@ -156,7 +160,7 @@ class FitResult:
         return cls(values={k: d[k] for k in PARAMS}, stderr={k: d[f"{k}_stderr"] for k in d["free"]},
                    corr=np.array(d["correlation"]["matrix"]), free=tuple(d["free"]), fixed=d["fixed"],
                    cost=d["cost"], n_data=d["n_data"], sigma_u=d["sigma_u"], sigma_torque=d["sigma_torque"],
-                   ring_rms=np.array(d["ring_rms_u"]), torque_rms=d["torque_rms"], r_f=d["r_f"],
+                   ring_rms=np.array(d["ring_rms_u"]), r_f=d["r_f"],
                    r_f_stderr=d["r_f_stderr"], starts=d["starts"], nfev=d["nfev"], wall_time_s=d["wall_time_s"],
                    message=d["message"], n_replicas=d.get("n_replicas", 1), grid=d.get("grid"))
 
@@ -168,7 +172,7 @@ class FitResult:
             "free": list(self.free), "fixed": self.fixed,
             "correlation": {"names": list(self.free), "matrix": np.round(self.corr, 6).tolist()},
             "sigma_u": self.sigma_u, "sigma_torque": self.sigma_torque,
-            "ring_rms_u": self.ring_rms.tolist(), "torque_rms": self.torque_rms,
+            "ring_rms_u": self.ring_rms.tolist(),
             "cost": self.cost, "n_data": self.n_data, "nfev": self.nfev,
             "wall_time_s": self.wall_time_s, "message": self.message,
             "starts": self.starts, "n_replicas": self.n_replicas, "grid": self.grid,
@@ -218,6 +222,62 @@ def _values(params: lmfit.Parameters) -> dict:
     return {p: float(params[p].value) for p in PARAMS}
 
 
+def _residuals(params, datas, scales, rtol, grid, n_data, nfev):
+    """Residuals of every data set, each scaled by its own noise (displacement, torque); a solver failure gives
+    a large constant so the minimiser keeps out of that region."""
+    nfev[0] += 1
+    parts = []
+    for d, sc in zip(datas, scales):
+        try:
+            pr = predict(_values(params), d, rtol=rtol, grid=grid[0])
+        except (stz.SolverError, FitError):
+            return np.full(n_data, 1e3)
+        parts.append(((pr.u - d.u) / sc["u"]).ravel())
+        if pr.torque_norm is not None:
+            parts.append((pr.torque_norm - d.torque_norm) / sc["t"])
+    res = np.concatenate(parts)
+    return np.where(np.isfinite(res), res, 1e3)
+
+
+def _noise(values, datas, rtol, grid):
+    """Per data set: displacement and torque RMS residuals, and the displacement RMS per ring."""
+    out = []
+    for d in datas:
+        pr = predict(values, d, rtol=rtol, grid=grid)
+        tq = None if pr.torque_norm is None else float(np.sqrt(np.mean((pr.torque_norm - d.torque_norm) ** 2)))
+        out.append((float(np.sqrt(np.mean((pr.u - d.u) ** 2))), tq, np.sqrt(np.mean((pr.u - d.u) ** 2, axis=0))))
+    return out
+
+
+def _grid_info(values, data, grid, rtol) -> dict:
+    """The held grid and its error at the optimum: the same solve on the automatic (error-controlled) grid."""
+    pr_auto = predict(values, data, rtol=rtol)
+    pr_held = predict(values, data, rtol=rtol, grid=grid)
+    scale_u = max(float(np.max(np.abs(pr_auto.u))), 1e-300)
+    return {"n_intervals": grid.n_intervals, "r_f": grid.r_f, "width": grid.width,
+            "err_space_at_choice": float(grid.err_space),
+            "u_diff_vs_auto_rel": float(np.max(np.abs(pr_held.u - pr_auto.u)) / scale_u)}
+
+
+def _log_covariance(best, free):
+    """lmfit's covariance of the log-parameters ((J^T J)^-1 scaled by the reduced chi-square) and correlations."""
+    order = [best.var_names.index(f"log_{p}") for p in free]
+    cov_log = np.array(best.covar)[np.ix_(order, order)]
+    se_log = np.sqrt(np.clip(np.diag(cov_log), 0, None))
+    return cov_log, cov_log / np.outer(se_log, se_log)
+
+
+def _count_data(datas, free) -> int:
+    if not datas:
+        raise FitError("no data to fit")
+    if not free:
+        raise FitError("no free parameter to fit")
+    n_data = sum(d.u.size + (d.torque_norm.size if d.torque_norm is not None else 0) for d in datas)
+    if n_data <= len(free):
+        raise FitError(f"{n_data} data points cannot determine {len(free)} parameters")
+    return n_data
+
+
 def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: dict | None = None,
         rtol: float = 1e-5, n_refine: int = 3, max_nfev: int = 200) -> FitResult:
     """Bounded least squares (lmfit, scipy's trf) in log-parameters from several starts; the best is kept.
@@ -230,51 +290,22 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
     """
     t0 = time.perf_counter()
     datas = list(data) if isinstance(data, list | tuple) else [data]
-    if not datas:
-        raise FitError("no data to fit")
     fixed = dict(fixed or {})
     free = tuple(p for p in free if p not in fixed)
-    if not free:
-        raise FitError("no free parameter to fit")
-    n_data = sum(d.u.size + (d.torque_norm.size if d.torque_norm is not None else 0) for d in datas)
-    if n_data <= len(free):
-        raise FitError(f"{n_data} data points cannot determine {len(free)} parameters")
+    n_data = _count_data(datas, free)
     # pass-1 scales: displacement by its range, torque by 1 (it is normalised)
     scales = [{"u": max(np.ptp(d.u), 1e-12) * 0.01, "t": 0.05} for d in datas]
     nfev = [0]
-
     grid = [None]                # held fixed inside a minimisation: the model stays smooth in the parameters
 
-    def residuals(params):
-        nfev[0] += 1
-        parts = []
-        for d, sc in zip(datas, scales):
-            try:
-                pr = predict(_values(params), d, rtol=rtol, grid=grid[0])
-            except (stz.SolverError, FitError):
-                return np.full(n_data, 1e3)  # keeps the minimiser out of a region the solver cannot handle
-            parts.append(((pr.u - d.u) / sc["u"]).ravel())
-            if pr.torque_norm is not None:
-                parts.append((pr.torque_norm - d.torque_norm) / sc["t"])
-        res = np.concatenate(parts)
-        return np.where(np.isfinite(res), res, 1e3)
-
     def minimise(params):
-        return lmfit.minimize(residuals, params, method="least_squares", diff_step=1e-4, max_nfev=max_nfev)
-
-    def noise(values):
-        """Per replica: displacement and torque RMS residuals, and the displacement RMS per ring."""
-        out = []
-        for d in datas:
-            pr = predict(values, d, rtol=rtol, grid=grid[0])
-            tq = None if pr.torque_norm is None else float(np.sqrt(np.mean((pr.torque_norm - d.torque_norm) ** 2)))
-            out.append((float(np.sqrt(np.mean((pr.u - d.u) ** 2))), tq, np.sqrt(np.mean((pr.u - d.u) ** 2, axis=0))))
-        return out
+        return lmfit.minimize(_residuals, params, method="least_squares", diff_step=1e-4, max_nfev=max_nfev,
+                              args=(datas, scales, rtol, grid, n_data, nfev))
 
     tried = []
     for st in starts:
         ps = parameters(st, free, fixed)
-        r = residuals(ps)
+        r = _residuals(ps, datas, scales, rtol, grid, n_data, nfev)
         tried.append((0.5 * float(r @ r), ps, _values(ps)))
     tried.sort(key=lambda t: t[0])
     grid[0], _ = choose_grid(tried[0][2], datas[0], rtol)      # from the best start (issue: smooth model)
@@ -282,7 +313,7 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
     # the grid's r_f zone belongs to the parameters it was chosen for: choose again at the pass-1 optimum
     grid[0], _ = choose_grid(_values(best.params), datas[0], rtol)
     # pass 2: per-set noise from pass-1 residuals, then refit from the optimum
-    for sc, (sig_u, sig_t, _) in zip(scales, noise(_values(best.params))):
+    for sc, (sig_u, sig_t, _) in zip(scales, _noise(_values(best.params), datas, rtol, grid[0])):
         sc["u"] = max(sig_u, 1e-15)
         if sig_t is not None:
             sc["t"] = max(sig_t, 1e-12)
@@ -293,30 +324,18 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
         raise FitError("singular Jacobian at the optimum: a parameter is not determined by the data; "
                        "fix it with --fix")
     values = _values(best.params)
-    names = [f"log_{p}" for p in free]
-    order = [best.var_names.index(n) for n in names]
-    cov_log = np.array(best.covar)[np.ix_(order, order)]   # lmfit: (J^T J)^-1 scaled by the reduced chi-square
-    se_log = np.sqrt(np.clip(np.diag(cov_log), 0, None))
-    corr = cov_log / np.outer(se_log, se_log)
-    stderr = {p: float(best.params[p].stderr) for p in free}
-    final = noise(values)
-    sig_u = float(np.sqrt(np.mean([n[0] ** 2 for n in final])))
+    cov_log, corr = _log_covariance(best, free)
+    final = _noise(values, datas, rtol, grid[0])
     tq = [n[1] for n in final if n[1] is not None]
-    sig_t = float(np.sqrt(np.mean(np.square(tq)))) if tq else None
-    ring_rms = np.sqrt(np.mean([n[2] ** 2 for n in final], axis=0))
     r_f, r_f_se = _r_f_with_error(values, datas[0], free, cov_log)
-    # the error of the held grid at the optimum: the same solve on the automatic (error-controlled) grid
-    pr_auto = predict(values, datas[0], rtol=rtol)
-    pr_held = predict(values, datas[0], rtol=rtol, grid=grid[0])
-    scale_u = max(float(np.max(np.abs(pr_auto.u))), 1e-300)
-    grid_info = {"n_intervals": grid[0].n_intervals, "r_f": grid[0].r_f, "width": grid[0].width,
-                 "err_space_at_choice": float(grid[0].err_space),
-                 "u_diff_vs_auto_rel": float(np.max(np.abs(pr_held.u - pr_auto.u)) / scale_u)}
-    return FitResult(values=values, stderr=stderr, corr=corr, free=free, fixed=fixed,
-                     cost=0.5 * float(best.chisqr), n_data=n_data, sigma_u=sig_u, sigma_torque=sig_t,
-                     ring_rms=ring_rms, torque_rms=sig_t, r_f=r_f, r_f_stderr=r_f_se,
+    return FitResult(values=values, stderr={p: float(best.params[p].stderr) for p in free}, corr=corr, free=free,
+                     fixed=fixed, cost=0.5 * float(best.chisqr), n_data=n_data,
+                     sigma_u=float(np.sqrt(np.mean([n[0] ** 2 for n in final]))),
+                     sigma_torque=float(np.sqrt(np.mean(np.square(tq)))) if tq else None,
+                     ring_rms=np.sqrt(np.mean([n[2] ** 2 for n in final], axis=0)), r_f=r_f, r_f_stderr=r_f_se,
                      starts=[t[2] for t in tried], nfev=nfev[0], wall_time_s=time.perf_counter() - t0,
-                     message=str(best.message), n_replicas=len(datas), grid=grid_info)
+                     message=str(best.message), n_replicas=len(datas),
+                     grid=_grid_info(values, datas[0], grid[0], rtol))
 
 
 def chi2(values: dict, datas: list[FitData], sigma_u: float, sigma_t: float | None, rtol: float = 1e-5) -> float:
@@ -331,17 +350,17 @@ def chi2(values: dict, datas: list[FitData], sigma_u: float, sigma_t: float | No
     return out
 
 
-def r_f_of(values: dict, data: FitData) -> float:
+def fitted_yield_radius(values: dict, data: FitData) -> float:
     """Yield radius of the fitted model in steady flow before the reversal: s_in g(r_f) = 1 (stz.steady)."""
     return float(stz.steady.r_f_of(predict(values, data).s_in_steady, make_params(values, data), data.cell))
 
 
 def _r_f_with_error(values, data, free, cov_log):
-    r_f = r_f_of(values, data)
+    r_f = fitted_yield_radius(values, data)
     grad = np.empty(len(free))
     for i, p in enumerate(free):
         h = 1e-3
         v = dict(values)
         v[p] = values[p] * np.exp(h)
-        grad[i] = (r_f_of(v, data) - r_f) / h
+        grad[i] = (fitted_yield_radius(v, data) - r_f) / h
     return r_f, float(np.sqrt(max(grad @ cov_log @ grad, 0.0)))
