@@ -166,5 +166,5 @@ def test_a_lid_that_never_reaches_the_bed_marks_the_run_failed(tmp_path):
     with pytest.raises(RunError, match=r"servo lid did not hold P = 50 Pa: .* was \d+\.\d% off") as e:
         ensure_run(sc, tmp_path, ranks=1, **QUIET)
     assert float(str(e.value).split("% off")[0].split()[-1]) > 10
-    run = next(tmp_path.glob("smoke_lid_short/*"))
+    run = next(tmp_path.glob("smoke_lid_short/smoke_lid_short-*"))
     assert not (run / "DONE").exists() and json.loads((run / "meta.json").read_text())["status"] == "failed"

@@ -156,7 +156,7 @@ def test_two_replicas_are_two_finished_runs_that_differ_only_in_seeds(smoke_repl
     # different realisations: the torque series are not the same numbers
     ta, tb = (np.loadtxt(p / "torque.txt") for p in (a, b))
     assert ta.shape == tb.shape and not np.allclose(ta[:, 3], tb[:, 3])
-    assert "replica 2 of 2" in (b / "scene.toml").read_text()
+    assert "replica 2 of the scene below" in (b / "scene.toml").read_text()
 
 
 def test_replicas_are_reused_when_finished(smoke_replicas):
