@@ -44,18 +44,26 @@ FIT_VERSION = 2   # 2: lmfit, grid held fixed, joint fits
 
 
 class Timer:
-    """Wall time per stage: `with timer("fit"): ...` adds to stages["fit"]."""
+    """Wall time per stage: `with timer("fit"): ...` adds to stages["fit"]. With `say` (a callable taking a
+    line), each stage also says when it starts and how long it took, so a long analysis is not silent."""
 
-    def __init__(self):
+    def __init__(self, say=None):
         self.stages: dict[str, float] = {}
+        self.say = say
 
     @contextmanager
-    def __call__(self, name):
+    def __call__(self, name, about: str = ""):
+        what = f"{name} ({about})" if about else name
+        if self.say:
+            self.say(f"[pipeline] {what} ...")
         t0 = time.perf_counter()
         try:
             yield
         finally:
-            self.stages[name] = self.stages.get(name, 0.0) + time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            self.stages[name] = self.stages.get(name, 0.0) + dt
+            if self.say:
+                self.say(f"[pipeline] {what}: {dt:.1f} s")
 
 
 def _label(meta: dict) -> str:
@@ -118,11 +126,12 @@ def cached_checks(run, proto: protocol.Protocol | None = None) -> dict:
 
 def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalysis:
     meta = run.meta
+    run_name = meta["scene"]["name"]
     proto = protocol.protocol_of(meta)        # once per run: the checks, tables and analysis share it
-    with timer("checks"):
+    with timer("checks", run_name):
         checks = {**meta.get("checks", {}), **cached_checks(run, proto)}
     cell = protocol.stz_cell(meta)
-    with timer("tables"):
+    with timer("tables", run_name):
         tb = load_tables(run, n_rings, proto)
     steady = protocol.steady_profile(tb["rings"], meta, proto)
     data = analysis.fit_data(meta, tb["disp"], tb["torque"], proto, cell)
@@ -130,28 +139,34 @@ def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalys
                      rings=tb["rings"], steady=steady, disp=tb["disp"], torque=tb["torque"], fabric=tb["fabric"],
                      stress=tb["stress"], checks=checks, data=data,
                      obs=analysis.observations(tb["rings"], tb["torque"], meta, proto, steady))
-    with timer("fit"):
+    with timer("fit", run_name):
         starts = initial_estimates(data, steady["r_mid"].to_numpy(), steady["omega_norm"].to_numpy())
         try:
             fit_res = cached_fit([data], starts, Path(run.path) / "analysis" / "fit", fit_options)
         except FitError as exc:
             raise FitError(f"{run.path}: {exc}") from exc
-    with timer("model curves"):
+    with timer("model curves", run_name):
         ra = dataclasses.replace(ra, fit=fit_res, curves=analysis.model_curves(fit_res.values, data, proto, data.r))
-    with timer("m vs fabric"):
+    with timer("m vs fabric", run_name):
         ra = dataclasses.replace(ra, m_track=m_tracking(ra))
     return dataclasses.replace(ra, stress_law=stress_law_check(ra))
 
 
+def report_name(name: str) -> str:
+    """The report folder's name for `name`: a set's or a scene's name; a scene file's path gives its stem."""
+    return Path(name).stem if name.endswith(".toml") else name
+
+
 def run_pipeline(name: str, runs_root="runs", ranks=None, launcher=None, jobs=None, n_rings=6,
-                 out: str | None = None, fit_options: dict | None = None) -> Path:
-    """`make dem`: ensure the DEM runs of scene set `name`, then analyse them and write the report."""
+                 out: str | None = None, fit_options: dict | None = None, say=None) -> Path:
+    """`make dem`: ensure the DEM runs of scene set `name`, then analyse them and write the report.
+    say: callable for one-line progress of the analysis stages (None: quiet)."""
     import dem_inputs
 
-    timer = Timer()
+    timer = Timer(say)
     with timer("DEM"):
         run_dirs = dem_inputs.ensure_runs(name, runs_root=runs_root, ranks=ranks, launcher=launcher, jobs=jobs)
-    out_dir = Path(out) if out else Path(runs_root) / "report" / name
+    out_dir = Path(out) if out else Path(runs_root) / "report" / report_name(name)
     return build_report(run_dirs, name, out_dir, n_rings=n_rings, fit_options=fit_options, timer=timer,
                         bench_dir=Path(runs_root) / "bench")
 
@@ -195,24 +210,24 @@ def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options:
     g = replicas.summarize(g)
     joint = None
     if g.n >= 2:
-        with timer("joint fit"):
+        with timer("joint fit", g.name):
             starts = [ra.fit.values for ra in g.runs]      # every replica's own optimum is a start
             try:
                 joint = cached_fit([ra.data for ra in g.runs], starts, cache_dir / g.name, fit_options)
             except FitError as exc:
                 raise FitError(f"joint fit of {g.name} ({g.n} replicas): {exc}") from exc
     fit0 = joint or g.first.fit
-    with timer("model curves"):
+    with timer("model curves", g.name):
         curves = analysis.model_curves(fit0.values, g.first.data, g.first.proto, g.first.data.r)
     g = dataclasses.replace(g, joint=joint, curves=curves)
-    with timer("m vs fabric"):
+    with timer("m vs fabric", g.name):
         g = replicas.skill(g, n_boot=n_boot)
     if g.skill is not None:
-        with timer("sensitivity"):
+        with timer("sensitivity", g.name):
             g = dataclasses.replace(g, sensitivity=sensitivity_table(list(g.runs)))
-    with timer("stress-law fits"):
+    with timer("stress-law fits", g.name):
         g = dataclasses.replace(g, stress_fits=stress_law_fits(g, cache_dir / g.name, fit_options))
-    with timer("STZ vs NGF"):
+    with timer("STZ vs NGF", g.name):
         model_runs = tuple(contest.compare_run(ra) for ra in g.runs)
         return dataclasses.replace(g, model_runs=model_runs, models=contest.compare_group(list(g.runs),
                                                                                           list(model_runs)))

@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"{p['total_steps']} steps, dt={p['dt']:.3g} s")
     except (RunError, SceneError, SubmitError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 1
+        return 2
     return 0
 
 

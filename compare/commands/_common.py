@@ -119,7 +119,7 @@ def emit(df, out: str) -> int:
 
 
 def guarded(fn):
-    """Run a command body; known input errors become one line on stderr and exit code 1."""
+    """Run a command body; known input errors become one line on stderr and exit code 2 (as argparse's)."""
     from compare.io.errors import DumpFormatError
     from compare.runs.run import RunError
 
@@ -129,7 +129,7 @@ def guarded(fn):
             return fn(args)
         except (DumpFormatError, RunError, FileNotFoundError, ValueError) as e:
             print(f"error: {e}", file=sys.stderr)
-            return 1
+            return 2
     return wrapper
 
 

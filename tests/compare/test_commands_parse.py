@@ -67,12 +67,12 @@ def test_fabric_stress_displacement_torque(files):
 
 
 def test_errors_are_one_clear_line(files, capsys):
-    assert main(["fabric", str(files / "c.txt"), "--columns", "pos,id", "--r-in", "1", "--r-out", "2"]) == 1
+    assert main(["fabric", str(files / "c.txt"), "--columns", "pos,id", "--r-in", "1", "--r-out", "2"]) == 2
     err = capsys.readouterr().err
     assert "c.txt" in err and "timestep 0" in err and "Traceback" not in err
-    assert main(["rings", str(files / "p.bin"), "--r-in", "1", "--r-out", "2"]) == 1
+    assert main(["rings", str(files / "p.bin"), "--r-in", "1", "--r-out", "2"]) == 2
     assert "give columns" in capsys.readouterr().err
-    assert main(["rings", str(files / "nope*.txt"), "--r-in", "1", "--r-out", "2"]) == 1
+    assert main(["rings", str(files / "nope*.txt"), "--r-in", "1", "--r-out", "2"]) == 2
 
 
 def test_run_dir_takes_geometry_from_meta(files, tmp_path):
@@ -88,7 +88,7 @@ def test_run_dir_takes_geometry_from_meta(files, tmp_path):
     np.testing.assert_allclose(pd.read_csv(out)["omega"], [3, 2, 1, 3, 2, 1], rtol=1e-12)
     assert list((root / "analysis" / "tables").glob("rings-*.npz"))
     (root / "DONE").unlink()
-    assert main(["rings", "--run", str(root), "--out", str(out)]) == 1
+    assert main(["rings", "--run", str(root), "--out", str(out)]) == 2
 
 
 def test_run_dir_for_every_command(files, tmp_path):

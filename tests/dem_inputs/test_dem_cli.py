@@ -21,7 +21,7 @@ def test_deck_writes_a_file(tmp_path):
 
 
 def test_unknown_name_is_a_clear_error(capsys):
-    assert main(["run", "no_such_scene", "--runs", "/nonexistent"]) == 1
+    assert main(["run", "no_such_scene", "--runs", "/nonexistent"]) == 2
     err = capsys.readouterr().err
     assert "'no_such_scene' is neither a scene set" in err and "default" in err
 
@@ -30,7 +30,7 @@ def test_bad_scene_file_error_names_the_key(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text((__import__("dem_inputs.scene", fromlist=["x"]).SCENES_DIR / "smoke.toml").read_text()
                    .replace("gap = 0.010", "gap = -0.010"))
-    assert main(["deck", str(bad)]) == 1
+    assert main(["deck", str(bad)]) == 2
     assert "geometry.gap = -0.01 must be > 0" in capsys.readouterr().err
 
 

@@ -58,7 +58,7 @@ def test_cli_dry_run_prints_and_unknown_set_fails(tmp_path, capsys):
                  "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "#SBATCH --array=0-1" in out and not (tmp_path / "slurm").exists()     # nothing written
-    assert main(["submit", "no_such_set", "--scheduler", "slurm", "--dry-run"]) == 1
+    assert main(["submit", "no_such_set", "--scheduler", "slurm", "--dry-run"]) == 2
     assert "neither a scene set" in capsys.readouterr().err
 
 
