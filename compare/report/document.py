@@ -20,12 +20,8 @@ from compare.report.sections_models import (
     section_stages,
     section_stress_law,
 )
-from compare.report.sections_runs import (
-    section_dem_runs,
-    section_fit,
-    section_observations,
-    section_verdict,
-)
+from compare.report.sections_runs import section_dem_runs, section_fit, section_observations
+from compare.report.verdict import section_verdict
 
 
 def write(out_dir: Path, name: str, groups, figs: dict, solver_tab, dem_tab, stages: dict, bench_dir: Path,

@@ -6,67 +6,17 @@ import numpy as np
 from compare.models.stz_fit import PAPER
 from compare.runs.checks import replica_table
 from compare.study import replicas
-from compare.study.sensitivity import conclusion
 from compare.report.text import (
-    beats,
     Doc,
     failing_text,
     num,
     interval_text,
-    method_text,
     plus_minus,
     png_of,
     profile_drift,
     ReportInputs,
     ring_text,
-    skill_interval_text,
-    stationarity_sentence,
-    stationarity_warning,
 )
-
-
-def section_verdict(doc: Doc, inputs: ReportInputs):
-    doc.h(2, "Verdict")
-    for g in inputs.groups:
-        warning = stationarity_warning(g)
-        if warning:
-            doc.warn(warning)
-        fit = g.joint or g.runs[0].fit
-        kind = f"joint fit over {g.n} replicas" if g.joint else "fit of the single run"
-        s1 = (f"{g.label}: the STZ model fits the ring displacements after the reversal and the torque with "
-              f"lambda = {interval_text(g, 'lam')}, gamma = {interval_text(g, 'gamma')}, "
-              f"zeta = {interval_text(g, 'zeta')}, "
-              f"mu/s_f = {interval_text(g, 'mu_over_sf')} (mean of the per-replica fits [95 % interval]; {kind}: "
-              f"lambda {num(fit.values['lam'])}, r_f = {num(1e3 * fit.r_f)} mm = {num(fit.r_f / g.runs[0].cell.r_in)} "
-              f"r_in), leaving a displacement rms of {interval_text(g, 'displacement rms (d)', '.2g')} d.")
-        if g.skill is not None:
-            res = g.skill.results
-            n = g.skill.n_rep
-            parts = [f"{name}: {skill_interval_text(r, n)} (STZ {beats(r, n)})" for name, r in res.items()]
-            lf = g.skill_lam_fabric.results if g.skill_lam_fabric else {}
-            s2 = ("Against null models on the same (ring, frame) points after the reversal, the skill "
-                  "1 - MSE_STZ/MSE_null of m_STZ in tracking m_DEM = a_rt/a* is " + "; ".join(parts) +
-                  (f"; with lambda fitted to the fabric ({interval_text(g, 'lambda from fabric')}, one fitted number "
-                   "like the relax null's strain scale) it is " +
-                   "; ".join(f"{k}: {skill_interval_text(r, n)}" for k, r in lf.items()) if lf else "") + ".")
-            if g.sensitivity is not None and len(g.sensitivity):
-                s2 += " " + conclusion(g.sensitivity)
-        else:
-            s2 = "m against fabric: no contact dumps (or too few frames) in this scene, so no verdict."
-        s3 = (f"The steady shear stress falls as r^-k with k = {interval_text(g, 'stress exponent k', '.2f')} "
-              "(2 is torque balance with a bottom that carries no torque; eq. 15 assumes 1)"
-              if "stress exponent k" in g.summary else "No contact stress measured")
-        best = [r for r in (g.stress_fits or []) if r.get("delta_aic") == 0]
-        if best:
-            others = ", ".join(f"{r['law']} +{r['delta_aic']:.3g}" for r in g.stress_fits
-                               if r.get("delta_aic") not in (None, 0))
-            s3 += f"; of the STZ fits with 1/r, 1/r^2 and the measured law, the AIC prefers {best[0]['law']} ({others})"
-        s3 += "."
-        doc.p(" ".join([s1, s2, s3, stationarity_sentence(g)]))
-        doc.p(f"What the numbers rest on: {method_text(g)}. What would change them: more replicas narrow the "
-              "intervals (they scale as 1/sqrt(n)); a longer reversal phase gives the relax null and the model more "
-              "frames to separate; the sensitivity table below shows whether the m verdict depends on the ring "
-              "count, the fabric weighting, the wall contacts or the a* rule.")
 
 
 def section_dem_runs(doc: Doc, inputs: ReportInputs):

@@ -38,6 +38,12 @@ def test_report_files(smoke_run, tmp_path):
     text = md.read_text()
     assert "Fitted STZ parameters" in text and "Does m track the contact anisotropy?" in text
     assert html.read_text().count("data:image/png;base64,") == 7
+    # The Verdict opens with the table at a glance: one row per question, the answer, the number, what it rests on
+    verdict = text.split("## Verdict\n\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    assert verdict[0] == "| question | answer | number [95 % interval] | rests on |"
+    questions = [row.split(" | ")[0].lstrip("| ") for row in verdict[2:]]
+    assert len(questions) == 6 and [q.split()[0] for q in questions[3:]] == ["which", "is", "STZ"], questions
+    assert all(row.count(" | ") == 3 for row in verdict[2:])
     for name in ("fig1_ring_omega", "fig2_displacement", "fig3_torque", "fig4_m_fabric", "fig5_error_cost",
                  "fig6_stress", "fig7_stz_vs_ngf"):
         assert (tmp_path / "report" / "figures" / f"{name}.png").stat().st_size > 1000

@@ -1,0 +1,135 @@
+"""The report's Verdict: a table a reader takes in at a glance (the question, the answer in a word or two, the
+number with its 95 % interval, what it rests on), then the paragraph that says it in full."""
+from __future__ import annotations
+
+import numpy as np
+
+from compare.report.text import (
+    Doc,
+    ReportInputs,
+    beats,
+    interval_text,
+    method_text,
+    num,
+    profile_drift,
+    skill_interval_text,
+    stationarity_sentence,
+    stationarity_warning,
+)
+from compare.study import replicas
+from compare.study.sensitivity import conclusion
+
+HEADER = ["question", "answer", "number [95 % interval]", "rests on"]
+# beats(): STZ against a null -> the table's answer to "does STZ track the fabric better than that null?"
+ANSWER = {"better": "yes", "worse": "no (the null is better)", "not distinguishable": "undecided (as good)"}
+
+
+def _m_rows(g) -> list[list[str]]:
+    if g.skill is None:
+        return [["does m track the fabric?", "not measured", "–", "no contact dumps after the reversal"]]
+    sk = g.skill
+    frames = f"{g.n} replicas x {int(np.mean(sk.n_frames)):d} frames x {sk.n_rings} rings after the reversal"
+    rows = []
+    for name, res in sk.results.items():
+        rows.append([f"does STZ's m track the fabric better than the {name} null?", ANSWER[beats(res, sk.n_rep)],
+                     f"skill {skill_interval_text(res, sk.n_rep)}", frames])
+    return rows
+
+
+def _law_row(g) -> list[str]:
+    best = [r for r in (g.stress_fits or []) if r.get("delta_aic") == 0]
+    k = interval_text(g, "stress exponent k", ".2f")
+    if not best:
+        return ["which stress law?", "not compared", f"k = {k}" if "stress exponent k" in g.summary else "–",
+                "no contact stress" if "stress exponent k" not in g.summary else "STZ fits failed"]
+    others = ", ".join(f"{r['law']} +{r['delta_aic']:.3g}" for r in g.stress_fits
+                       if r.get("delta_aic") not in (None, 0))
+    return ["which stress law do the data prefer?", best[0]["law"], f"k = {k}; delta AIC {others}",
+            f"contact stress of {g.n} replicas; STZ fits with each law"]
+
+
+def _steady_row(g) -> list[str]:
+    st = replicas.stationarity(g)
+    if st.get("stationary") is None:
+        return ["is the preparation steady?", "not tested", "–", str(st.get("why", ""))]
+    if st["stationary"] is False:
+        answer = "no (drift)"
+    elif st.get("within_margin") is None:
+        answer = "no drift seen"
+    else:
+        answer = (f"yes, within {100 * st['margin']:.0f} %" if st["within_margin"]
+                  else f"no drift seen; within {100 * st['margin']:.0f} % not shown")
+    how = f"{g.n} replicas" if st["test"] == "replicas" else "1 run (within-run test)"
+    return ["is the preparation steady?", answer, profile_drift(st) + " (90 %)" if st.get("profile_drift") else "–",
+            f"{how}: drift between the preparation's last two quarters, every flowing ring and the profile"]
+
+
+def _contest_row(g) -> list[str]:
+    tab = g.models
+    if tab is None or not len(tab):
+        return ["STZ or NGF?", "not compared", "–", "–"]
+    picks = {"steady chi2 (pooled)": "steady profile", "torque rms error after reversal (normalised)":
+             "reversal torque"}
+    parts, nums = [], []
+    for q, what in picks.items():
+        row = tab[tab["quantity"] == q]
+        if len(row):
+            r = row.iloc[0]
+            parts.append(f"{str(r['better']).split()[0].upper()} on the {what}")
+            nums.append(f"{what}: STZ {num(r['stz'])}, NGF {num(r['ngf'])}")
+    return ["STZ or NGF: which is closer to the DEM?", "; ".join(parts) or "–", "; ".join(nums),
+            f"{g.n} replicas; each model fitted to different data (see 'STZ against NGF')"]
+
+
+def glance_rows(g) -> list[list[str]]:
+    """The Verdict table's rows for one group of replicas (pure: reads the group, writes nothing)."""
+    return _m_rows(g) + [_law_row(g), _steady_row(g), _contest_row(g)]
+
+
+def _paragraph(g) -> str:
+    fit = g.joint or g.runs[0].fit
+    kind = f"joint fit over {g.n} replicas" if g.joint else "fit of the single run"
+    s1 = (f"{g.label}: the STZ model fits the ring displacements after the reversal and the torque with "
+          f"lambda = {interval_text(g, 'lam')}, gamma = {interval_text(g, 'gamma')}, "
+          f"zeta = {interval_text(g, 'zeta')}, "
+          f"mu/s_f = {interval_text(g, 'mu_over_sf')} (mean of the per-replica fits [95 % interval]; {kind}: "
+          f"lambda {num(fit.values['lam'])}, r_f = {num(1e3 * fit.r_f)} mm = {num(fit.r_f / g.runs[0].cell.r_in)} "
+          f"r_in), leaving a displacement rms of {interval_text(g, 'displacement rms (d)', '.2g')} d.")
+    if g.skill is not None:
+        res, n = g.skill.results, g.skill.n_rep
+        parts = [f"{name}: {skill_interval_text(r, n)} (STZ {beats(r, n)})" for name, r in res.items()]
+        lf = g.skill_lam_fabric.results if g.skill_lam_fabric else {}
+        s2 = ("Against null models on the same (ring, frame) points after the reversal, the skill "
+              "1 - MSE_STZ/MSE_null of m_STZ in tracking m_DEM = a_rt/a* is " + "; ".join(parts) +
+              (f"; with lambda fitted to the fabric ({interval_text(g, 'lambda from fabric')}, one fitted number "
+               "like the relax null's strain scale) it is " +
+               "; ".join(f"{k}: {skill_interval_text(r, n)}" for k, r in lf.items()) if lf else "") + ".")
+        if g.sensitivity is not None and len(g.sensitivity):
+            s2 += " " + conclusion(g.sensitivity)
+    else:
+        s2 = "m against fabric: no contact dumps (or too few frames) in this scene, so no verdict."
+    s3 = (f"The steady shear stress falls as r^-k with k = {interval_text(g, 'stress exponent k', '.2f')} "
+          "(2 is torque balance with a bottom that carries no torque; eq. 15 assumes 1)"
+          if "stress exponent k" in g.summary else "No contact stress measured")
+    best = [r for r in (g.stress_fits or []) if r.get("delta_aic") == 0]
+    if best:
+        others = ", ".join(f"{r['law']} +{r['delta_aic']:.3g}" for r in g.stress_fits
+                           if r.get("delta_aic") not in (None, 0))
+        s3 += f"; of the STZ fits with 1/r, 1/r^2 and the measured law, the AIC prefers {best[0]['law']} ({others})"
+    return " ".join([s1, s2, s3 + ".", stationarity_sentence(g)])
+
+
+def section_verdict(doc: Doc, inputs: ReportInputs):
+    doc.h(2, "Verdict")
+    rows = [[f"{g.label}: {r[0]}" if len(inputs.groups) > 1 else r[0], *r[1:]]
+            for g in inputs.groups for r in glance_rows(g)]
+    doc.table(HEADER, rows)
+    for g in inputs.groups:
+        warning = stationarity_warning(g)
+        if warning:
+            doc.warn(warning)
+        doc.p(_paragraph(g))
+        doc.p(f"What the numbers rest on: {method_text(g)}. What would change them: more replicas narrow the "
+              "intervals (they scale as 1/sqrt(n)); a longer reversal phase gives the relax null and the model more "
+              "frames to separate; the sensitivity table below shows whether the m verdict depends on the ring "
+              "count, the fabric weighting, the wall contacts or the a* rule.")
