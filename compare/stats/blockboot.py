@@ -1,23 +1,29 @@
 """Circular block bootstrap for serially correlated frame series, its automatic block length, and an effective
-sample size. Pure functions (numpy only).
+sample size. Pure functions.
 
 Consecutive dump frames are strongly correlated: resampling frames one by one treats them as independent and
 gives intervals that are too narrow. The circular block bootstrap (Politis & Romano 1992) resamples blocks
 of ``b`` consecutive frames, wrapping round the end so that every frame is equally likely; ``b`` comes from
 the autocorrelation of the series by the automatic rule of Politis & White (2004, Econometric Reviews 23, 53)
-with the correction of Patton, Politis & White (2009, ibid. 28, 372):
+with the correction of Patton, Politis & White (2009, ibid. 28, 372), as `arch.bootstrap.optimal_block_length`
+implements it:
 
     b_opt = (2 G^2 / D)^(1/3) n^(1/3),  G = sum_k lam(k/M) |k| R(k),  D = (4/3) (sum_k lam(k/M) R(k))^2,
 
 with R the sample autocovariance, lam the flat-top lag window (1 up to 1/2, then linearly to 0 at 1) and
-M = 2 m_hat, m_hat the first lag after which K_N = max(5, sqrt(log10 n)) autocorrelations in a row are inside
-+-2 sqrt(log10 n / n).
+M = 2 m_hat from the first lag after which K_N autocorrelations in a row are insignificant.
+(The hand-written estimate this replaced allowed M = 0 and capped and normalised differently: on 19 frames of
+AR(1) 0.7 it gave 3.4 frames where arch gives 1.1.) The effective sample size keeps its own flat-top
+long-run variance (`_lag_sums`; arch has none).
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from arch.bootstrap import optimal_block_length
+
+MIN_FRAMES_PW = 11      # arch's optimal_block_length needs 11 frames
 
 
 def _series(x, name: str = "series", min_len: int = 2) -> np.ndarray:
@@ -82,17 +88,19 @@ def _lag_sums(x) -> tuple[float, float, float, int]:
 def block_length(x) -> float:
     """Politis-White automatic block length for the circular block bootstrap of the mean of x (frames).
 
-    In [1, min(3 sqrt(n), n / 3)]; 1 for a series without autocorrelation or without variance.
+    arch's `optimal_block_length` (the published algorithm with the Patton-Politis-White correction: its own
+    bandwidth M >= 1, cap and normalisation), column "circular". At least 1; 1 for a series without variance.
+    Below MIN_FRAMES_PW frames (arch's minimum for the autocorrelation scan) n^(1/3) frames, the rate the
+    rule has in n.
     """
     a = _series(x, "block_length")
     n = a.size
-    r0, g0, G, _ = _lag_sums(a)
-    b_max = max(1.0, math.ceil(min(3.0 * math.sqrt(n), n / 3.0)))
-    if r0 == 0.0 or g0 <= 0.0:
+    if not np.ptp(a) > 0.0:
         return 1.0
-    d_cb = 4.0 / 3.0 * g0 ** 2
-    b = (2.0 * G ** 2 / d_cb) ** (1.0 / 3.0) * n ** (1.0 / 3.0)
-    return float(min(max(b, 1.0), b_max))
+    if n < MIN_FRAMES_PW:
+        return float(max(1.0, n ** (1.0 / 3.0)))
+    b = float(optimal_block_length(a)["circular"].iloc[0])
+    return max(b, 1.0) if math.isfinite(b) else 1.0
 
 
 def effective_sample_size(x) -> float:

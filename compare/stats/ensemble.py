@@ -14,6 +14,7 @@ beyond the scatter". The methods and their coverage are in docs/statistics.md:
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 
@@ -87,11 +88,10 @@ def _level(level) -> float:
 
 
 def t_interval(x: np.ndarray, level: float) -> tuple[float, float]:
-    """Student-t interval of the mean: mean +- t_{n-1} s / sqrt(n) (exact for normal replicas)."""
-    n = x.size
-    half = stats.t.ppf(0.5 * (1.0 + level), n - 1) * x.std(ddof=1) / math.sqrt(n)
-    m = float(x.mean())
-    return m - half, m + half
+    """Student-t interval of the mean: mean +- t_{n-1} s / sqrt(n) (exact for normal replicas); scipy's
+    one-sample t test gives it."""
+    ci = stats.ttest_1samp(x, 0.0).confidence_interval(confidence_level=level)
+    return float(ci.low), float(ci.high)
 
 
 def interval(values, level: float = 0.95, method: str = "auto", n_resamples: int = 9999, seed=0,
@@ -131,7 +131,7 @@ def summarize(table, level: float = 0.95, method: str = "auto", seed=0) -> dict[
     """Interval per quantity from per-replica values.
 
     table: {quantity: [value per replica]} or [{quantity: value} per replica] (every replica must give every
-    quantity). Returns {quantity: Interval}; ``to_json`` makes it JSON-friendly for summary.json.
+    quantity). Returns {quantity: Interval} (``Interval.to_dict`` makes each JSON-friendly).
     """
     if isinstance(table, Mapping):
         cols = dict(table)
@@ -148,10 +148,6 @@ def summarize(table, level: float = 0.95, method: str = "auto", seed=0) -> dict[
     else:
         raise TypeError("summarize: expected {quantity: [value per replica]} or a list of {quantity: value}")
     return {k: interval(v, level, method, seed=seed, name=str(k)) for k, v in cols.items()}
-
-
-def to_json(summary: Mapping[str, Interval]) -> dict:
-    return {k: v.to_dict() for k, v in summary.items()}
 
 
 # --- figures: curves of several replicas ----------------------------------------------------------------------
@@ -228,8 +224,10 @@ def band(curves, x=None, axis: int = 0, kind: str = "sd", level: float = 0.95) -
         sd = c.std(axis=0, ddof=1)
         lo, hi = mean - sd, mean + sd
     elif kind == "ci":
-        half = stats.t.ppf(0.5 * (1.0 + _level(level)), n - 1) * c.std(axis=0, ddof=1) / math.sqrt(n)
-        lo, hi = mean - half, mean + half
+        with warnings.catch_warnings():     # a grid point without scatter (0/0): lo = hi = mean below
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ci = stats.ttest_1samp(c, 0.0, axis=0).confidence_interval(confidence_level=_level(level))
+        lo, hi = np.where(np.isfinite(ci.low), ci.low, mean), np.where(np.isfinite(ci.high), ci.high, mean)
     elif kind == "range":
         lo, hi = c.min(axis=0), c.max(axis=0)
     else:
@@ -272,34 +270,22 @@ def changed_beyond_scatter(base_values, twin_values, level: float = 0.95, name: 
     level = _level(level)
     d = float(b.mean() - a.mean())
     na, nb = a.size, b.size
-    q = 0.5 * (1.0 + level)
     if na == 1 and nb == 1:
         return Change(d, math.nan, math.nan, None, "no scatter", 1, 1, level,
                       "one replica each: the difference cannot be set against run-to-run scatter")
     if na >= 2 and nb >= 2:
-        va, vb = a.var(ddof=1) / na, b.var(ddof=1) / nb
-        se = math.sqrt(va + vb)
-        if se == 0.0:
+        if a.var() == 0.0 and b.var() == 0.0:
             return Change(d, d, d, d != 0.0, "no scatter", na, nb, level, "all replicas equal on both sides")
-        dof = (va + vb) ** 2 / (va ** 2 / (na - 1) + vb ** 2 / (nb - 1))
-        method, note = "welch-t", ""
-    else:
-        many = a if na >= 2 else b
-        s = many.std(ddof=1)
-        se = s * math.sqrt(1.0 / na + 1.0 / nb)
-        dof = many.size - 1
-        method = "pooled-t (one side single)"
-        note = "the single run's scatter is assumed equal to the other side's"
-        if se == 0.0:
-            return Change(d, d, d, d != 0.0, "no scatter", na, nb, level, "all replicas equal")
-    half = float(stats.t.ppf(q, dof) * se)
+        # Welch: scipy's unequal-variance t test, its Welch-Satterthwaite degrees of freedom and interval
+        ci = stats.ttest_ind(b, a, equal_var=False).confidence_interval(confidence_level=level)
+        lo, hi = float(ci.low), float(ci.high)
+        return Change(d, lo, hi, not (lo <= 0.0 <= hi), "welch-t", na, nb, level, "")
+    many = a if na >= 2 else b
+    s = many.std(ddof=1)
+    se = s * math.sqrt(1.0 / na + 1.0 / nb)
+    if se == 0.0:
+        return Change(d, d, d, d != 0.0, "no scatter", na, nb, level, "all replicas equal")
+    half = float(stats.t.ppf(0.5 * (1.0 + level), many.size - 1) * se)
     lo, hi = d - half, d + half
-    return Change(d, lo, hi, not (lo <= 0.0 <= hi), method, na, nb, level, note)
-
-
-def compare_tables(base, twin, level: float = 0.95) -> dict[str, Change]:
-    """``changed_beyond_scatter`` for every quantity the two {quantity: [values]} tables share."""
-    shared = [k for k in base if k in twin]
-    if not shared:
-        raise ValueError("compare_tables: the base and twin tables share no quantity")
-    return {k: changed_beyond_scatter(base[k], twin[k], level, name=str(k)) for k in shared}
+    return Change(d, lo, hi, not (lo <= 0.0 <= hi), "pooled-t (one side single)", na, nb, level,
+                  "the single run's scatter is assumed equal to the other side's")

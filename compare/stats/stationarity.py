@@ -39,6 +39,7 @@ import math
 import numpy as np
 import pandas as pd
 from scipy import stats
+from statsmodels.stats.multitest import multipletests
 
 COLUMNS = ["ring", "r_mid", "quantity", "n_q2", "mean_q2", "n_q3", "mean_q3", "sem_q3", "n_q4", "mean_q4", "sem_q4",
            "diff", "se_diff", "df", "tol", "p", "p_holm", "flowing", "stationary"]
@@ -89,16 +90,12 @@ def half_width(se: float, df: float, level: float = 0.95) -> float:
 
 
 def holm(p) -> np.ndarray:
-    """Holm's step-down adjusted p values (family-wise error control; reject where p_holm < alpha)."""
+    """Holm's step-down adjusted p values (family-wise error control; reject where p_holm < alpha):
+    statsmodels' multipletests(method="holm")."""
     p = np.asarray(p, float)
-    m = p.size
-    if m == 0:
+    if p.size == 0:
         return p
-    order = np.argsort(p)
-    adj = np.minimum(1.0, np.maximum.accumulate((m - np.arange(m)) * p[order]))
-    out = np.empty(m)
-    out[order] = adj
-    return out
+    return multipletests(p, method="holm")[1]
 
 
 def _judge(table: pd.DataFrame, alpha: float) -> pd.DataFrame:

@@ -126,7 +126,7 @@ def test_summarize_both_layouts_and_json():
     rows = ensemble.summarize([{"lam": 0.04, "r_f": 0.11}, {"lam": 0.05, "r_f": 0.12}])
     assert cols["lam"].n == 3 and cols["r_f"].method == "single run"
     assert rows["lam"].n == 2 and rows["lam"].mean == pytest.approx(0.045)
-    text = json.dumps(ensemble.to_json(cols), allow_nan=False)   # no NaN in summary.json
+    text = json.dumps({k: v.to_dict() for k, v in cols.items()}, allow_nan=False)   # no NaN in summary.json
     assert json.loads(text)["r_f"]["lo"] is None
     with pytest.raises(ValueError, match="replica 1 .*differs in \\['r_f'\\]"):
         ensemble.summarize([{"lam": 0.04, "r_f": 0.11}, {"lam": 0.05}])
@@ -207,10 +207,30 @@ def test_changed_beyond_scatter_cases():
     assert none.changed is None and none.method == "no scatter" and none.to_dict()["lo"] is None
     one = ensemble.changed_beyond_scatter([1.0, 1.2, 0.9], [1.05])
     assert one.method.startswith("pooled-t") and one.changed is False
-    tables = ensemble.compare_tables({"lam": [1.0, 1.1], "k": [2.0, 2.0]}, {"lam": [1.0, 1.05], "gamma": [3.0]})
-    assert list(tables) == ["lam"]
     with pytest.raises(ValueError, match=r"lam \(twin\): non-finite"):
         ensemble.changed_beyond_scatter([1.0, 2.0], [1.0, np.nan], name="lam")
+
+
+def test_scipy_t_and_welch_intervals_equal_the_textbook_formulas():
+    """The intervals come from scipy (ttest_1samp, ttest_ind with equal_var=False): on a fixed example they equal
+    mean +- t_{n-1} s / sqrt(n) and the Welch interval with Welch-Satterthwaite degrees of freedom."""
+    from scipy import stats
+    x = np.array([0.041, 0.047, 0.039, 0.052, 0.044])
+    half = stats.t.ppf(0.975, 4) * x.std(ddof=1) / np.sqrt(5)
+    iv = ensemble.interval(x, method="t")
+    assert (iv.lo, iv.hi) == pytest.approx((x.mean() - half, x.mean() + half), rel=1e-13)
+    a, b = np.array([1.0, 1.2, 0.9, 1.1]), np.array([2.0, 2.1, 1.9, 2.6, 2.2, 1.7])
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    dof = (va + vb) ** 2 / (va ** 2 / (a.size - 1) + vb ** 2 / (b.size - 1))
+    half = stats.t.ppf(0.975, dof) * np.sqrt(va + vb)
+    c = ensemble.changed_beyond_scatter(a, b)
+    d = b.mean() - a.mean()
+    assert (c.lo, c.hi) == pytest.approx((d - half, d + half), rel=1e-13)
+    curves = np.array([[1.0, 2.0, 3.0], [1.5, 2.0, 2.0], [0.5, 2.0, 4.0]])
+    ci = ensemble.band(curves, kind="ci")
+    half = stats.t.ppf(0.975, 2) * curves.std(axis=0, ddof=1) / np.sqrt(3)
+    assert ci.lo == pytest.approx(curves.mean(axis=0) - half, rel=1e-13)
+    assert ci.hi[1] == ci.lo[1] == 2.0          # no scatter at that point: a zero-width band
 
 
 if __name__ == "__main__":

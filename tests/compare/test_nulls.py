@@ -234,6 +234,20 @@ def test_block_length_and_effective_sample_size_follow_the_memory():
     assert blockboot.block_length(np.ones(50)) == 1.0 and blockboot.effective_sample_size(np.ones(50)) == 50
 
 
+def test_block_length_is_archs_politis_white_estimate():
+    """The block length is arch's circular Politis-White value (the wiring), also on a short series where the
+    hand-written estimate it replaced (M could be 0) gave 3.4 frames for 19 frames of AR(1) 0.7; below arch's
+    11-frame minimum it is n^(1/3)."""
+    from arch.bootstrap import optimal_block_length
+    rng = np.random.default_rng(11)
+    for n, phi in ((19, 0.7), (60, 0.5), (400, 0.9)):
+        x = ar1(rng, n, phi, 1.0)
+        want = max(1.0, float(optimal_block_length(x)["circular"].iloc[0]))
+        assert blockboot.block_length(x) == pytest.approx(want, rel=1e-12)
+    short = ar1(rng, 8, 0.7, 1.0)
+    assert blockboot.block_length(short) == pytest.approx(8 ** (1 / 3))
+
+
 def test_circular_block_indices_wrap_and_cover_every_frame():
     rng = np.random.default_rng(9)
     idx = blockboot.circular_block_indices(10, 4, 500, rng)

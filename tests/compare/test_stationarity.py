@@ -99,7 +99,20 @@ def test_the_smoke_preparation_is_tested_ring_by_ring(smoke_run):
     assert sorted(set(table["ring"])) == [PROFILE, 0, 1, 2]
     assert {"omega_over_wall", "a_rt"} <= set(table["quantity"])
     assert 0 in verdict["flowing_rings"]           # the ring at the driven wall flows
-    assert isinstance(verdict["stationary"], bool) and (table["n_q4"] >= 3).all()
+    assert (table["n_q4"] >= 3).all()
+    # the verdict is the table's: p from the drift over its error (Student t, Welch df), Holm by hand per family,
+    # stationary where the adjusted p reaches alpha, and the verdict fails exactly on the failing flowing rows
+    from scipy import stats
+    p = 2 * stats.t.sf(np.abs(table["diff"] / table["se_diff"]), table["df"])
+    assert table["p"].to_numpy() == pytest.approx(p, rel=1e-9)
+    for fam in (table["flowing"] & (table["ring"] == PROFILE), table["flowing"] & (table["ring"] != PROFILE)):
+        ps = np.sort(table.loc[fam, "p"].to_numpy())
+        by_hand = np.minimum(1, np.maximum.accumulate((ps.size - np.arange(ps.size)) * ps))
+        assert np.sort(table.loc[fam, "p_holm"].to_numpy()) == pytest.approx(by_hand)
+    fl = table[table["flowing"]]
+    assert (fl["stationary"] == (fl["p_holm"] >= verdict["alpha"])).all()
+    failing = [(int(r), q) for r, q, st in zip(fl["ring"], fl["quantity"], fl["stationary"]) if not st]
+    assert verdict["failing"] == failing and verdict["stationary"] is (not failing)
 
 
 def test_standard_error_by_batch_means_when_the_quarter_has_frames_enough():
