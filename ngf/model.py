@@ -24,16 +24,19 @@ GLASS_BEADS = {"mu_s": 0.3819, "b": 0.9377, "A": 0.48}
 
 
 class SolverError(RuntimeError):
-    """The NGF equations could not be solved to the requested accuracy (never a silent wrong answer)."""
+    """The NGF equations could not be solved to the requested accuracy (never a silent wrong answer).
+    stz.SolverError is its twin in the STZ package (the two packages do not import each other)."""
 
 
 def _positive(name: str, value) -> float:
+    """value as a float, finite and > 0; ValueError naming `name` otherwise (NaN and inf included).  The same
+    rule as stz.model._positive (tested in tests/ngf/test_ngf_model.py and tests/stz/test_cli.py)."""
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number, got {value!r}") from None
     if not (v > 0 and math.isfinite(v)):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        raise ValueError(f"{name} must be > 0 and finite, got {value!r}")
     return v
 
 
@@ -112,12 +115,6 @@ def g_loc(mu, p, prm: Params):
     with np.errstate(divide="ignore", invalid="ignore"):
         val = np.sqrt(p / (prm.rho * prm.d**2)) * (mu - prm.mu_s) / (prm.b * mu)
     return np.where(mu > prm.mu_s, val, 0.0)
-
-
-def inv_xi2(mu, prm: Params):
-    """1/xi^2 = |mu - mu_s| / (A d)^2 (1/m^2), with xi = A d / sqrt(|mu - mu_s|) the cooperativity length
-    (KK12, HK13).  Carried as 1/xi^2, which stays finite (zero) at mu = mu_s where xi diverges."""
-    return np.abs(np.asarray(mu, dtype=float) - prm.mu_s) / (prm.A * prm.d) ** 2
 
 
 def xi(mu, prm: Params):

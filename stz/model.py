@@ -14,17 +14,30 @@ K_MIN = 0.5   # smallest power-law exponent accepted (flatter profiles are not w
 
 
 class SolverError(RuntimeError):
-    """Raised when a case cannot be integrated to the requested accuracy (never a silent wrong answer)."""
+    """The model could not be solved to the requested accuracy (never a silent wrong answer).  ngf.SolverError
+    is its twin in the NGF package (the two packages do not import each other)."""
 
 
 def _positive(name: str, value) -> float:
+    """value as a float, finite and > 0; ValueError naming `name` otherwise (NaN and inf included).  The same
+    rule as ngf.model._positive (tested in tests/stz/test_cli.py and tests/ngf/test_ngf_model.py)."""
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not v > 0 or math.isnan(v):
-        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if not (v > 0 and math.isfinite(v)):
+        raise ValueError(f"{name} must be > 0 and finite, got {value!r}")
     return v
+
+
+def _zeta(value) -> float:
+    """zeta > 0, finite or +inf: the sharp limit of eq. 12 (no plastic activity below the flow stress)."""
+    try:
+        if float(value) == math.inf:
+            return math.inf
+    except (TypeError, ValueError):
+        pass
+    return _positive("zeta", value)
 
 
 def _table(name: str, values) -> tuple:
@@ -68,11 +81,9 @@ class Params:
     table_g: tuple | None = None
 
     def __post_init__(self):
-        for name in ("zeta", "gamma", "lam", "mu_over_sf"):
-            v = _positive(name, getattr(self, name))
-            if math.isinf(v) and name != "zeta":
-                raise ValueError(f"{name} must be finite, got {v!r}")
-            object.__setattr__(self, name, v)
+        object.__setattr__(self, "zeta", _zeta(self.zeta))
+        for name in ("gamma", "lam", "mu_over_sf"):
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
         if self.stress_law not in STRESS_LAWS:
             raise ValueError(f"stress_law must be one of {STRESS_LAWS}, got {self.stress_law!r}")
         if self.rate_form not in FORMS:
@@ -125,8 +136,6 @@ class CouetteCell:
     def __post_init__(self):
         r_in = _positive("r_in", self.r_in)
         r_out = _positive("r_out", self.r_out)
-        if math.isinf(r_out):
-            raise ValueError("r_out must be finite")
         if not r_out > r_in:
             raise ValueError(f"r_out must be > r_in (got r_in={r_in!r}, r_out={r_out!r})")
         object.__setattr__(self, "r_in", r_in)

@@ -5,20 +5,43 @@ and b enter only as (mu - mu_s)/b) is fitted to the steady ring profile, with th
 measured torque and the pressure from the measured ring stress; both models then predict the reversal with
 their steady parameters. NGF gets the same elastic stiffness as the fitted STZ model (G = mu/s_f x s_f, with
 s_f from the measured wall stress), so the two differ in their plastic laws only. `compare.models.ngf_fit` does the
-fit and the scoring (`compare_models`); across replicas each number becomes a mean with its interval.
+fit; this module scores the two models (`compare_models`, with the information criteria `aic` and `bic`, the
+one definition of each); across replicas each number becomes a mean with its interval.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pandas as pd
 
 import stz
-from compare.models.ngf_fit import NGFFitError, compare_models, fit_ngf, predict_reversal_ngf
+from compare.models.ngf_fit import (
+    NGFFitError,
+    finite,
+    fit_ngf,
+    predict_reversal_ngf,
+    recovery_length,
+    steady_residuals,
+)
 from compare.models.stz_fit import make_params, predict
+from compare.observables.stress import torque_balance_sigma_rt
 from compare.runs import protocol
 from compare.stats import ensemble
 
 B_FIXED = 0.9377          # Henann & Kamrin (2013), glass beads
+
+
+def aic(chi2: float, n: int, k: int) -> float:
+    """Akaike's information criterion of a least-squares fit, chi^2 + 2 k (k fitted parameters; n data points
+    do not enter, kept in the signature beside `bic`'s)."""
+    del n
+    return float(chi2) + 2.0 * int(k)
+
+
+def bic(chi2: float, n: int, k: int) -> float:
+    """Schwarz's Bayesian information criterion of a least-squares fit, chi^2 + k ln n."""
+    return float(chi2) + int(k) * math.log(int(n))
 
 
 def steady_ring_stress(ra) -> tuple[np.ndarray, np.ndarray] | None:
@@ -60,7 +83,8 @@ def compare_run(ra) -> dict | None:
     r = rings["r_mid"].to_numpy()
     omega = st["omega_norm"].to_numpy() * omega_wall
     sem = np.maximum(st["omega_norm_sem"].to_numpy() * omega_wall, 1e-12)
-    tau_in = ra.obs["torque_steady"] / (2 * np.pi * r_in ** 2 * H)
+    # the wall shear stress of NGF's domain: the torque balance at the inner edge of the mobile grains
+    tau_in = float(torque_balance_sigma_rt(ra.obs["torque_steady"], r_in, H))
     try:
         nf = fit_ngf(r, omega, sem, tau_in, pr_tab, r_in, r_out, d, rho, free=("mu_s", "A"), fixed={"b": B_FIXED},
                      r_lo=rings["r_lo"].to_numpy(), r_hi=rings["r_hi"].to_numpy())
@@ -89,6 +113,117 @@ def compare_run(ra) -> dict | None:
     return {"table": table, "ngf": nf.as_dict(), "G": float(G), "tau_in": float(tau_in), "omega_stz": omega_stz,
             "omega_ngf": nf.omega_model, "omega_dem": omega, "r": r, "theta": theta, "torque_ngf": rev.torque_norm,
             "torque_stz": torque_stz, "torque_dem": torque_dem}
+
+
+def _better(rule: str, dem: float, stz_v: float, ngf_v: float) -> str:
+    """Which model is closer: rule "abs" (smaller |value|), "dem" (closer to the DEM), "logdem" (closer to the
+    DEM in log), "low" (smaller value); "tie", or "" when a value is not finite."""
+    if rule == "abs":
+        e = {"stz": abs(stz_v), "ngf": abs(ngf_v)}
+    elif rule == "dem":
+        e = {"stz": abs(stz_v - dem), "ngf": abs(ngf_v - dem)}
+    elif rule == "logdem":
+        e = {m: abs(math.log(max(v, 1e-300) / dem)) if dem > 0 else float("nan")
+             for m, v in (("stz", stz_v), ("ngf", ngf_v))}
+    else:
+        e = {"stz": stz_v, "ngf": ngf_v}
+    if not all(np.isfinite(list(e.values()))):
+        return ""
+    if math.isclose(e["stz"], e["ngf"], rel_tol=1e-9, abs_tol=1e-300):
+        return "tie"
+    return min(e, key=e.get)
+
+
+class _Table:
+    """The rows of the STZ-against-NGF table, one quantity each."""
+
+    def __init__(self):
+        self.rows = []
+
+    def add(self, quantity, dem, stz_v, ngf_v, rule, ring=None, unit=""):
+        self.rows.append({"quantity": quantity, "ring": ring, "unit": unit, "dem": dem, "stz": stz_v, "ngf": ngf_v,
+                          "better": _better(rule, dem, stz_v, ngf_v)})
+
+
+def _steady_rows(tab: _Table, r, om, omega_sem, models: dict, jammed, drive: float, sigma_floor: float) -> dict:
+    """Steady rows (residual per ring, pooled chi^2, rms log ratio, the creep rings); returns chi^2 per model."""
+    res, lr, chi2 = {}, {}, {}
+    for m, v in models.items():
+        res[m], _, lr[m] = steady_residuals(v, om, omega_sem, drive, sigma_floor)
+        chi2[m] = float(res[m] @ res[m])
+    nan = float("nan")
+    for i in range(r.size):
+        tab.add("steady residual (noise units)", nan, float(res["stz"][i]), float(res["ngf"][i]), "abs", ring=i)
+    tab.add("steady chi2 (pooled)", nan, chi2["stz"], chi2["ngf"], "low")
+    rms = {m: float(np.sqrt(np.nanmean(lr[m] ** 2))) if np.isfinite(lr[m]).any() else nan for m in lr}
+    tab.add("steady rms ln(omega_model/omega) (resolved rings)", nan, rms["stz"], rms["ngf"], "low")
+    if jammed.any():
+        gm = {k: float(np.exp(np.mean(np.log(np.maximum(drive * v[jammed], 1e-300)))))
+              for k, v in {"dem": om, **models}.items()}
+        tab.add("creep rings omega (geometric mean)", gm["dem"], gm["stz"], gm["ngf"], "logdem", unit="rad/s")
+        crms = {m: float(np.sqrt(np.mean(res[m][jammed] ** 2))) for m in models}
+        tab.add("creep rings rms residual (noise units)", nan, crms["stz"], crms["ngf"], "low")
+    return chi2
+
+
+def _transient_rows(tab: _Table, theta, torque: dict, u: dict | None, jammed, recovery_level: float):
+    """Reversal rows: the torque (first sample, rms error, recovery length) and the jammed rings' displacement."""
+    nan = float("nan")
+    if theta is not None and torque["dem"] is not None:
+        theta = finite("theta", theta)
+        tq = {k: finite(f"torque_{k}", v) for k, v in torque.items()}
+        tab.add("torque at first sample after reversal (normalised)", float(tq["dem"][0]), float(tq["stz"][0]),
+                float(tq["ngf"][0]), "dem")
+        tab.add("torque rms error after reversal (normalised)", nan,
+                float(np.sqrt(np.mean((tq["stz"] - tq["dem"]) ** 2))),
+                float(np.sqrt(np.mean((tq["ngf"] - tq["dem"]) ** 2))), "low")
+        rec = {k: recovery_length(theta, v, recovery_level) for k, v in tq.items()}
+        tab.add(f"recovery length (torque to {recovery_level:g})", rec["dem"], rec["stz"], rec["ngf"], "dem",
+                unit="rad")
+    if u is not None and u["dem"] is not None and jammed.any():
+        u = {k: finite(f"u_{k}", v) for k, v in u.items()}
+        end = {k: float(np.mean(v[-1, jammed])) for k, v in u.items()}
+        tab.add("jammed rings displacement at the end of the transient (mean)", end["dem"], end["stz"], end["ngf"],
+                "dem", unit="m")
+        tab.add("jammed rings displacement rms error", nan,
+                float(np.sqrt(np.mean((u["stz"][:, jammed] - u["dem"][:, jammed]) ** 2))),
+                float(np.sqrt(np.mean((u["ngf"][:, jammed] - u["dem"][:, jammed]) ** 2))), "low", unit="m")
+
+
+def compare_models(r, omega_dem, omega_sem, omega_stz, omega_ngf, jammed, n_params: dict, *,
+                   theta=None, torque_dem=None, torque_stz=None, torque_ngf=None,
+                   u_dem=None, u_stz=None, u_ngf=None, sigma_floor: float = 0.05,
+                   recovery_level: float = 0.9) -> pd.DataFrame:
+    """The STZ-against-NGF table from plain arrays: one row per quantity with the DEM value (where there is
+    one), each model's value, and which model is closer (`better`: "stz", "ngf" or "tie").
+
+    Steady: r, omega_dem, omega_sem (rings), omega_stz, omega_ngf (the models' steady ring omega, signed like
+    the data); jammed: boolean mask of the creep rings (beyond the yield radius).  Transient (optional): theta
+    (wall travel since reversal, rad), torque_* (normalised torque, positive in the new direction), u_*
+    (n_theta, n_rings) ring displacements since the reversal (m).  n_params: {"stz": k, "ngf": k}.
+    Information criteria (`aic`, `bic`) use the steady residuals with the same weights for both models
+    (`steady_residuals`).
+    """
+    r = finite("r", r)
+    om = finite("omega_dem", omega_dem)
+    jammed = np.asarray(jammed, bool)
+    if jammed.shape != r.shape:
+        raise NGFFitError(f"jammed mask {jammed.shape} must match the rings {r.shape}")
+    drive = float(np.sign(om[int(np.argmin(r))]))
+    models = {"stz": finite("omega_stz", omega_stz), "ngf": finite("omega_ngf", omega_ngf)}
+    tab = _Table()
+    chi2 = _steady_rows(tab, r, om, omega_sem, models, jammed, drive, sigma_floor)
+    _transient_rows(tab, theta, {"dem": torque_dem, "stz": torque_stz, "ngf": torque_ngf},
+                    {"dem": u_dem, "stz": u_stz, "ngf": u_ngf}, jammed, recovery_level)
+    k = {m: int(n_params[m]) for m in models}
+    n = r.size
+    nan = float("nan")
+    tab.add("fitted parameters", nan, k["stz"], k["ngf"], "low")
+    tab.add("AIC (steady, chi2 + 2k)", nan, aic(chi2["stz"], n, k["stz"]), aic(chi2["ngf"], n, k["ngf"]), "low")
+    tab.add("BIC (steady, chi2 + k ln n)", nan, bic(chi2["stz"], n, k["stz"]), bic(chi2["ngf"], n, k["ngf"]), "low")
+    return pd.DataFrame(tab.rows)
+
+
 
 
 def _stop_before_reversal(ra) -> float | None:

@@ -1,5 +1,7 @@
-"""NGF beside STZ: fit nonlocal granular fluidity to steady ring profiles, predict the reversal transient with
-the steady parameters, and the numbers of the STZ-against-NGF table.  Pure functions on arrays and DataFrames.
+"""NGF beside STZ: fit nonlocal granular fluidity to steady ring profiles (lmfit: Parameters with bounds, log
+transform and fixed values, its least-squares minimiser and covariance, as in `compare.models.stz_fit`) and
+predict the reversal transient with the steady parameters.  The STZ-against-NGF table is
+`compare.models.contest`.  Pure functions on arrays and DataFrames.
 
 Weighting of the steady profile (one rule for the fit and for the comparison, so the criteria compare):
 a ring whose mean angular velocity is resolved (|omega| > 2 SEM, with the drive's sign) enters in log space,
@@ -15,14 +17,15 @@ import math
 import time
 from dataclasses import dataclass
 
+import lmfit
 import numpy as np
 import pandas as pd
-from scipy.optimize import least_squares
 
 import ngf
 
 PARAMS = ("mu_s", "b", "A")
 BOUNDS = {"mu_s": (1e-3, 5.0), "b": (1e-4, 1e3), "A": (1e-3, 50.0)}
+LINEAR = ("mu_s",)         # fitted as itself; the others in log
 
 
 class NGFFitError(ValueError):
@@ -101,14 +104,24 @@ class NGFFit:
     cost: float                # 0.5 chi^2
     chi2: float
     n_data: int
-    aic: float                 # chi^2 + 2 k
-    bic: float                 # chi^2 + k ln n
     r_yield: float             # radius where mu = mu_s (m); r_out if mu > mu_s across the cell
     setup: dict                # d, rho, bc, form, sigma_floor, n (what the fit was made with)
     at_bound: list             # free parameters that ended on a bound (not determined by the data)
     nfev: int
     wall_time_s: float
     message: str
+
+    @property
+    def aic(self) -> float:
+        """chi^2 + 2 k of the steady fit (`compare.models.contest.aic`, the one definition)."""
+        from compare.models.contest import aic       # contest imports this module: import at call time
+        return aic(self.chi2, self.n_data, len(self.free))
+
+    @property
+    def bic(self) -> float:
+        """chi^2 + k ln n of the steady fit (`compare.models.contest.bic`)."""
+        from compare.models.contest import bic
+        return bic(self.chi2, self.n_data, len(self.free))
 
     def as_dict(self) -> dict:
         return {**{k: float(v) for k, v in self.values.items()},
@@ -131,12 +144,13 @@ class NGFFit:
                    residuals=np.array(d["residuals"]),
                    log_ratio=np.array([np.nan if x is None else x for x in d["log_ratio"]]),
                    resolved=np.array(d["resolved"]), cost=d["cost"], chi2=d["chi2"], n_data=d["n_data"],
-                   aic=d["aic"], bic=d["bic"], r_yield=d["r_yield"], setup=d["setup"],
+                   r_yield=d["r_yield"], setup=d["setup"],
                    at_bound=list(d.get("at_bound", [])), nfev=d["nfev"],
                    wall_time_s=d["wall_time_s"], message=d["message"])
 
 
-def _finite(name, a):
+def finite(name, a):
+    """a as a float array; NGFFitError naming `name` and the first index if any value is NaN or inf."""
     a = np.asarray(a, float)
     bad = ~np.isfinite(a)
     if bad.any():
@@ -154,17 +168,9 @@ def predict_steady(values: dict, cell: ngf.Cell, d: float, rho: float, p, tau_in
     return prof.omega_at(r), prof
 
 
-def fit_ngf(r, omega, omega_sem, tau_in, p, r_in, r_out, d, rho, free=PARAMS, fixed=None, *, r_lo=None,
-            r_hi=None, tau=None, bc=("neumann", "neumann"), form: str = "linear", n: int = 401,
-            sigma_floor: float = 0.05, starts: list | None = None, max_nfev: int = 400) -> NGFFit:
-    """Fit NGF's mu_s, b, A (the `free` ones) to a steady ring profile omega(r) +- omega_sem (rad/s, signed).
-
-    tau_in: inner-wall shear stress (Pa, signed like the drive) with the torque balance, or None with tau a
-    table (r, tau) (the DEM's ring sigma_rtheta); p: pressure (Pa), a number or a table (r, p).  r_lo, r_hi:
-    ring edges (ring averages of the model; else point values at r).  d, rho: grain diameter (m) and material
-    density (kg/m^3), fixed.  Weights: `steady_residuals`.  Standard errors from the Jacobian at the optimum,
-    scaled by max(1, reduced chi^2) (a poor fit widens them, a good one does not shrink them below the noise)."""
-    t_start = time.perf_counter()
+def _checked_data(r, omega, omega_sem, free, fixed) -> tuple:
+    """(r, omega, omega_sem, free, fixed) checked: known parameter names, each free or fixed, finite 1-d data
+    of one shape with more rings than free parameters and a positive error on each."""
     fixed = {k: float(v) for k, v in (fixed or {}).items()}
     for k in list(fixed) + list(free):
         if k not in PARAMS:
@@ -175,9 +181,7 @@ def fit_ngf(r, omega, omega_sem, tau_in, p, r_in, r_out, d, rho, free=PARAMS, fi
     missing = [k for k in PARAMS if k not in free and k not in fixed]
     if missing:
         raise NGFFitError(f"parameter(s) {missing} are neither free nor fixed: give a value with fixed=")
-    r = _finite("r", r)
-    omega = _finite("omega", omega)
-    omega_sem = _finite("omega_sem", omega_sem)
+    r, omega, omega_sem = finite("r", r), finite("omega", omega), finite("omega_sem", omega_sem)
     if not (r.shape == omega.shape == omega_sem.shape and r.ndim == 1):
         raise NGFFitError(f"r {r.shape}, omega {omega.shape}, omega_sem {omega_sem.shape} must be equal 1-d")
     if r.size <= len(free):
@@ -185,17 +189,19 @@ def fit_ngf(r, omega, omega_sem, tau_in, p, r_in, r_out, d, rho, free=PARAMS, fi
                           "fix some (fixed=) or use more rings")
     if np.any(omega_sem <= 0):
         raise NGFFitError(f"omega_sem must be > 0 (ring {int(np.argmin(omega_sem))} has {omega_sem.min()})")
+    return r, omega, omega_sem, free, fixed
+
+
+def _stress_fields(r, omega, r_in, r_out, p, tau_in, tau, n, fixed) -> tuple:
+    """(cell, grid rr, mu(rr) = tau/p, drive sign) with the checks that the stress can drive these rings."""
     try:
         cell = ngf.Cell(r_in, r_out)
-        fields = ngf.steady.fields_of(cell, p, tau_in, tau)
         rr = np.linspace(cell.r_in, cell.r_out, n)
-        mu, _, tt = fields(rr)
+        mu, _, tt = ngf.steady.fields_of(cell, p, tau_in, tau)(rr)
     except ValueError as exc:
         raise NGFFitError(str(exc)) from exc
     if np.any((r <= cell.r_in) | (r >= cell.r_out)):
         raise NGFFitError(f"ring radii must lie strictly inside the cell ({cell.r_in}, {cell.r_out}) m")
-    if r_lo is not None:
-        r_lo, r_hi = _finite("r_lo", r_lo), _finite("r_hi", r_hi)
     drive = float(np.sign(tt[0]))
     inner = int(np.argmin(r))
     if np.sign(omega[inner]) != drive:
@@ -207,89 +213,134 @@ def fit_ngf(r, omega, omega_sem, tau_in, p, r_in, r_out, d, rho, free=PARAMS, fi
                           "whole cell jammed and predicts no flow; check the stress/pressure or mu_s")
     if mu_max <= BOUNDS["mu_s"][0]:
         raise NGFFitError(f"mu = tau/p is at most {mu_max:.3g}: the stress/pressure give no shear to fit")
-    bounds = dict(BOUNDS)
-    bounds["mu_s"] = (BOUNDS["mu_s"][0], min(BOUNDS["mu_s"][1], mu_max * (1.0 - 1e-9)))
-    lin = {"mu_s"}  # mu_s is fitted as itself (its range is narrow); b and A in log
+    return cell, rr, mu, drive
 
-    def to_x(v):
-        return np.array([v[k] if k in lin else math.log(v[k]) for k in free])
 
-    def values_of(x):
-        v = dict(fixed)
-        v.update({k: float(xi) if k in lin else float(math.exp(xi)) for k, xi in zip(free, x)})
-        return v
+def parameters(start: dict, free, fixed: dict, mu_max: float) -> lmfit.Parameters:
+    """lmfit Parameters of NGF: mu_s fitted as itself (its range is narrow) below mu_max, the largest tau/p
+    (above it the whole cell is jammed); b and A as exp(log_b), exp(log_A) (they span decades), within BOUNDS;
+    fixed ones do not vary."""
+    bounds = {**BOUNDS, "mu_s": (BOUNDS["mu_s"][0], min(BOUNDS["mu_s"][1], mu_max * (1.0 - 1e-9)))}
+    v0 = {k: float(np.clip({**start, **fixed}[k], *bounds[k])) for k in PARAMS}
+    ps = lmfit.Parameters()
+    for k in PARAMS:
+        lo, hi = bounds[k]
+        if k in fixed or k not in free:
+            ps.add(k, value=float(fixed.get(k, v0[k])), vary=False)
+        elif k in LINEAR:
+            ps.add(k, value=v0[k], min=lo, max=hi)
+        else:
+            ps.add(f"log_{k}", value=math.log(v0[k]), min=math.log(lo), max=math.log(hi))
+            ps.add(k, expr=f"exp(log_{k})")
+    return ps
 
-    lo = np.array([bounds[k][0] if k in lin else math.log(bounds[k][0]) for k in free])
-    hi = np.array([bounds[k][1] if k in lin else math.log(bounds[k][1]) for k in free])
-    nfev = [0]
 
-    def model(v):
-        om, _ = predict_steady(v, cell, d, rho, p, tau_in=tau_in, tau=tau, r=r, r_lo=r_lo, r_hi=r_hi, bc=bc,
-                               form=form, n=n)
-        return om
+def _values(params: lmfit.Parameters) -> dict:
+    return {k: float(params[k].value) for k in PARAMS}
 
-    def residuals(x):
-        nfev[0] += 1
-        try:
-            om = model(values_of(x))
-        except ngf.SolverError:
-            return np.full(r.size, 1e3)
-        res, _, _ = steady_residuals(om, omega, omega_sem, drive, sigma_floor)
-        return np.where(np.isfinite(res), res, 1e3)
 
-    if starts is None:
-        mu_in = float(mu[0])
-        starts = [{"mu_s": mu_in - f * (mu_in - float(mu[-1])), "b": b0, "A": a0}
-                  for f in (0.02, 0.1, 0.3, 0.6) for b0 in (0.3, 1.0, 3.0) for a0 in (0.2, 0.5, 1.2)]
-    tried = []
-    for s in starts:
-        v = {**s, **fixed}
-        v = {k: float(np.clip(v[k], bounds[k][0], bounds[k][1])) for k in PARAMS}
-        x = np.clip(to_x(v), lo, hi)
-        res = residuals(x)
-        tried.append((0.5 * float(res @ res), x))
-    tried.sort(key=lambda t: t[0])
-    best = None
-    for _, x0 in tried[:3]:
-        sol = least_squares(residuals, x0, bounds=(lo, hi), method="trf", x_scale="jac", diff_step=1e-6,
-                            max_nfev=max_nfev)
-        if best is None or sol.cost < best.cost:
-            best = sol
-    if not np.all(np.isfinite(best.x)) or best.status <= 0:
-        raise NGFFitError(f"least squares did not converge ({best.message}); these rings may not determine all "
-                          f"of {list(free)}: in quasi-static flow mu_s and b enter mostly as (mu - mu_s)/b, so fix "
-                          "one, e.g. b = 0.9377 (HK13's glass beads)")
-    values = values_of(best.x)
-    # a parameter on its bound is not determined by the data (its stderr means nothing): say so in the result
-    at_bound = [kk for kk, xi, a, b_ in zip(free, best.x, lo, hi) if min(xi - a, b_ - xi) < 1e-6 * (b_ - a)]
-    om = model(values)
-    res, resolved, log_ratio = steady_residuals(om, omega, omega_sem, drive, sigma_floor)
-    chi2 = float(res @ res)
-    k = len(free)
-    dof = max(r.size - k, 1)
-    J = best.jac
-    try:
-        cov = np.linalg.inv(J.T @ J) * max(1.0, chi2 / dof)
-    except np.linalg.LinAlgError as exc:
-        raise NGFFitError(f"singular Jacobian at the optimum ({exc}): a parameter is not determined by these "
-                          "rings; fix it") from exc
+def _var_name(k: str) -> str:
+    return k if k in LINEAR else f"log_{k}"
+
+
+def _errors(best, free, values: dict, chi2: float, dof: int) -> tuple[dict, np.ndarray]:
+    """Standard errors and correlation from lmfit's covariance (J^T J)^-1 (unscaled), scaled by
+    max(1, reduced chi^2): a poor fit widens them, a good one does not shrink them below the noise. b and A
+    are fitted in log: se(p) = p se(log p)."""
+    if best.covar is None:
+        raise NGFFitError("singular Jacobian at the optimum: a parameter is not determined by these rings; fix it")
+    order = [best.var_names.index(_var_name(k)) for k in free]
+    cov = np.array(best.covar)[np.ix_(order, order)] * max(1.0, chi2 / dof)
     se_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se_x, se_x)
-    stderr = {kk: float(se if kk in lin else values[kk] * se) for kk, se in zip(free, se_x)}
-    mu_s = values["mu_s"]
+    return {k: float(se if k in LINEAR else values[k] * se) for k, se in zip(free, se_x)}, corr
+
+
+def _at_bound(params: lmfit.Parameters, free) -> list:
+    """Free parameters that ended on a bound (not determined by the data: their stderr means nothing)."""
+    out = []
+    for k in free:
+        p = params[_var_name(k)]
+        if min(p.value - p.min, p.max - p.value) < 1e-6 * (p.max - p.min):
+            out.append(k)
+    return out
+
+
+def r_yield_of(mu: np.ndarray, rr: np.ndarray, mu_s: float) -> float:
+    """Radius where mu = tau/p falls to mu_s (m), linear between grid points; rr[0] (the inner wall) if the
+    whole cell is below mu_s, the outermost point above it if the whole cell is above."""
     above = mu > mu_s
-    r_yield = float(rr[np.nonzero(above)[0][-1]]) if above.any() else float(cell.r_in)
-    if above.any() and not above.all():
-        i = int(np.nonzero(above)[0][-1])
-        r_yield = float(np.interp(mu_s, [mu[i + 1], mu[i]], [rr[i + 1], rr[i]]))
+    if not above.any():
+        return float(rr[0])
+    i = int(np.nonzero(above)[0][-1])
+    if above.all():
+        return float(rr[i])
+    return float(np.interp(mu_s, [mu[i + 1], mu[i]], [rr[i + 1], rr[i]]))
+
+
+def default_starts(mu: np.ndarray) -> list[dict]:
+    """A grid of starts: mu_s a little to well below the inner wall's tau/p, b and A over a decade each."""
+    mu_in = float(mu[0])
+    return [{"mu_s": mu_in - f * (mu_in - float(mu[-1])), "b": b0, "A": a0}
+            for f in (0.02, 0.1, 0.3, 0.6) for b0 in (0.3, 1.0, 3.0) for a0 in (0.2, 0.5, 1.2)]
+
+
+def fit_ngf(r, omega, omega_sem, tau_in, p, r_in, r_out, d, rho, free=PARAMS, fixed=None, *, r_lo=None,
+            r_hi=None, tau=None, bc=("neumann", "neumann"), form: str = "linear", n: int = 401,
+            sigma_floor: float = 0.05, starts: list | None = None, max_nfev: int = 400) -> NGFFit:
+    """Fit NGF's mu_s, b, A (the `free` ones) to a steady ring profile omega(r) +- omega_sem (rad/s, signed).
+
+    tau_in: inner-wall shear stress (Pa, signed like the drive) with the torque balance, or None with tau a
+    table (r, tau) (the DEM's ring sigma_rtheta); p: pressure (Pa), a number or a table (r, p).  r_lo, r_hi:
+    ring edges (ring averages of the model; else point values at r).  d, rho: grain diameter (m) and material
+    density (kg/m^3), fixed.  Weights: `steady_residuals`.  lmfit's least_squares (scipy's trf) from the three
+    best of `starts`; standard errors from its covariance (`_errors`)."""
+    t_start = time.perf_counter()
+    r, omega, omega_sem, free, fixed = _checked_data(r, omega, omega_sem, free, fixed)
+    cell, rr, mu, drive = _stress_fields(r, omega, r_in, r_out, p, tau_in, tau, n, fixed)
+    if r_lo is not None:
+        r_lo, r_hi = finite("r_lo", r_lo), finite("r_hi", r_hi)
+    nfev = [0]
+
+    def model(v):
+        return predict_steady(v, cell, d, rho, p, tau_in=tau_in, tau=tau, r=r, r_lo=r_lo, r_hi=r_hi, bc=bc,
+                              form=form, n=n)[0]
+
+    def residuals(params):
+        nfev[0] += 1
+        try:
+            om = model(_values(params))
+        except ngf.SolverError:
+            return np.full(r.size, 1e3)      # keeps the minimiser out of a region the solver cannot handle
+        res, _, _ = steady_residuals(om, omega, omega_sem, drive, sigma_floor)
+        return np.where(np.isfinite(res), res, 1e3)
+
+    tried = sorted(((float(np.sum(residuals(ps) ** 2)), i, ps) for i, ps in
+                    enumerate(parameters(s, free, fixed, float(np.max(mu))) for s in (starts or default_starts(mu)))),
+                   key=lambda t: t[:2])
+    best = None
+    for _, _, ps in tried[:3]:
+        sol = lmfit.minimize(residuals, ps, method="least_squares", scale_covar=False, x_scale="jac",
+                             diff_step=1e-6, max_nfev=max_nfev)
+        if best is None or sol.chisqr < best.chisqr:
+            best = sol
+    values = _values(best.params)
+    if not best.success or not np.all(np.isfinite(list(values.values()))):
+        raise NGFFitError(f"least squares did not converge ({best.message}); these rings may not determine all "
+                          f"of {list(free)}: in quasi-static flow mu_s and b enter mostly as (mu - mu_s)/b, so fix "
+                          "one, e.g. b = 0.9377 (HK13's glass beads)")
+    om = model(values)
+    res, resolved, log_ratio = steady_residuals(om, omega, omega_sem, drive, sigma_floor)
+    chi2 = float(res @ res)
+    stderr, corr = _errors(best, free, values, chi2, max(r.size - len(free), 1))
     return NGFFit(values=values, stderr=stderr, corr=corr, free=free, fixed=fixed, r=r, omega=omega,
                   omega_model=om, residuals=res, log_ratio=log_ratio, resolved=resolved, cost=0.5 * chi2,
-                  chi2=chi2, n_data=int(r.size), aic=chi2 + 2 * k, bic=chi2 + k * math.log(r.size),
-                  r_yield=r_yield,
+                  chi2=chi2, n_data=int(r.size), r_yield=r_yield_of(mu, rr, values["mu_s"]),
                   setup={"d": float(d), "rho": float(rho), "bc": list(bc), "form": form,
                          "sigma_floor": sigma_floor, "n": int(n)},
-                  at_bound=at_bound, nfev=nfev[0], wall_time_s=time.perf_counter() - t_start, message=str(best.message))
+                  at_bound=_at_bound(best.params, free), nfev=nfev[0], wall_time_s=time.perf_counter() - t_start,
+                  message=str(best.message))
 
 
 @dataclass
@@ -358,89 +409,3 @@ def recovery_length(theta, torque_norm, level: float = 0.9) -> float:
     if i == 0:
         return float(theta[0])
     return float(np.interp(level, [tq[i - 1], tq[i]], [theta[i - 1], theta[i]]))
-
-
-def compare_models(r, omega_dem, omega_sem, omega_stz, omega_ngf, jammed, n_params: dict, *,
-                   theta=None, torque_dem=None, torque_stz=None, torque_ngf=None,
-                   u_dem=None, u_stz=None, u_ngf=None, sigma_floor: float = 0.05,
-                   recovery_level: float = 0.9) -> pd.DataFrame:
-    """The STZ-against-NGF table from plain arrays: one row per quantity with the DEM value (where there is
-    one), each model's value, and which model is closer (`better`: "stz", "ngf" or "tie").
-
-    Steady: r, omega_dem, omega_sem (rings), omega_stz, omega_ngf (the models' steady ring omega, signed like
-    the data); jammed: boolean mask of the creep rings (beyond the yield radius).  Transient (optional): theta
-    (wall travel since reversal, rad), torque_* (normalised torque, positive in the new direction), u_*
-    (n_theta, n_rings) ring displacements since the reversal (m).  n_params: {"stz": k, "ngf": k}.
-    Information criteria use the steady residuals with the same weights for both models (`steady_residuals`).
-    """
-    r = _finite("r", r)
-    om = _finite("omega_dem", omega_dem)
-    jammed = np.asarray(jammed, bool)
-    if jammed.shape != r.shape:
-        raise NGFFitError(f"jammed mask {jammed.shape} must match the rings {r.shape}")
-    drive = float(np.sign(om[int(np.argmin(r))]))
-    models = {"stz": _finite("omega_stz", omega_stz), "ngf": _finite("omega_ngf", omega_ngf)}
-    rows = []
-
-    def add(quantity, dem, stz_v, ngf_v, rule, ring=None, unit=""):
-        if rule == "abs":
-            e = {"stz": abs(stz_v), "ngf": abs(ngf_v)}
-        elif rule == "dem":
-            e = {"stz": abs(stz_v - dem), "ngf": abs(ngf_v - dem)}
-        elif rule == "logdem":
-            e = {m: abs(math.log(max(v, 1e-300) / dem)) if dem > 0 else float("nan")
-                 for m, v in (("stz", stz_v), ("ngf", ngf_v))}
-        else:  # "low": smaller is better
-            e = {"stz": stz_v, "ngf": ngf_v}
-        if not all(np.isfinite(list(e.values()))):
-            better = ""
-        elif math.isclose(e["stz"], e["ngf"], rel_tol=1e-9, abs_tol=1e-300):
-            better = "tie"
-        else:
-            better = min(e, key=e.get)
-        rows.append({"quantity": quantity, "ring": ring, "unit": unit, "dem": dem, "stz": stz_v, "ngf": ngf_v,
-                     "better": better})
-
-    res, lr, chi2 = {}, {}, {}
-    for m, v in models.items():
-        res[m], resolved, lr[m] = steady_residuals(v, om, omega_sem, drive, sigma_floor)
-        chi2[m] = float(res[m] @ res[m])
-    for i in range(r.size):
-        add("steady residual (noise units)", float("nan"), float(res["stz"][i]), float(res["ngf"][i]), "abs",
-            ring=i)
-    add("steady chi2 (pooled)", float("nan"), chi2["stz"], chi2["ngf"], "low")
-    rms = {m: float(np.sqrt(np.nanmean(lr[m] ** 2))) if np.isfinite(lr[m]).any() else float("nan") for m in lr}
-    add("steady rms ln(omega_model/omega) (resolved rings)", float("nan"), rms["stz"], rms["ngf"], "low")
-    if jammed.any():
-        gm = {k: float(np.exp(np.mean(np.log(np.maximum(drive * v[jammed], 1e-300)))))
-              for k, v in {"dem": om, **models}.items()}
-        add("creep rings omega (geometric mean)", gm["dem"], gm["stz"], gm["ngf"], "logdem", unit="rad/s")
-        crms = {m: float(np.sqrt(np.mean(res[m][jammed] ** 2))) for m in models}
-        add("creep rings rms residual (noise units)", float("nan"), crms["stz"], crms["ngf"], "low")
-    if theta is not None and torque_dem is not None:
-        theta = _finite("theta", theta)
-        tq = {"dem": _finite("torque_dem", torque_dem), "stz": _finite("torque_stz", torque_stz),
-              "ngf": _finite("torque_ngf", torque_ngf)}
-        add("torque at first sample after reversal (normalised)", float(tq["dem"][0]), float(tq["stz"][0]),
-            float(tq["ngf"][0]), "dem")
-        add("torque rms error after reversal (normalised)", float("nan"),
-            float(np.sqrt(np.mean((tq["stz"] - tq["dem"]) ** 2))),
-            float(np.sqrt(np.mean((tq["ngf"] - tq["dem"]) ** 2))), "low")
-        rec = {k: recovery_length(theta, v, recovery_level) for k, v in tq.items()}
-        add(f"recovery length (torque to {recovery_level:g})", rec["dem"], rec["stz"], rec["ngf"], "dem",
-            unit="rad")
-    if u_dem is not None and jammed.any():
-        u = {"dem": _finite("u_dem", u_dem), "stz": _finite("u_stz", u_stz), "ngf": _finite("u_ngf", u_ngf)}
-        end = {k: float(np.mean(v[-1, jammed])) for k, v in u.items()}
-        add("jammed rings displacement at the end of the transient (mean)", end["dem"], end["stz"], end["ngf"],
-            "dem", unit="m")
-        add("jammed rings displacement rms error", float("nan"),
-            float(np.sqrt(np.mean((u["stz"][:, jammed] - u["dem"][:, jammed]) ** 2))),
-            float(np.sqrt(np.mean((u["ngf"][:, jammed] - u["dem"][:, jammed]) ** 2))), "low", unit="m")
-    k = {m: int(n_params[m]) for m in models}
-    n = r.size
-    add("fitted parameters", float("nan"), k["stz"], k["ngf"], "low")
-    add("AIC (steady, chi2 + 2k)", float("nan"), chi2["stz"] + 2 * k["stz"], chi2["ngf"] + 2 * k["ngf"], "low")
-    add("BIC (steady, chi2 + k ln n)", float("nan"), chi2["stz"] + k["stz"] * math.log(n),
-        chi2["ngf"] + k["ngf"] * math.log(n), "low")
-    return pd.DataFrame(rows)

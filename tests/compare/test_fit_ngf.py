@@ -9,10 +9,10 @@ import pandas as pd
 import pytest
 
 import ngf
+from compare.models.contest import compare_models
 from compare.models.ngf_fit import (
     NGFFit,
     NGFFitError,
-    compare_models,
     fit_ngf,
     predict_reversal_ngf,
     predict_steady,

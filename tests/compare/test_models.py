@@ -33,3 +33,19 @@ def test_compare_group_gives_intervals_and_votes(smoke_analysis):
     row = tab[tab["quantity"] == "steady chi2 (pooled)"].iloc[0]
     assert row["stz_lo"] == row["stz"] == row["stz_hi"]        # identical replicas: no scatter
     assert row["better"].endswith("2/2")
+
+
+def test_the_wall_stress_is_the_torque_balance_at_the_inner_edge_of_ngfs_domain(smoke_analysis):
+    """NGF's inner-wall stress is sigma_rtheta = T / (2 pi r^2 H) at r_mobile_lo (the inner edge of the mobile
+    grains, NGF's r_in), not at the cell's wall radius."""
+    from compare.observables.stress import torque_balance_sigma_rt
+    out = models.compare_run(smoke_analysis)
+    g = smoke_analysis.meta["geometry"]
+    want = torque_balance_sigma_rt(smoke_analysis.obs["torque_steady"], g["r_mobile_lo"], g["fill_height"])
+    assert out["tau_in"] == pytest.approx(float(want), rel=1e-12)
+    assert out["ngf"]["r"][0] > g["r_mobile_lo"]
+
+
+def test_information_criteria_are_one_function_each():
+    assert models.aic(10.0, 7, 3) == 16.0
+    assert models.bic(10.0, 7, 3) == pytest.approx(10.0 + 3 * np.log(7))

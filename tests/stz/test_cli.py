@@ -1,5 +1,6 @@
 """``python -m stz solve CASE.toml``: outputs and validation errors that name the key."""
 import csv
+import math
 import subprocess
 import sys
 
@@ -8,6 +9,7 @@ import pytest
 
 import stz
 from stz.cli import main
+from stz.model import _positive
 
 CASE = """
 [model]
@@ -157,3 +159,71 @@ def test_stress_law_keys(tmp_path, capsys, law, message):
         assert main(["solve", str(case)]) == 2
         err = capsys.readouterr().err
         assert message in err and str(case) in err
+
+
+
+def test_help_lists_every_key_with_its_unit_and_default():
+    r = subprocess.run([sys.executable, "-m", "stz", "solve", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    for line in ("zeta (1):", "gamma (1/rad):", "r_in (m):", "segments (rad):", "tau (rad):",
+                 "rtol (1): accuracy met in time and space, in [1e-13, 0.1]; default 1e-06",
+                 "max_intervals (1): the automatic grid's limit; default 4096", "docs/stz_case.md"):
+        assert line in r.stdout, line
+    from stz.cli import SCHEMA
+    for table, keys in SCHEMA.items():
+        for k in keys:
+            assert f"    {k}" in r.stdout, (table, k)
+
+
+def test_the_schemas_defaults_are_the_solvers():
+    import inspect
+
+    from stz.cli import SCHEMA
+    sig = inspect.signature(stz.solve).parameters
+    assert SCHEMA["solver"]["rtol"].default == sig["rtol"].default
+    assert SCHEMA["solver"]["max_intervals"].default == sig["max_intervals"].default
+    assert SCHEMA["model"]["stress_law"].default == stz.Params.stress_law
+    assert SCHEMA["model"]["rate_form"].default == stz.Params.rate_form
+
+
+def test_the_documented_example_runs(tmp_path):
+    """docs/stz_case.md's complete example, as it stands, solves and reports where it says."""
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[2] / "docs" / "stz_case.md").read_text()
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    case = tmp_path / "case.toml"
+    case.write_text(block)
+    assert main(["solve", str(case), "--out", str(tmp_path / "t.csv"), "--profiles", str(tmp_path / "p.csv")]) == 0
+    head, t = _read(tmp_path / "t.csv")
+    assert t[:, 0].tolist() == [0.0, 0.5, 0.51, 0.6, 1.5]
+    assert np.all(np.isfinite(t)) and t[1, 2] < 0 < t[-1, 2]       # prepared negative, reversed positive
+    _, pr = _read(tmp_path / "p.csv")
+    assert pr.shape == (5 * 3, 8)
+
+
+# --- stz.model's number check: finite and > 0 (the same rule as ngf.model's, tests/ngf/test_ngf_model.py);
+# zeta alone may also be +inf, the sharp limit of eq. 12
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, math.inf, -math.inf, math.nan, "x", None])
+def test_model_positive_rejects_zero_negative_inf_nan_and_non_numbers(value):
+    with pytest.raises(ValueError, match="lam must be"):
+        _positive("lam", value)
+
+
+@pytest.mark.parametrize("value", [1e-300, 0.04, 3, np.float32(2.5)])
+def test_model_positive_accepts_finite_positive_numbers(value):
+    assert _positive("lam", value) == float(value)
+
+
+def test_params_and_cell_use_the_rule_and_zeta_may_be_infinite():
+    with pytest.raises(ValueError, match="gamma must be > 0 and finite"):
+        stz.Params(gamma=math.inf)
+    with pytest.raises(ValueError, match="r_out must be > 0 and finite"):
+        stz.CouetteCell(0.1, math.inf)
+    with pytest.raises(ValueError, match="zeta must be > 0"):
+        stz.Params(zeta=math.nan)
+    with pytest.raises(ValueError, match="zeta must be > 0"):
+        stz.Params(zeta=-math.inf)
+    assert stz.Params(zeta=math.inf).zeta == math.inf
+    assert issubclass(stz.SolverError, RuntimeError)
