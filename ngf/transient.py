@@ -164,6 +164,41 @@ class TransientResult:
     r_grid: np.ndarray = field(repr=False)
 
 
+def _checked_protocol(segments, travel) -> np.ndarray:
+    """travel as an array, with the checks: the first segment a nonzero rotation (it sets the steady state),
+    pauses ('stop', seconds >= 0), travel non-decreasing."""
+    if not segments:
+        raise ValueError("segments must not be empty")
+    if isinstance(segments[0], tuple) or float(segments[0]) == 0.0:
+        raise ValueError("the first segment sets the steady state (the first moving segment): it must be a "
+                         f"nonzero rotation, got {segments[0]!r}")
+    for s in segments:
+        if isinstance(s, tuple) and (len(s) != 2 or s[0] != "stop" or not float(s[1]) >= 0):
+            raise ValueError(f"a pause is ('stop', seconds >= 0), got {s!r}")
+    travel = np.asarray(travel, float)
+    if np.any(np.diff(travel) < 0):
+        raise ValueError("travel must be non-decreasing")
+    return travel
+
+
+def _sampled_fields(sysm: CouetteNGF, Y, walls, y_ref, radii, rings):
+    """(omega, phi, radii) per sample: ring averages over rings = (r_lo, r_hi), else values at the radii
+    (default: the grid); phi from the reference state y_ref; walls: the wall's omega at each sample."""
+    om, ph = [], []
+    for yy, ww in zip(Y, walls):
+        sysm.omega_w = ww
+        om.append(sysm.omega_profile(yy))
+        ph.append(sysm.phi_profile(yy, y_ref))
+    om, ph = np.array(om), np.array(ph)
+    if rings is not None:
+        r_lo, r_hi = (np.asarray(a, float) for a in rings)
+        return (np.array([ring_average(sysm.r, o, r_lo, r_hi) for o in om]),
+                np.array([ring_average(sysm.r, o, r_lo, r_hi) for o in ph]), 0.5 * (r_lo + r_hi))
+    radii = sysm.r if radii is None else np.asarray(radii, float)
+    return (np.array([np.interp(radii, sysm.r, o) for o in om]), np.array([np.interp(radii, sysm.r, o) for o in ph]),
+            radii)
+
+
 def run(prm: Params, cell: Cell, p, G: float, omega_wall: float, segments, travel, radii=None, rings=None,
         phi_from: float | None = None, n: int = 201, form: str = "linear", t0_factor: float = 1.0,
         rtol: float = 1e-6) -> TransientResult:
@@ -176,19 +211,9 @@ def run(prm: Params, cell: Cell, p, G: float, omega_wall: float, segments, trave
     ((r_lo, r_hi) arrays) for omega and phi; phi_from: travel of the reference state for phi (default: the
     first sample).
     """
+    travel = _checked_protocol(segments, travel)
     sysm = CouetteNGF(prm, cell, p, G, n=n, form=form, t0_factor=t0_factor)
     w = abs(float(omega_wall))
-    if not segments:
-        raise ValueError("segments must not be empty")
-    if isinstance(segments[0], tuple) or float(segments[0]) == 0.0:
-        raise ValueError("the first segment sets the steady state (the first moving segment): it must be a "
-                         f"nonzero rotation, got {segments[0]!r}")
-    for s in segments:
-        if isinstance(s, tuple) and (len(s) != 2 or s[0] != "stop" or not float(s[1]) >= 0):
-            raise ValueError(f"a pause is ('stop', seconds >= 0), got {s!r}")
-    travel = np.asarray(travel, float)
-    if np.any(np.diff(travel) < 0):
-        raise ValueError("travel must be non-decreasing")
     y = sysm.steady_state(np.copysign(w, float(segments[0])))
     tau_ss = abs(float(y[-1]))
     samples_y, samples_t, samples_w = [], [], []
@@ -233,21 +258,7 @@ def run(prm: Params, cell: Cell, p, G: float, omega_wall: float, segments, trave
         raise ValueError(f"travel {travel[k]} rad is beyond the protocol's total {trav} rad")
     Y = np.array(samples_y)
     i_ref = 0 if phi_from is None else int(np.searchsorted(travel, phi_from))
-    om, ph = [], []
-    for yy, ww in zip(Y, samples_w):
-        sysm.omega_w = ww
-        om.append(sysm.omega_profile(yy))
-        ph.append(sysm.phi_profile(yy, Y[i_ref]))
-    om, ph = np.array(om), np.array(ph)
-    if rings is not None:
-        r_lo, r_hi = (np.asarray(a, float) for a in rings)
-        om_r = np.array([ring_average(sysm.r, o, r_lo, r_hi) for o in om])
-        ph_r = np.array([ring_average(sysm.r, o, r_lo, r_hi) for o in ph])
-        radii = 0.5 * (r_lo + r_hi)
-    else:
-        radii = sysm.r if radii is None else np.asarray(radii, float)
-        om_r = np.array([np.interp(radii, sysm.r, o) for o in om])
-        ph_r = np.array([np.interp(radii, sysm.r, o) for o in ph])
+    om_r, ph_r, radii = _sampled_fields(sysm, Y, samples_w, Y[i_ref], radii, rings)
     return TransientResult(travel=travel, time=np.array(samples_t), tau_in=Y[:, -1], omega=om_r, phi=ph_r,
                            radii=radii, tau_steady=tau_ss, g=Y[:, :n], r_grid=sysm.r)
 

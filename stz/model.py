@@ -103,7 +103,12 @@ class Params:
         elif law == "power":
             if self.k is None:
                 raise ValueError("k: stress_law='power' needs the exponent k (a number >= 0.5)")
-            k = _positive("k", self.k)
+            try:
+                k = float(self.k)
+            except (TypeError, ValueError):
+                raise ValueError(f"k must be a number, got {self.k!r}") from None
+            if not k > 0:
+                raise ValueError(f"k must be > 0, got {self.k!r}")
             if not (math.isfinite(k) and k >= K_MIN):
                 raise ValueError(f"k must be a finite number >= {K_MIN}, got {self.k!r}")
             object.__setattr__(self, "k", k)
