@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from arch.bootstrap import optimal_block_length
 
 MIN_FRAMES_PW = 11      # arch's optimal_block_length needs 11 frames
 
@@ -99,6 +98,9 @@ def block_length(x) -> float:
         return 1.0
     if n < MIN_FRAMES_PW:
         return float(max(1.0, n ** (1.0 / 3.0)))
+    # imported here: arch.bootstrap loads arch's volatility models too (numba, matplotlib; ~2 s on a busy
+    # machine), which only the callers of this function should pay for
+    from arch.bootstrap import optimal_block_length
     b = float(optimal_block_length(a)["circular"].iloc[0])
     return max(b, 1.0) if math.isfinite(b) else 1.0
 
