@@ -193,7 +193,7 @@ def stress_law_fits(g: replicas.Group, cache_dir: Path, fit_options: dict) -> li
         c2 = chi2(res.values, datas, base.sigma_u, base.sigma_torque, rtol=fit_options.get("rtol", 1e-5))
         rows.append({"law": law if law != "power" else f"r^-{k:.2f} (measured)", "k": kk, **res.values,
                      "r_f_mm": 1e3 * res.r_f, "chi2": c2, "n_data": res.n_data, "n_params": len(res.free),
-                     "aic": c2 + 2 * len(res.free),
+                     "aic": contest.aic(c2, res.n_data, len(res.free)),
                      "displacement_rms_d": res.sigma_u / g.runs[0].d_mean})
     ok = [r for r in rows if "aic" in r]
     if ok:
