@@ -81,11 +81,14 @@ class SpaceToleranceWarning(UserWarning):
 
 # local error tolerance per unit of rtol (calibrated on the paper's case with a reversal: global error <= rtol)
 _ITOL = 0.5
-# the automatic grid: its time tolerance (a fraction of the fixed-grid one, so that the two solves of the
-# half-grid comparison differ by their spatial error, not by their time errors) and the share of rtol left
-# to space (the rest is the time error's)
-_AUTO_TIME = 0.2
-_AUTO_SPACE = 0.5
+# the automatic grid (measured on the accuracy suite's cases, docs/solver.md): the shares of rtol aimed at in
+# space and in time, the loose time tolerance of the grid comparisons, and the growth of the global time
+# error with the local tolerance
+_SPACE_SHARE = 0.4
+_TIME_SHARE = 0.4
+_LOOSE = 30.0          # the grid comparisons run at this many times the nominal local tolerance ...
+_LOOSE_CAP = 5e-5      # ... but not looser than this
+_BETA = 0.9            # global time error ~ itol^_BETA (0.88-0.91 measured on four cases, 1e-8 <= rtol <= 1e-3)
 MAX_INTERVALS = 4096
 
 
@@ -272,46 +275,74 @@ def solve(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None, radi
 
 
 def _solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, warn):
-    """The automatic grid: solves on N and 2N intervals, doubling N until the estimated error of the finer
-    one is below _AUTO_SPACE rtol.  Estimate: the difference d_k between the two grids, divided by
-    2^p - 1 with the order p observed from the last two differences (2^p = d_{k-1}/d_k, at most Simpson's
-    p = 4); on the first pair, no order known, d itself.  The time error is estimated on the last pair's
-    coarse grid against a 5x looser time tolerance (the global error of the step control is about
-    proportional to its tolerance, so err(itol) ~ d/4; the time error hardly depends on the grid); when it
-    exceeds the time share of rtol the fine grid is solved again with the tolerance scaled down to fit."""
-    itol = _AUTO_TIME * _ITOL * rtol
+    """The automatic grid in three parts (docs/solver.md); the returned solution is one solve on the grid
+    and at the time tolerance these choose.
+
+    1. Space: grids of N, 2N, 4N ... intervals at a loose time tolerance.  The step sequence hardly depends
+       on the grid (measured: the same number of steps, and grid differences equal to 3 digits for rtol
+       from 1e-4 to 1e-9), so the difference of two grids is their spatial difference, not a time error.
+       The finest grid's error is d / (2^p - 1), p observed from the last two differences (at most
+       Simpson's 4), so at least three grids; doubling stops at the first grid whose error, measured or
+       predicted as e 2^-p, is within _SPACE_SHARE rtol.  Only the doubling family:
+       the zoned grid's error is monotone along it, not between its members.
+    2. Time: the coarsest grid again at 5x the loose tolerance; the global time error grows as itol^_BETA,
+       which gives the tolerance whose time error fills the rest of (_SPACE_SHARE + _TIME_SHARE) rtol.
+    3. One solve on that grid at that tolerance; info["err_space"], info["err_time"] are the models' values.
+    """
+    itol_n = _ITOL * rtol
+    itol_l = max(itol_n, min(_LOOSE * itol_n, _LOOSE_CAP))
     zones = _adaptive_zones(p, cell, snap=False)
-    n = max(8, default_intervals(rtol) // 2)
-    coarse = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(n, *zones), itol, max_steps)
-    d_prev = math.nan
-    while True:
-        fine = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(2 * n, *zones), itol, max_steps)
-        d = difference(coarse, fine)
-        ratio = d_prev / d if d > 0 else math.inf
-        err_space = d / (min(ratio, 16.0) - 1.0) if ratio > 2.0 else d
-        met = err_space <= _AUTO_SPACE * rtol
-        if met or 4 * n > max_intervals:
+    rad = tuple(radii.tolist())
+    law = _law_only(p)
+    target = _SPACE_SHARE * rtol
+
+    def size(n):   # intervals of the grid GridSpec(n) actually has (whole Simpson pieces between cuts)
+        return _layout(law, cell, rad, GridSpec(n, *zones))[0].n - 1
+
+    def loose(n):
+        return _solve_on(p, cell, m0, seg, tau, radii, GridSpec(n, *zones), itol_l, max_steps)
+
+    n0 = max(8, default_intervals(rtol) // 4)
+    while size(2 * n0) == size(n0) and 2 * n0 <= max_intervals:   # the cuts fix the grid: start above
+        n0 *= 2
+    levels, diffs = [(n0, loose(n0))], []
+    n_star, e_star, met, p_obs = None, math.nan, True, None
+    while n_star is None:
+        n = 2 * levels[-1][0]
+        if n > max_intervals:
+            n_star, met = levels[-1][0], False
             break
-        coarse, n, d_prev = fine, 2 * n, d
-    loose = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(n, *zones), 5.0 * itol, max_steps)
-    per_itol = difference(loose, coarse) / (4.0 * itol)   # time error per unit of the local tolerance
-    err_time = per_itol * itol
-    time_target = (1.0 - _AUTO_SPACE) * rtol
-    if err_time > time_target:
-        # stiff cases (mu/s_f ~ 1e4, gamma ~ 1e6) have global errors of several tolerances: tighten the time
-        # tolerance in proportion and solve the fine grid again
-        itol = max(0.7 * time_target / per_itol, 1e-15)
-        fine = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(2 * n, *zones), itol, max_steps)
-        err_time = per_itol * itol
-    met = met and err_time <= time_target
-    spec = GridSpec(2 * n, *zones, err_space=err_space)
+        s = loose(n)
+        diffs.append(difference(levels[-1][1], s))
+        levels.append((n, s))
+        d = diffs[-1]
+        if len(diffs) >= 2 and diffs[-2] > 0 and d > 0:
+            p_obs = min(4.0, max(1.0, math.log2(diffs[-2] / d)))
+        e_star = d / (2.0 ** (p_obs or 2.0) - 1.0)
+        if d == 0.0:                                              # no spatial error at all
+            n_star, e_star = n0, 0.0
+        elif p_obs is not None and e_star <= target:
+            n_star = n
+        elif p_obs is not None and e_star * 2.0 ** -p_obs <= target and 2 * n <= max_intervals:
+            n_star, e_star = 2 * n, e_star * 2.0 ** -p_obs        # the next doubling will
+    spec = GridSpec(n_star, *zones)
+    # time: the coarsest grid at 5x the loose tolerance; e_t(5 itol) - e_t(itol) = (5^beta - 1) e_t(itol)
+    t5 = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(n0, *zones), 5.0 * itol_l, max_steps)
+    e_loose = difference(t5, levels[0][1]) / (5.0 ** _BETA - 1.0)
+    e_sp = e_star if math.isfinite(e_star) else 0.0
+    t_target = max(_TIME_SHARE * rtol, (_SPACE_SHARE + _TIME_SHARE) * rtol - e_sp)
+    itol = itol_l if e_loose <= t_target else max(itol_l * (t_target / e_loose) ** (1.0 / _BETA), 1e-15)
+    err_time = e_loose * (itol / itol_l) ** _BETA
+    fine = _solve_on(p, cell, m0, seg, tau, radii, spec, itol, max_steps)
+    met = met and e_sp + err_time <= rtol
+    spec = GridSpec(n_star, *zones, err_space=e_star)
     fine.grid = spec
-    fine.info = {"rtol": rtol, "n_intervals": 2 * n, "grid": "auto", "err_space": err_space,
+    fine.info = {"rtol": rtol, "n_intervals": n_star, "grid": "auto", "err_space": e_star,
                  "err_time": err_time, "rtol_met": met, "method": "rodas4"}
     if not met and warn:
         import warnings
-        warnings.warn(f"stz.solve could not meet rtol={rtol:g}: estimated spatial error {err_space:.2g} on "
-                      f"{2 * n} intervals (max_intervals={max_intervals}), time error {err_time:.2g}",
+        warnings.warn(f"stz.solve could not meet rtol={rtol:g}: estimated spatial error {e_star:.2g} on "
+                      f"{n_star} intervals (max_intervals={max_intervals}), time error {err_time:.2g}",
                       SpaceToleranceWarning, stacklevel=3)
     return fine
 
