@@ -1,22 +1,27 @@
-"""Radial grid for the integrals of eq. 16 and of phi(r): composite Simpson with nodes on the output radii.
+"""Radial grid for the integrals of eq. 16 and of phi(r): Gauss-Lobatto panels with nodes on the output radii.
 
-The gap [r_in, r_out] is cut at every output radius; each piece gets an even number of equal Simpson
-intervals (at least 2), in proportion to its length.  Integrals from an output radius to r_out are then
-sums of whole Simpson pieces, so phi and u at the output radii carry the quadrature's full order.
+The gap [r_in, r_out] is cut at every output radius (and at the zone edges, see ``make_grid``); each piece
+is split into equal panels, each with ``order`` Gauss-Lobatto nodes (its two ends and order - 2 inside;
+exact for polynomials of degree 2 order - 3).  order = 3 is composite Simpson, the rule a held grid keeps
+(``stz.GridSpec``'s default); the automatic grid uses higher orders (docs/solver.md).  Integrals from an
+output radius to r_out are sums of whole panels, so phi and u at the output radii carry the rule's full order.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+
+MAX_ORDER = 12
 
 
 @dataclass(frozen=True)
 class RadialGrid:
     r: np.ndarray          # (N,) nodes, r[0] = r_in, r[-1] = r_out
-    w: np.ndarray          # (N,) Simpson weights for int_{r_in}^{r_out} f dr
-    breaks: np.ndarray     # (B,) the cut radii (r_in, output radii, r_out), sorted
+    w: np.ndarray          # (N,) quadrature weights for int_{r_in}^{r_out} f dr
+    breaks: np.ndarray     # (B,) the cut radii (r_in, output radii, zone edges, r_out), sorted
     break_index: np.ndarray  # (B,) node index of each cut
     tail: np.ndarray       # (B, N) tail[b] @ f = int_{breaks[b]}^{r_out} f dr
 
@@ -25,58 +30,137 @@ class RadialGrid:
         return self.r.size
 
 
-def _simpson_weights(n_int: int, h: float) -> np.ndarray:
-    w = np.full(n_int + 1, 2.0)
-    w[1::2] = 4.0
-    w[0] = w[-1] = 1.0
-    return w * (h / 3.0)
+@lru_cache(maxsize=16)
+def lobatto(order: int):
+    """Gauss-Lobatto nodes and weights on [-1, 1] with ``order`` points (ends included)."""
+    if not (isinstance(order, int) and 3 <= order <= MAX_ORDER):
+        raise ValueError(f"order (nodes per panel) must be an integer in [3, {MAX_ORDER}], got {order!r}")
+    leg = np.polynomial.legendre
+    c = np.zeros(order)
+    c[-1] = 1.0
+    x = np.concatenate([[-1.0], np.sort(leg.legroots(leg.legder(c))), [1.0]])
+    w = 2.0 / (order * (order - 1) * leg.legval(x, c) ** 2)
+    return x, w
 
 
-def make_grid(r_in: float, r_out: float, radii, n_intervals: int, r_f: float | None = None,
-              width: float = 0.0) -> RadialGrid:
-    """Simpson grid on [r_in, r_out] of about ``n_intervals`` intervals with a node at every radius.
-
-    With ``r_f`` (the steady yield radius) the gap is split into three zones: the flowing band
-    [r_in, r_f], the transition [r_f, r_f (1 + width)] where the stress is just below the flow stress, and
-    the jammed rest.  Each zone gets at least a third of the intervals (more if it is longer), so that a
-    narrow flowing band (large gamma lam) or a sharp rate function (large zeta) is resolved; for the
-    paper's parameters the grid stays close to uniform.  Radii must lie in [r_in, r_out] (checked by the
-    caller).
-    """
+def _zone_density(r_in, r_out, r_f, width):
+    """Zone edges and the interval density of each zone relative to a uniform grid."""
     span = r_out - r_in
     zone_edges = [r_in, r_out]
     if r_f is not None and r_in < r_f < r_out:
-        zone_edges = [r_in, r_f] + ([r_f * (1 + width)] if r_f * (1 + width) < r_out else []) + [r_out]
+        zone_edges = [r_in, r_f] + ([r_f * (1 + width)] if 0 < width and r_f * (1 + width) < r_out else []) + [r_out]
     zone_edges = np.array(zone_edges)
     zl = np.diff(zone_edges)
     share = np.maximum(zl / span, 1.0 / 3.0) if zl.size > 1 else np.ones(1)
     share /= share.sum()
-    density = share * span / zl            # intervals per unit length, relative to uniform
+    return zone_edges, share * span / zl
+
+
+def density_z(dens_z, zone_edges, lo, hi):
+    """The zone density of the piece [lo, hi] (pieces never straddle a zone edge)."""
+    return dens_z[min(int(np.searchsorted(zone_edges, 0.5 * (lo + hi))) - 1, dens_z.size - 1)]
+
+
+def make_grid(r_in: float, r_out: float, radii, n_intervals: int, r_f: float | None = None,
+              width: float = 0.0, order: int = 3, density: tuple = ()) -> RadialGrid:
+    """Gauss-Lobatto panel grid on [r_in, r_out] of about ``n_intervals`` node intervals with a node at
+    every radius (order = 3: composite Simpson with n_intervals intervals).
+
+    With ``r_f`` (the steady yield radius) the gap is split into three zones: the flowing band
+    [r_in, r_f], the transition [r_f, r_f (1 + width)] where the stress is just below the flow stress, and
+    the jammed rest.  Each zone gets at least a third of the intervals (more if it is longer), so that a
+    narrow flowing band (large gamma lam) or a sharp rate function (large zeta) is resolved.  Every piece
+    between cuts has at least one panel.  Radii must lie in [r_in, r_out] (checked by the caller).
+
+    ``density`` (instead of the zones' densities): (r, Phi) samples of a cumulative node density, Phi rising
+    from 0 at r_in to 1 at r_out; a piece [a, b] then gets n_intervals (Phi(b) - Phi(a)) intervals (at
+    least one panel), with a cut at r_f still.  See ``stz.solver._knee_density``.
+    """
+    lobatto(order)   # checks order
+    span = r_out - r_in
+    zone_edges, dens_z = _zone_density(r_in, r_out, r_f, width)
     cuts = np.unique(np.concatenate([zone_edges, np.asarray(radii, dtype=float)]))
     cuts = cuts[(cuts >= r_in) & (cuts <= r_out)]
-    lengths = np.diff(cuts)
+    if density:
+        zone_edges = np.array([r_in, r_out] + ([r_f] if r_f is not None and r_in < r_f < r_out else []))
+        cuts = np.unique(np.concatenate([zone_edges, np.asarray(radii, dtype=float)]))
+        cuts = cuts[(cuts >= r_in) & (cuts <= r_out)]
+        phi_c = np.interp(cuts, np.asarray(density[0]), np.asarray(density[1]))
     nodes = [np.array([r_in])]
-    weights = []
-    piece_slices = []
-    start = 0
-    for lo, hi, ln in zip(cuts[:-1], cuts[1:], lengths):
-        dens = density[min(int(np.searchsorted(zone_edges, 0.5 * (lo + hi))) - 1, density.size - 1)]
-        k = max(2, 2 * int(math.ceil(0.5 * n_intervals * dens * ln / span - 1e-9)))
-        x = np.linspace(lo, hi, k + 1)
-        nodes.append(x[1:])
-        weights.append(_simpson_weights(k, (hi - lo) / k))
-        piece_slices.append((start, start + k))
-        start += k
+    piece_w = []
+    for i, (lo, hi) in enumerate(zip(cuts[:-1], cuts[1:])):
+        if density:
+            want = n_intervals * (phi_c[i + 1] - phi_c[i])
+            # the fewest panels of at most ``order`` nodes, all of the lowest order that gives the wanted
+            # intervals (so the grid grows smoothly with n_intervals, also with many output radii)
+            m = max(1, int(math.ceil(want / (order - 1) - 1e-9)))
+            q = min(order, max(3, int(math.ceil(want / m - 1e-9)) + 1))
+        else:
+            want = n_intervals * density_z(dens_z, zone_edges, lo, hi) * (hi - lo) / span
+            q = order
+            m = max(1, int(math.ceil(want / (q - 1) - 1e-9)))
+        q1 = q - 1
+        x_l, w_l = lobatto(q)
+        edges = np.linspace(lo, hi, m + 1)
+        half = 0.5 * np.diff(edges)
+        mid = 0.5 * (edges[:-1] + edges[1:])
+        x = (mid[:, None] + half[:, None] * x_l[None, 1:]).ravel()
+        x[-1] = hi
+        nodes.append(x)
+        w = np.zeros(m * q1 + 1)
+        for j in range(m):
+            w[j * q1:(j + 1) * q1 + 1] += half[j] * w_l
+        piece_w.append(w)
     r = np.concatenate(nodes)
     r[-1] = r_out
     n = r.size
     w = np.zeros(n)
-    piece_rows = np.zeros((len(piece_slices), n))
-    for i, ((a, b), wk) in enumerate(zip(piece_slices, weights)):
-        w[a:b + 1] += wk
-        piece_rows[i, a:b + 1] = wk
+    piece_rows = np.zeros((len(piece_w), n))
+    start = 0
+    ends = []
+    for i, wk in enumerate(piece_w):
+        b = start + wk.size - 1
+        w[start:b + 1] += wk
+        piece_rows[i, start:b + 1] = wk
+        ends.append(b)
+        start = b
     # tail[b] = sum of pieces at or beyond cut b
     tail = np.zeros((cuts.size, n))
     tail[:-1] = np.cumsum(piece_rows[::-1], axis=0)[::-1]
-    break_index = np.array([0] + [b for (_, b) in piece_slices])
-    return RadialGrid(r=r, w=w, breaks=cuts, break_index=break_index, tail=tail)
+    return RadialGrid(r=r, w=w, breaks=cuts, break_index=np.array([0] + ends), tail=tail)
+
+
+def knee_density(p, cell, n_samples: int = 257) -> tuple:
+    """(r, Phi): the cumulative node density of the automatic grid, equidistributing the quadrature error of
+    eq. 16's integrand C(s(r)) (sign(s) - m) / r over the gap for the stress law of p.
+
+    With s(r) = g(r) / g(r_f) at the steady yield radius and k(r) = -d ln g / d ln r, C varies on the
+    length r / (k sqrt(zeta)) where s >= 1 - 1/sqrt(zeta) (the knee of eq. 12, which sweeps [r_in, r_f]
+    while the stress builds up) and decays at the rate d ln C / dr = zeta (1/s - 1) k / r below it.  An
+    error there counts in proportion to C ~ e^-x, x = zeta (s - 1 - ln s): for a panel rule of order ~8 the
+    equidistributing density is the rate times e^(-x/8), and none where gamma lam C < e^-30 (x > 30 +
+    ln(gamma lam)).  Plus a floor of 1/(4 span) so that no piece is empty; zeta is capped at 1e4 (the
+    sharp limit has a kink that no node density resolves).
+    """
+    from . import steady
+    r = np.linspace(cell.r_in, cell.r_out, n_samples)
+    sh = steady.shape(p, cell)
+    g = np.asarray(sh.g(r), dtype=float)
+    k = np.maximum(-np.gradient(np.log(g), np.log(r)), 1e-3)
+    z = min(float(p.zeta), 1e4)
+    rf = steady.r_f_estimate(p, cell)
+    s = g / float(sh.g(rf)) if math.isfinite(rf) and rf < cell.r_out else np.full(r.shape, np.inf)
+    rate = np.full(r.shape, math.sqrt(z))
+    low = s < 1.0 - 1.0 / math.sqrt(z)
+    x = np.zeros(r.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate[low] = z * (1.0 / s[low] - 1.0)
+        x[low] = z * (s[low] - 1.0 - np.log(s[low]))
+    rate *= np.exp(-x / 8.0)
+    rate[x > 30.0 + math.log(p.gamma * p.lam)] = 0.0
+    span = cell.r_out - cell.r_in
+    rho = k * rate / r + 0.25 / span
+    phi = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(r))])
+    phi /= phi[-1]
+    phi[-1] = 1.0
+    return tuple(r.tolist()), tuple(phi.tolist())

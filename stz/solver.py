@@ -11,7 +11,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import steady
-from .grid import RadialGrid, make_grid
+from .grid import MAX_ORDER, RadialGrid, make_grid
 from .model import CouetteCell, Params, SolverError
 from .rate import RateTable
 
@@ -58,9 +58,11 @@ class Solution:
 
 @dataclass(frozen=True)
 class GridSpec:
-    """A radial grid rule, to hold fixed across solves (a fit): about ``n_intervals`` Simpson intervals
-    across the gap with a node at every output radius; with ``r_f`` a third of them each in the flowing
-    band [r_in, r_f] and in the sub-yield transition [r_f, r_f (1 + width)] (see ``stz.grid.make_grid``).
+    """A radial grid rule, to hold fixed across solves (a fit): about ``n_intervals`` node intervals
+    across the gap in Gauss-Lobatto panels of ``order`` nodes (3: composite Simpson) with a node at every
+    output radius; with ``r_f`` a third of them each in the flowing band [r_in, r_f] and in the sub-yield
+    transition [r_f, r_f (1 + width)] (see ``stz.grid.make_grid``); with ``density`` ((r, Phi) of
+    ``stz.grid.knee_density``, the automatic grid's) the intervals follow that density instead, with a cut at r_f.
     ``err_space``: the spatial error estimated when the grid was chosen (not part of the grid's identity).
     """
 
@@ -68,11 +70,17 @@ class GridSpec:
     r_f: float | None = None
     width: float = 0.0
     err_space: float = field(default=math.nan, compare=False)
+    order: int = 3
+    density: tuple = ()
 
     def __post_init__(self):
         if isinstance(self.n_intervals, bool) or int(self.n_intervals) != self.n_intervals or self.n_intervals < 2:
             raise ValueError(f"GridSpec.n_intervals must be an integer >= 2, got {self.n_intervals!r}")
         object.__setattr__(self, "n_intervals", int(self.n_intervals))
+        if isinstance(self.order, bool) or int(self.order) != self.order or not 3 <= self.order <= MAX_ORDER:
+            raise ValueError(f"GridSpec.order (nodes per panel) must be an integer in [3, {MAX_ORDER}], "
+                             f"got {self.order!r}")
+        object.__setattr__(self, "order", int(self.order))
 
 
 class SpaceToleranceWarning(UserWarning):
@@ -81,14 +89,6 @@ class SpaceToleranceWarning(UserWarning):
 
 # local error tolerance per unit of rtol (calibrated on the paper's case with a reversal: global error <= rtol)
 _ITOL = 0.5
-# the automatic grid (measured on the accuracy suite's cases, docs/solver.md): the shares of rtol aimed at in
-# space and in time, the loose time tolerance of the grid comparisons, and the growth of the global time
-# error with the local tolerance
-_SPACE_SHARE = 0.4
-_TIME_SHARE = 0.4
-_LOOSE = 30.0          # the grid comparisons run at this many times the nominal local tolerance ...
-_LOOSE_CAP = 5e-5      # ... but not looser than this
-_BETA = 0.9            # global time error ~ itol^_BETA (0.88-0.91 measured on four cases, 1e-8 <= rtol <= 1e-3)
 MAX_INTERVALS = 4096
 
 
@@ -157,8 +157,9 @@ def _rate_table(zeta: float, form: str) -> RateTable:
 
 @lru_cache(maxsize=64)
 def _grid_cached(r_in: float, r_out: float, radii: tuple, n_intervals: int, r_f: float | None = None,
-                 width: float = 0.0) -> RadialGrid:
-    return make_grid(r_in, r_out, np.array(radii), n_intervals, r_f=r_f, width=width)
+                 width: float = 0.0, order: int = 3, density: tuple = ()) -> RadialGrid:
+    return make_grid(r_in, r_out, np.array(radii), n_intervals, r_f=r_f, width=width, order=order,
+                     density=density)
 
 
 def _adaptive_zones(p: Params, cell: CouetteCell, snap: bool = True):
@@ -271,80 +272,8 @@ def solve(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None, radi
         sol.info = {"rtol": rtol, "n_intervals": spec.n_intervals, "grid": label, "err_space": spec.err_space,
                     "err_time": math.nan, "rtol_met": None, "method": "rodas4"}
         return sol
-    return _solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, warn)
-
-
-def _solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, warn):
-    """The automatic grid in three parts (docs/solver.md); the returned solution is one solve on the grid
-    and at the time tolerance these choose.
-
-    1. Space: grids of N, 2N, 4N ... intervals at a loose time tolerance.  The step sequence hardly depends
-       on the grid (measured: the same number of steps, and grid differences equal to 3 digits for rtol
-       from 1e-4 to 1e-9), so the difference of two grids is their spatial difference, not a time error.
-       The finest grid's error is d / (2^p - 1), p observed from the last two differences (at most
-       Simpson's 4), so at least three grids; doubling stops at the first grid whose error, measured or
-       predicted as e 2^-p, is within _SPACE_SHARE rtol.  Only the doubling family:
-       the zoned grid's error is monotone along it, not between its members.
-    2. Time: the coarsest grid again at 5x the loose tolerance; the global time error grows as itol^_BETA,
-       which gives the tolerance whose time error fills the rest of (_SPACE_SHARE + _TIME_SHARE) rtol.
-    3. One solve on that grid at that tolerance; info["err_space"], info["err_time"] are the models' values.
-    """
-    itol_n = _ITOL * rtol
-    itol_l = max(itol_n, min(_LOOSE * itol_n, _LOOSE_CAP))
-    zones = _adaptive_zones(p, cell, snap=False)
-    rad = tuple(radii.tolist())
-    law = _law_only(p)
-    target = _SPACE_SHARE * rtol
-
-    def size(n):   # intervals of the grid GridSpec(n) actually has (whole Simpson pieces between cuts)
-        return _layout(law, cell, rad, GridSpec(n, *zones))[0].n - 1
-
-    def loose(n):
-        return _solve_on(p, cell, m0, seg, tau, radii, GridSpec(n, *zones), itol_l, max_steps)
-
-    n0 = max(8, default_intervals(rtol) // 4)
-    while size(2 * n0) == size(n0) and 2 * n0 <= max_intervals:   # the cuts fix the grid: start above
-        n0 *= 2
-    levels, diffs = [(n0, loose(n0))], []
-    n_star, e_star, met, p_obs = None, math.nan, True, None
-    while n_star is None:
-        n = 2 * levels[-1][0]
-        if n > max_intervals:
-            n_star, met = levels[-1][0], False
-            break
-        s = loose(n)
-        diffs.append(difference(levels[-1][1], s))
-        levels.append((n, s))
-        d = diffs[-1]
-        if len(diffs) >= 2 and diffs[-2] > 0 and d > 0:
-            p_obs = min(4.0, max(1.0, math.log2(diffs[-2] / d)))
-        e_star = d / (2.0 ** (p_obs or 2.0) - 1.0)
-        if d == 0.0:                                              # no spatial error at all
-            n_star, e_star = n0, 0.0
-        elif p_obs is not None and e_star <= target:
-            n_star = n
-        elif p_obs is not None and e_star * 2.0 ** -p_obs <= target and 2 * n <= max_intervals:
-            n_star, e_star = 2 * n, e_star * 2.0 ** -p_obs        # the next doubling will
-    spec = GridSpec(n_star, *zones)
-    # time: the coarsest grid at 5x the loose tolerance; e_t(5 itol) - e_t(itol) = (5^beta - 1) e_t(itol)
-    t5 = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(n0, *zones), 5.0 * itol_l, max_steps)
-    e_loose = difference(t5, levels[0][1]) / (5.0 ** _BETA - 1.0)
-    e_sp = e_star if math.isfinite(e_star) else 0.0
-    t_target = max(_TIME_SHARE * rtol, (_SPACE_SHARE + _TIME_SHARE) * rtol - e_sp)
-    itol = itol_l if e_loose <= t_target else max(itol_l * (t_target / e_loose) ** (1.0 / _BETA), 1e-15)
-    err_time = e_loose * (itol / itol_l) ** _BETA
-    fine = _solve_on(p, cell, m0, seg, tau, radii, spec, itol, max_steps)
-    met = met and e_sp + err_time <= rtol
-    spec = GridSpec(n_star, *zones, err_space=e_star)
-    fine.grid = spec
-    fine.info = {"rtol": rtol, "n_intervals": n_star, "grid": "auto", "err_space": e_star,
-                 "err_time": err_time, "rtol_met": met, "method": "rodas4"}
-    if not met and warn:
-        import warnings
-        warnings.warn(f"stz.solve could not meet rtol={rtol:g}: estimated spatial error {e_star:.2g} on "
-                      f"{n_star} intervals (max_intervals={max_intervals}), time error {err_time:.2g}",
-                      SpaceToleranceWarning, stacklevel=3)
-    return fine
+    from .autogrid import solve_auto
+    return solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, warn)
 
 
 def choose_grid(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
@@ -404,7 +333,7 @@ def _layout(p_law: Params, cell: CouetteCell, radii: tuple, spec: GridSpec):
     parameters reuses one layout."""
     rad = np.array(radii)
     grid = _grid_cached(cell.r_in, cell.r_out, tuple(np.unique(rad).tolist()), spec.n_intervals, spec.r_f,
-                        spec.width)
+                        spec.width, spec.order, spec.density)
     sh = steady.shape(p_law, cell)
     nodes = np.ascontiguousarray(np.vstack([sh.g(grid.r), grid.w, grid.r]))
     idx, bidx = _output_index(grid, rad)
