@@ -19,22 +19,26 @@ BETA = 0.9            # global time error ~ itol^BETA (0.88-0.91 measured on fou
 Q_MAX = 8             # most Gauss-Lobatto nodes per panel
 
 
-def ladder(max_intervals: int):
-    """The candidate grids (n_base, order), coarse to fine: one panel per piece between cuts with 3 (Simpson)
-    to Q_MAX nodes, then twice, four times ... the panels with 6 to Q_MAX nodes.  Along it the error
-    falls about geometrically (measured: ratios 0.03-0.5 per rung on the four stress laws)."""
-    n_base = 2
-    while n_base * (Q_MAX - 1) // 2 <= max_intervals:
-        for q in range(3 if n_base == 2 else 6, Q_MAX + 1):
-            yield n_base * (q - 1) // 2, q
-        n_base *= 2
+N_BASE = 8             # the rungs refine the panels of the Simpson grid of this many intervals
+
+
+def ladder():
+    """The candidate grids (refine, order), coarse to fine: the base grid's panels with 3 (Simpson) to
+    Q_MAX Gauss-Lobatto nodes, then twice, four times ... its panels with 6 to Q_MAX nodes (fewer would
+    not be finer than the rung before).  Every rung refines every piece between cuts, and the error falls
+    about geometrically along it."""
+    refine = 1
+    while True:
+        for q in range(3 if refine == 1 else 6, Q_MAX + 1):
+            yield refine, q
+        refine *= 2
 
 
 def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, warn):
     """The automatic grid: the returned solution is one solve on the grid and at the time tolerance chosen
     by two measurements.
 
-    1. Space: the grids of ``ladder`` (Gauss-Lobatto panels between the output radii, the steady yield
+    1. Space: the rungs of ``ladder`` (Gauss-Lobatto panels between the output radii, the steady yield
        radius r_f and the edge of the sub-yield transition r_f (1 + 4 / (k sqrt(zeta))), k the local
        exponent of the stress law) are solved in turn at a loose time tolerance.  The step sequence hardly
        depends on the grid (measured: the same number of steps, and grid differences equal to 3 digits for
@@ -55,7 +59,7 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
     target = SPACE_SHARE * rtol
 
     def spec(rung, err=math.nan):
-        return _s.GridSpec(rung[0], r_f, width, err_space=err, order=rung[1])
+        return _s.GridSpec(N_BASE, r_f, width, err_space=err, order=rung[1], refine=rung[0])
 
     def size(rung):
         return _s._layout(law, cell, rad, spec(rung))[0].n
@@ -63,13 +67,13 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
     def loose(rung):
         return _s._solve_on(p, cell, m0, seg, tau, radii, spec(rung), itol_l, max_steps)
 
-    rungs = ladder(max_intervals)
+    rungs = ladder()
     first = next(rungs)
     levels = [(first, size(first), loose(first))]
     chosen, e_star, met, d_prev = None, math.nan, True, None
     for rung in rungs:
-        if size(rung) <= levels[-1][1]:
-            continue
+        if size(rung) - 1 > max_intervals:
+            break
         s = loose(rung)
         d = _s.difference(levels[-1][2], s)
         levels.append((rung, size(rung), s))
@@ -93,11 +97,11 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
     sol = _s._solve_on(p, cell, m0, seg, tau, radii, spec(chosen), itol, max_steps)
     met = met and e_star + err_time <= rtol
     sol.grid = spec(chosen, e_star)
-    sol.info = {"rtol": rtol, "n_intervals": chosen[0], "grid": "auto", "err_space": e_star,
+    sol.info = {"rtol": rtol, "n_intervals": sol.n_grid - 1, "grid": "auto", "err_space": e_star,
                 "err_time": err_time, "rtol_met": met, "method": "rodas4", "order": chosen[1]}
     if not met and warn:
         warnings.warn(f"stz.solve could not meet rtol={rtol:g}: estimated spatial error {e_star:.2g} on "
-                      f"{chosen[0]} intervals of order {chosen[1]} (max_intervals={max_intervals}), time error "
+                      f"{sol.n_grid - 1} intervals of order {chosen[1]} (max_intervals={max_intervals}), time error "
                       f"{err_time:.2g}", _s.SpaceToleranceWarning, stacklevel=4)
     return sol
 

@@ -62,7 +62,7 @@ def density_z(dens_z, zone_edges, lo, hi):
 
 
 def make_grid(r_in: float, r_out: float, radii, n_intervals: int, r_f: float | None = None,
-              width: float = 0.0, order: int = 3, density: tuple = ()) -> RadialGrid:
+              width: float = 0.0, order: int = 3, refine: int = 0) -> RadialGrid:
     """Gauss-Lobatto panel grid on [r_in, r_out] of about ``n_intervals`` node intervals with a node at
     every radius (order = 3: composite Simpson with n_intervals intervals).
 
@@ -72,32 +72,23 @@ def make_grid(r_in: float, r_out: float, radii, n_intervals: int, r_f: float | N
     narrow flowing band (large gamma lam) or a sharp rate function (large zeta) is resolved.  Every piece
     between cuts has at least one panel.  Radii must lie in [r_in, r_out] (checked by the caller).
 
-    ``density`` (instead of the zones' densities): (r, Phi) samples of a cumulative node density, Phi rising
-    from 0 at r_in to 1 at r_out; a piece [a, b] then gets n_intervals (Phi(b) - Phi(a)) intervals (at
-    least one panel), with a cut at r_f still.  See ``stz.solver._knee_density``.
+    ``refine`` >= 1 (the automatic grid's ladder): every piece gets ``refine`` times the panels it would
+    have as a Simpson grid of n_intervals intervals, each of ``order`` nodes, so that successive rungs
+    refine every piece.
     """
     lobatto(order)   # checks order
     span = r_out - r_in
     zone_edges, dens_z = _zone_density(r_in, r_out, r_f, width)
     cuts = np.unique(np.concatenate([zone_edges, np.asarray(radii, dtype=float)]))
     cuts = cuts[(cuts >= r_in) & (cuts <= r_out)]
-    if density:
-        zone_edges = np.array([r_in, r_out] + ([r_f] if r_f is not None and r_in < r_f < r_out else []))
-        cuts = np.unique(np.concatenate([zone_edges, np.asarray(radii, dtype=float)]))
-        cuts = cuts[(cuts >= r_in) & (cuts <= r_out)]
-        phi_c = np.interp(cuts, np.asarray(density[0]), np.asarray(density[1]))
     nodes = [np.array([r_in])]
     piece_w = []
-    for i, (lo, hi) in enumerate(zip(cuts[:-1], cuts[1:])):
-        if density:
-            want = n_intervals * (phi_c[i + 1] - phi_c[i])
-            # the fewest panels of at most ``order`` nodes, all of the lowest order that gives the wanted
-            # intervals (so the grid grows smoothly with n_intervals, also with many output radii)
-            m = max(1, int(math.ceil(want / (order - 1) - 1e-9)))
-            q = min(order, max(3, int(math.ceil(want / m - 1e-9)) + 1))
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        want = n_intervals * density_z(dens_z, zone_edges, lo, hi) * (hi - lo) / span
+        q = order
+        if refine >= 1:
+            m = refine * max(1, int(math.ceil(want / 2.0 - 1e-9)))
         else:
-            want = n_intervals * density_z(dens_z, zone_edges, lo, hi) * (hi - lo) / span
-            q = order
             m = max(1, int(math.ceil(want / (q - 1) - 1e-9)))
         q1 = q - 1
         x_l, w_l = lobatto(q)
@@ -129,38 +120,3 @@ def make_grid(r_in: float, r_out: float, radii, n_intervals: int, r_f: float | N
     tail[:-1] = np.cumsum(piece_rows[::-1], axis=0)[::-1]
     return RadialGrid(r=r, w=w, breaks=cuts, break_index=np.array([0] + ends), tail=tail)
 
-
-def knee_density(p, cell, n_samples: int = 257) -> tuple:
-    """(r, Phi): the cumulative node density of the automatic grid, equidistributing the quadrature error of
-    eq. 16's integrand C(s(r)) (sign(s) - m) / r over the gap for the stress law of p.
-
-    With s(r) = g(r) / g(r_f) at the steady yield radius and k(r) = -d ln g / d ln r, C varies on the
-    length r / (k sqrt(zeta)) where s >= 1 - 1/sqrt(zeta) (the knee of eq. 12, which sweeps [r_in, r_f]
-    while the stress builds up) and decays at the rate d ln C / dr = zeta (1/s - 1) k / r below it.  An
-    error there counts in proportion to C ~ e^-x, x = zeta (s - 1 - ln s): for a panel rule of order ~8 the
-    equidistributing density is the rate times e^(-x/8), and none where gamma lam C < e^-30 (x > 30 +
-    ln(gamma lam)).  Plus a floor of 1/(4 span) so that no piece is empty; zeta is capped at 1e4 (the
-    sharp limit has a kink that no node density resolves).
-    """
-    from . import steady
-    r = np.linspace(cell.r_in, cell.r_out, n_samples)
-    sh = steady.shape(p, cell)
-    g = np.asarray(sh.g(r), dtype=float)
-    k = np.maximum(-np.gradient(np.log(g), np.log(r)), 1e-3)
-    z = min(float(p.zeta), 1e4)
-    rf = steady.r_f_estimate(p, cell)
-    s = g / float(sh.g(rf)) if math.isfinite(rf) and rf < cell.r_out else np.full(r.shape, np.inf)
-    rate = np.full(r.shape, math.sqrt(z))
-    low = s < 1.0 - 1.0 / math.sqrt(z)
-    x = np.zeros(r.shape)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rate[low] = z * (1.0 / s[low] - 1.0)
-        x[low] = z * (s[low] - 1.0 - np.log(s[low]))
-    rate *= np.exp(-x / 8.0)
-    rate[x > 30.0 + math.log(p.gamma * p.lam)] = 0.0
-    span = cell.r_out - cell.r_in
-    rho = k * rate / r + 0.25 / span
-    phi = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(r))])
-    phi /= phi[-1]
-    phi[-1] = 1.0
-    return tuple(r.tolist()), tuple(phi.tolist())

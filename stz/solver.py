@@ -61,8 +61,8 @@ class GridSpec:
     """A radial grid rule, to hold fixed across solves (a fit): about ``n_intervals`` node intervals
     across the gap in Gauss-Lobatto panels of ``order`` nodes (3: composite Simpson) with a node at every
     output radius; with ``r_f`` a third of them each in the flowing band [r_in, r_f] and in the sub-yield
-    transition [r_f, r_f (1 + width)] (see ``stz.grid.make_grid``); with ``density`` ((r, Phi) of
-    ``stz.grid.knee_density``, the automatic grid's) the intervals follow that density instead, with a cut at r_f.
+    transition [r_f, r_f (1 + width)] (see ``stz.grid.make_grid``); ``refine`` >= 1: the automatic
+    grid's rungs (``refine`` times the Simpson grid's panels, each of ``order`` nodes).
     ``err_space``: the spatial error estimated when the grid was chosen (not part of the grid's identity).
     """
 
@@ -71,7 +71,7 @@ class GridSpec:
     width: float = 0.0
     err_space: float = field(default=math.nan, compare=False)
     order: int = 3
-    density: tuple = ()
+    refine: int = 0
 
     def __post_init__(self):
         if isinstance(self.n_intervals, bool) or int(self.n_intervals) != self.n_intervals or self.n_intervals < 2:
@@ -157,9 +157,9 @@ def _rate_table(zeta: float, form: str) -> RateTable:
 
 @lru_cache(maxsize=64)
 def _grid_cached(r_in: float, r_out: float, radii: tuple, n_intervals: int, r_f: float | None = None,
-                 width: float = 0.0, order: int = 3, density: tuple = ()) -> RadialGrid:
+                 width: float = 0.0, order: int = 3, refine: int = 0) -> RadialGrid:
     return make_grid(r_in, r_out, np.array(radii), n_intervals, r_f=r_f, width=width, order=order,
-                     density=density)
+                     refine=refine)
 
 
 def _adaptive_zones(p: Params, cell: CouetteCell, snap: bool = True):
@@ -333,7 +333,7 @@ def _layout(p_law: Params, cell: CouetteCell, radii: tuple, spec: GridSpec):
     parameters reuses one layout."""
     rad = np.array(radii)
     grid = _grid_cached(cell.r_in, cell.r_out, tuple(np.unique(rad).tolist()), spec.n_intervals, spec.r_f,
-                        spec.width, spec.order, spec.density)
+                        spec.width, spec.order, spec.refine)
     sh = steady.shape(p_law, cell)
     nodes = np.ascontiguousarray(np.vstack([sh.g(grid.r), grid.w, grid.r]))
     idx, bidx = _output_index(grid, rad)
