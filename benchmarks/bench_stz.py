@@ -1,21 +1,21 @@
-"""Work-precision benchmark of the STZ Couette solver against scipy's solve_ivp, per stress law, plus grid
-convergence and the default-settings point.
+"""Work-precision benchmark of the STZ Couette solver against scipy's solve_ivp, per stress law and output
+grid: the default call's achieved error and its speed-up over scipy's best setting at equal error.
 
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/bench_stz.py --out DIR [--quick]
 
-Case: the paper's 1 mm parameters (zeta 100, gamma 18000, lambda 0.04, mu/s_f 100), m0 = -1, one drive
-segment Theta in [0, 1], output at 101 tau and 7 radii, for each stress law: "1/r" (eq. 15), "1/r2", a power
-law k = 3 and a table (r^-6 sampled at 13 radii).  Error = max of (relative error in s_in, error in u
-relative to max_r |u| at each tau, absolute error in m) against a converged reference (stz.solve, rtol 1e-10,
-1024 Simpson intervals (512 for 1/r), scipy's P at every node instead of the engine's P table; its own
-error is estimated against half the intervals and printed).
-Solvers: stz.solve (the compiled RODAS4) on fixed grids and at default settings (automatic grid, rtol 1e-6),
-scipy's LSODA, BDF, Radau (analytic Jacobian), RK45, DOP853 on the same Simpson grids (uniform for 1/r;
-with a node at the steady yield radius for the other laws, as the automatic grid has) with a right-hand
-side written here in numpy.  CPU time (time.process_time, best of several repeats for fast runs) in the same
-run for every solver; the compile time (cold, in a fresh process with an empty cache) and the first-call
-time with a warm on-disk cache are measured once, separately.
-Writes DIR/stz.json, DIR/stz.md, DIR/stz_work_precision.png, DIR/stz_grid_convergence.png.
+Case (issue 20): the paper's 1 mm parameters (zeta 100, gamma 18000, lambda 0.04, mu/s_f 100), m0 = -1, one
+drive segment Theta in [0, 1], 8 output angles from 0.005 to 1 rad (geometric), at 7 radii (equal steps) and
+at 23 radii (every 2 mm) across the gap, for the stress laws "1/r" (eq. 15), "1/r2", a power law k = 3 and a
+table (r^-6 sampled at 13 radii).  Error = max of (relative error in s_in, error in u relative to max_r |u| at
+each tau, absolute error in m) -- the solver's own norm -- and the m error alone, against a converged
+reference (stz.solve at rtol 1e-11 on Gauss-Lobatto panels of 8 nodes, 8x the automatic grid's base panels,
+scipy's P at every node instead of the engine's P table; its own error, against 4x the panels, is printed).
+Solvers, all timed in the same run (CPU time, best of repeats): stz.solve at default settings (rtol 1e-6,
+automatic grid) and scipy's LSODA, BDF and Radau (dense analytic Jacobian) with a numpy right-hand side, each
+at ITS OWN best grid: every (method, grid, rtol) of a scan over composite-Simpson grids (uniform, and zoned
+with a node at the steady yield radius) and the automatic grid's Gauss-Lobatto rungs, rtol 1e-4 ... 1e-10.
+"best scipy at equal error" is the fastest scan point whose error is at most the default call's.
+Writes DIR/stz.json, DIR/stz.md, DIR/stz_work_precision.png.
 """
 from __future__ import annotations
 
@@ -36,7 +36,8 @@ from scipy.integrate import solve_ivp  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import stz  # noqa: E402
-from stz.grid import make_grid  # noqa: E402
+import stz.solver as stz_solver  # noqa: E402
+from stz import autogrid  # noqa: E402
 from stz.rate import RateTable  # noqa: E402
 from stz.steady import elastic_phi, stress_shape, wall_stiffness  # noqa: E402
 
@@ -46,17 +47,12 @@ _TR = np.linspace(0.100, 0.148, 13)
 LAWS = {"1/r": stz.Params(**BASE), "1/r2": stz.Params(**BASE, stress_law="1/r2"),
         "power k=3": stz.Params(**BASE, stress_law="power", k=3.0),
         "table r^-6": stz.Params(**BASE, stress_law="table", table_r=tuple(_TR), table_g=tuple((0.102 / _TR) ** 6))}
-P = LAWS["1/r"]
-TAU = np.linspace(0.0, 1.0, 101)
-RADII = np.linspace(CELL.r_in, CELL.r_out, 7)
+TAU = np.geomspace(0.005, 1.0, 8)
+R7 = np.linspace(CELL.r_in, CELL.r_out, 7)
+R23 = np.round(np.arange(0.102, 0.14601, 0.002), 6)
+RADII = {"7 radii": R7, "23 radii": R23}
 SEGMENTS = [1.0]
-
-
-class Out:
-    """Outputs in the layout of stz.Solution (s_in, m, u) for the error metric."""
-
-    def __init__(self, s_in, m, u):
-        self.s_in, self.m, self.u = s_in, m, u
+SCIPY_METHODS = ("LSODA", "BDF", "Radau")
 
 
 def errors(sol, ref):
@@ -69,43 +65,25 @@ def errors(sol, ref):
 
 
 def timed(fn, min_time=0.3, max_rep=20):
-    """Best CPU time of repeated calls (at least one, more while the total stays under min_time)."""
-    best = np.inf
-    total = 0.0
-    res = None
-    for _ in range(max_rep):
+    """Best CPU time of repeated calls (at least two, more while the total stays under min_time)."""
+    best, total, res = np.inf, 0.0, None
+    for i in range(max_rep):
         t0 = time.process_time()
         res = fn()
         dt = time.process_time() - t0
         best = min(best, dt)
         total += dt
-        if total > min_time:
+        if total > min_time and i >= 1:
             break
     return res, best
 
 
-def zones_of(p, zoned):
-    """(r_f, width) of the zoned grids (a node at the steady yield radius, as the automatic grid has), or none."""
-    from stz.solver import _adaptive_zones
-    return _adaptive_zones(p, CELL, snap=False) if zoned else (None, 0.0)
+class Out:
+    """Outputs in the layout of stz.Solution (s_in, m, u) for the error metric."""
 
+    def __init__(self, s_in, m, u):
+        self.s_in, self.m, self.u = s_in, m, u
 
-def run_stz(rtol, n_int, p=P, zones=(None, 0.0)):
-    """stz.solve on a fixed grid of n_int intervals (None: the fixed-grid default for rtol), uniform or zoned."""
-    if n_int is None:
-        return stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=rtol, grid="uniform")
-    return stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=rtol,
-                     grid=stz.GridSpec(n_int, *zones))
-
-
-def run_stz_default(p=P):
-    """stz.solve at default settings: rtol 1e-6, the automatic grid."""
-    return stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII)
-
-
-STZ_NUMBA = "stz (numba RODAS4)"
-STZ_DEFAULT = "stz default settings"
-OURS = (STZ_NUMBA, STZ_DEFAULT)
 
 _FIRST_CALL = """
 import time
@@ -134,7 +112,7 @@ def first_call_times():
 
 def call_overhead():
     """Wall time of a solve that takes one step (a 1e-9 rad segment): the per-call Python + dispatch cost."""
-    f = lambda: stz.solve(P, CELL, -1.0, [1e-9], tau=TAU * 1e-9, radii=RADII, rtol=1e-3, n_intervals=32)  # noqa: E731
+    f = lambda: stz.solve(LAWS['1/r'], CELL, -1.0, [1e-9], tau=TAU * 1e-9, radii=R7, rtol=1e-3, n_intervals=32)  # noqa: E731
     f()
     best = np.inf
     for _ in range(5):
@@ -190,9 +168,8 @@ class CouetteRHS:
         return J
 
 
-def run_scipy(method, rtol, n_int, p=P, zones=(None, 0.0), max_fev=60000):
-    """solve_ivp on the same Simpson grid and equations (analytic dense Jacobian for implicit methods)."""
-    grid = make_grid(CELL.r_in, CELL.r_out, RADII, n_int, *zones)
+def run_scipy(method, rtol, p, grid, radii, max_fev=60000):
+    """solve_ivp on a given radial grid (stz.grid.RadialGrid) with the analytic dense Jacobian."""
     sysm = CouetteRHS(p, grid)
     n = grid.n
     y0 = np.zeros(2 * n + 1)
@@ -209,299 +186,224 @@ def run_scipy(method, rtol, n_int, p=P, zones=(None, 0.0), max_fev=60000):
             raise TooMuchWork
         return sysm.f(t, y, 1.0)
 
-    kw = {}
-    if method in ("Radau", "BDF", "LSODA"):
-        kw["jac"] = lambda t, y: sysm.jac(t, y, 1.0)
-    with np.errstate(all="ignore"):  # explicit methods overflow in rejected trial stages
-        r = solve_ivp(f, (0.0, SEGMENTS[0]), y0, method=method, t_eval=TAU, rtol=rtol, atol=atol, **kw)
+    with np.errstate(all="ignore"):
+        r = solve_ivp(f, (0.0, SEGMENTS[0]), y0, method=method, t_eval=TAU, rtol=rtol, atol=atol,
+                      jac=lambda t, y: sysm.jac(t, y, 1.0))
     if not r.success:
         raise TooMuchWork
-    idx = grid.break_index[np.searchsorted(grid.breaks, RADII)]
-    bidx = np.searchsorted(grid.breaks, RADII)
+    bidx = np.searchsorted(grid.breaks, radii)
+    idx = grid.break_index[bidx]
     s_in = r.y[0]
-    eps_grid = r.y[1:1 + n].T
-    m = r.y[1 + n:][idx].T
-    phi = 2.0 * (eps_grid / grid.r) @ grid.tail[bidx].T + elastic_phi(p, CELL, RADII, s_in)
-    return Out(s_in, m, phi * RADII), count[0]
+    phi = 2.0 * (r.y[1:1 + n].T / grid.r) @ grid.tail[bidx].T + elastic_phi(p, CELL, radii, s_in)
+    return Out(s_in, r.y[1 + n:][idx].T, phi * radii), count[0]
 
 
-def pareto(points):
-    """Lower-left frontier of (time, error) points."""
-    pts = sorted(points, key=lambda p: p["time"])
-    front, best = [], np.inf
-    for p in pts:
-        if p["err"]["max"] < best:
-            front.append(p)
-            best = p["err"]["max"]
-    return front
+def scipy_grids(p, radii, quick):
+    """The grids scipy is scanned on: (label, stz.GridSpec) -- uniform and zoned Simpson, and the automatic
+    grid's Gauss-Lobatto rungs."""
+    zones = stz_solver._adaptive_zones(p, CELL, snap=False)
+    r_f, width = autogrid._zones(p, CELL)
+    n_min = 2 * (radii.size - 1)
+    out = []
+    for n in ([n_min, 4 * n_min] if quick else [max(16, n_min), 2 * n_min, 4 * n_min, 8 * n_min]):
+        out.append((f"Simpson {n}", stz.GridSpec(n)))
+        out.append((f"Simpson {n} zoned", stz.GridSpec(n, *zones)))
+    rungs = [(1, 4), (1, 6), (1, 8), (2, 7), (4, 7)] if not quick else [(1, 6), (2, 7)]
+    for refine, q in rungs:
+        out.append((f"Lobatto {q} x{refine}", stz.GridSpec(autogrid.N_BASE, r_f, width, order=q, refine=refine)))
+    return out
 
 
-def fastest_at(points, target):
-    ok = [p for p in points if p["err"]["max"] <= target]
-    return min(ok, key=lambda p: p["time"]) if ok else None
+def grid_of(p, radii, spec):
+    return stz_solver._layout(stz_solver._law_only(p), CELL, tuple(radii.tolist()), spec)[0]
 
 
-def work_precision(law, p, quick, ref_n):
-    """Reference, grid convergence and the work-precision points of one stress law (stz and scipy).
-
-    1/r: uniform grids (as before the automatic grid); the other laws: grids with a node at the steady
-    yield radius (what the automatic grid uses; a steep law converges slowly without it), the same grids for
-    stz and scipy."""
-    print(f"[{law}] reference ...", flush=True)
-    import stz.solver as stz_solver
-    zones = zones_of(p, law != "1/r")
+def reference(p, radii):
+    r_f, width = autogrid._zones(p, CELL)
     stz_solver._USE_P_TABLE = False   # the reference uses scipy's P at every node
-    ref = run_stz(1e-10, ref_n, p, zones)
-    ref_check = run_stz(1e-10, ref_n // 2, p, zones)
-    stz_solver._USE_P_TABLE = True
-    ref_err = errors(ref_check, ref)
-    print(f"  reference vs {ref_n // 2} intervals: {ref_err['max']:.2e}", flush=True)
+    try:
+        ref = stz.solve(p, CELL, -1.0, SEGMENTS, TAU, radii, rtol=1e-11,
+                        grid=stz.GridSpec(autogrid.N_BASE, r_f, width, order=8, refine=8))
+        chk = stz.solve(p, CELL, -1.0, SEGMENTS, TAU, radii, rtol=1e-11,
+                        grid=stz.GridSpec(autogrid.N_BASE, r_f, width, order=8, refine=2))
+    finally:
+        stz_solver._USE_P_TABLE = True
+    return ref, errors(chk, ref)["max"]
 
-    grid_rows = []
-    for n_int in ([16, 64, 128] if quick else [8, 16, 32, 64, 96, 128, 256]):
-        sg = run_stz(1e-10, n_int, p, zones)
-        e = errors(sg, ref)
-        grid_rows.append({"n_intervals": n_int, "n_nodes": sg.n_grid, "err": e})
-        print(f"  grid {n_int:4d}: {e['max']:.2e}", flush=True)
 
-    points = []
-    rtols_stz = [1e-2, 3e-3, 1e-3, 1e-4, 1e-5, 3e-6, 1e-6, 1e-7, 1e-8]
-    grids_stz = [16, 24, 32, 48, 64, 96, 128, 192, 256]
-    if law != "1/r":   # fewer settings for the other laws (the bench stays a few minutes)
-        rtols_stz, grids_stz = [1e-3, 1e-5, 3e-6, 1e-6, 1e-7], [32, 64, 96, 128, 192, 256]
-        if law.startswith("table"):   # the steep r^-6 profile needs ~640 intervals for 1e-6
-            grids_stz += [384, 512, 768]
-    if quick:
-        rtols_stz, grids_stz = [1e-3, 1e-6], [32, 128]
-    for n_int in grids_stz:
-        for rtol in rtols_stz:
-            sol, t = timed(lambda rtol=rtol, n_int=n_int: run_stz(rtol, n_int, p, zones), min_time=0.4,
-                           max_rep=400)
-            e = errors(sol, ref)
-            points.append({"solver": STZ_NUMBA, "rtol": rtol, "n_intervals": n_int, "grid": n_int, "time": t,
-                           "err": e, "steps": sol.n_steps})
-            print(f"  stz n={n_int:4d} rtol={rtol:.0e}  {t * 1e3:8.2f} ms  err {e['max']:.2e}", flush=True)
-    sol, t = timed(lambda: run_stz_default(p), min_time=0.4, max_rep=50)
-    e = errors(sol, ref)
-    default = {"solver": STZ_DEFAULT, "rtol": 1e-6, "n_intervals": sol.info["n_intervals"], "grid": "auto",
-               "time": t, "err": e, "steps": sol.n_steps, "err_space": sol.info["err_space"],
-               "err_time": sol.info["err_time"], "rtol_met": sol.info["rtol_met"]}
-    points.append(default)
-    print(f"  stz default (auto grid n={sol.info['n_intervals']}) {t * 1e3:8.2f} ms  err {e['max']:.2e} "
-          f"(estimated: space {sol.info['err_space']:.1e}, time {sol.info['err_time']:.1e})", flush=True)
-
-    scipy_plan = {
-        "LSODA": ([1e-3, 3e-4, 1e-4, 1e-5, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8], [16, 32, 64, 96, 128, 192, 256]),
-        "BDF": ([1e-4, 1e-5, 1e-6, 1e-7, 1e-8], [32, 64, 128, 256]),
-        "Radau": ([1e-4, 1e-5, 1e-6, 1e-7], [32, 64, 128, 256]),
-        "RK45": ([1e-4, 1e-6], [32, 96]),
-        "DOP853": ([1e-4, 1e-6, 1e-8], [32, 96]),
-    }
-    if law != "1/r":
-        scipy_plan = {"LSODA": ([1e-3, 1e-5, 1e-6, 1e-7, 1e-8], [32, 64, 96, 128, 192]),
-                      "BDF": ([1e-7, 1e-8], [64, 96, 128]), "Radau": ([1e-6, 1e-7], [64, 96, 128])}
-        if law.startswith("table"):
-            scipy_plan["LSODA"] = ([1e-5, 1e-6, 1e-7, 1e-8], [64, 128, 256, 384, 512, 768])
-    if quick:
-        scipy_plan = {"LSODA": ([1e-6, 1e-7], [128]), "Radau": ([1e-6], [128]), "BDF": ([1e-7], [128])}
-    failures = []
-    for method, (rtols, grids) in scipy_plan.items():
-        for n_int in grids:
+def scan_scipy(p, radii, ref, e_goal, quick):
+    """Every (method, grid, rtol) point; on each (method, grid) the rtol scan stops once the error is far
+    below the goal or stops falling (then the grid's spatial error dominates)."""
+    points, failures = [], []
+    rtols = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10]
+    for label, spec in scipy_grids(p, radii, quick):
+        grid = grid_of(p, radii, spec)
+        for method in (("LSODA",) if quick else SCIPY_METHODS):
+            last = np.inf
             for rtol in rtols:
                 try:
-                    (o, nfev), t = timed(lambda m=method, r=rtol, k=n_int: run_scipy(m, r, k, p, zones),
-                                         min_time=0.5, max_rep=5)
+                    (o, nfev), t = timed(lambda m=method, r=rtol, g=grid: run_scipy(m, r, p, g, radii), min_time=0.3,
+                                         max_rep=3)
                 except TooMuchWork:
-                    failures.append({"solver": method, "rtol": rtol, "n_intervals": n_int})
-                    print(f"  {method:6s} n={n_int:4d} rtol={rtol:.0e}  gave up (> 60000 f-evals or failed)",
-                          flush=True)
-                    continue
+                    failures.append({"solver": method, "rtol": rtol, "grid": label})
+                    break
                 e = errors(o, ref)
-                points.append({"solver": method, "rtol": rtol, "n_intervals": n_int, "grid": n_int,
-                               "time": t, "err": e, "nfev": nfev})
-                print(f"  {method:6s} n={n_int:4d} rtol={rtol:.0e}  {t * 1e3:8.2f} ms  err {e['max']:.2e}",
-                      flush=True)
-    solvers = sorted({q["solver"] for q in points},
-                     key=lambda x: (x not in OURS, OURS.index(x) if x in OURS else 0, x))
-    summary = {target: {sv: fastest_at([q for q in points if q["solver"] == sv], target) for sv in solvers}
-               for target in (1e-3, 1e-6)}
-    ratio = {}
-    for target, row in summary.items():
-        others = [b for k, b in row.items() if k not in OURS and b is not None]
-        best_scipy = min(others, key=lambda b: b["time"]) if others else None
-        ratio[target] = {"scipy": best_scipy and {k: best_scipy[k] for k in ("solver", "rtol", "n_intervals", "time")}}
-        for label in OURS:
-            if row.get(label) and best_scipy:
-                ratio[target][label] = best_scipy["time"] / row[label]["time"]
-    return {"law": law, "ref": ref, "reference_error": ref_err, "grid_convergence": grid_rows, "points": points,
-            "failures": failures, "solvers": solvers, "fastest": summary, "speedup_vs_best_scipy": ratio,
-            "default": default}
+                points.append({"solver": method, "rtol": rtol, "grid": label, "nodes": grid.n, "time": t,
+                               "err": e, "nfev": nfev})
+                print(f"    {method:5s} {label:22s} rtol {rtol:.0e} {t * 1e3:8.1f} ms  err {e['max']:.1e} "
+                      f"(m {e['m']:.1e})", flush=True)
+                if e["max"] < 0.1 * e_goal or e["max"] > 0.7 * last:
+                    break
+                last = e["max"]
+    return points, failures
 
 
-def fmt_best(b):
+def best_at(points, err, key):
+    ok = [q for q in points if q["err"][key] <= err]
+    return min(ok, key=lambda q: q["time"]) if ok else None
+
+
+def bench_case(law, p, radii_label, quick):
+    radii = RADII[radii_label]
+    print(f"[{law}, {radii_label}] reference ...", flush=True)
+    ref, ref_err = reference(p, radii)
+    print(f"  reference vs 1/4 of its panels: {ref_err:.1e}", flush=True)
+    run = lambda: stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=radii)  # noqa: E731
+    sol, t_def = timed(run, min_time=1.0, max_rep=30)
+    e_def = errors(sol, ref)
+    info = sol.info
+    default = {"time": t_def, "err": e_def, "nodes": sol.n_grid, "order": info.get("order"), "steps": sol.n_steps,
+               "err_space": info["err_space"], "err_time": info["err_time"], "rtol_met": info["rtol_met"],
+               "err_over_rtol": e_def["max"] / 1e-6}
+    print(f"  stz default: {t_def * 1e3:.2f} ms, error {e_def['max']:.2e} (m {e_def['m']:.2e}) = "
+          f"{e_def['max'] / 1e-6:.2f} rtol, {sol.n_grid} nodes", flush=True)
+    points, failures = scan_scipy(p, radii, ref, e_def["max"], quick)
+    best = {k: best_at(points, e_def[k], k) for k in ("max", "m")}
+    speedup = {k: (b["time"] / t_def if b else None) for k, b in best.items()}
+    # the kernel alone: stz on scipy's best grid at its rtol, same run
+    kern = None
+    if best["max"]:
+        spec = dict(scipy_grids(p, radii, quick))[best["max"]["grid"]]
+        s2, t2 = timed(lambda: stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=radii, rtol=best["max"]["rtol"],
+                                         grid=spec), min_time=0.5, max_rep=30)
+        kern = {"time": t2, "err": errors(s2, ref), "grid": best["max"]["grid"], "rtol": best["max"]["rtol"]}
+    print(f"  speed-up at equal error: {speedup}", flush=True)
+    return {"law": law, "radii": radii_label, "reference_error": ref_err, "default": default, "scipy": points,
+            "failures": failures, "best_scipy": best, "speedup": speedup, "stz_on_scipy_grid": kern}
+
+
+def fit_grade():
+    """The fit's held grid (stz.choose_grid at rtol 1e-3, 7 radii) and the time of a solve on it."""
+    p = LAWS["1/r"]
+    spec, err = stz.choose_grid(p, CELL, -1.0, SEGMENTS, TAU, R7, rtol=1e-3)
+    ref, _ = reference(p, R7)
+    s, t = timed(lambda: stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=R7, rtol=1e-3, grid=spec),
+                 min_time=1.0, max_rep=500)
+    return {"time": t, "err": errors(s, ref), "nodes": s.n_grid, "order": spec.order, "err_space_estimate": err}
+
+
+def fmt_pt(b):
     if b is None:
         return "not reached"
-    ms = b["time"] * 1e3
-    return (f"{ms:.{2 if ms < 10 else 1}f} ms (n={b['n_intervals']}, rtol={b['rtol']:.0e}, "
-            f"err {b['err']['max']:.1e})")
+    return f"{b['solver']} {b['grid']} rtol {b['rtol']:.0e}: {b['time'] * 1e3:.1f} ms (err {b['err']['max']:.1e})"
+
+
+def report(results, fit, first, overhead, wall):
+    lines = ["# STZ Couette solver: the default call against scipy's best setting", "",
+             "Case: paper's 1 mm parameters, m0 = -1, Theta in [0, 1], 8 output angles 0.005-1 rad, 7 or 23 "
+             "output radii. Error = max(rel. s_in, u rel. to max_r|u|, abs. m) against a converged reference; "
+             "'m err' the m part alone. CPU time, one thread, all solvers in this run (shared machine: absolute "
+             "times are noisy, ratios less so). scipy: LSODA/BDF/Radau with analytic Jacobian, each at its own "
+             "best grid (Simpson uniform/zoned and the automatic grid's Lobatto rungs) and rtol.", "",
+             "| law | radii | stz default ms | error / rtol | m err | nodes (order) | best scipy at <= that error "
+             "| speed-up | speed-up (m err) |", "|---|---|---|---|---|---|---|---|---|"]
+    goals = []
+    for r in results:
+        d, b, sp = r["default"], r["best_scipy"], r["speedup"]
+        f = lambda x: f"{x:.1f}x" if x else "n/a"  # noqa: E731
+        lines.append(f"| {r['law']} | {r['radii']} | {d['time'] * 1e3:.2f} | {d['err_over_rtol']:.2f} | "
+                     f"{d['err']['m']:.1e} | {d['nodes']} ({d['order']}) | {fmt_pt(b['max'])} | {f(sp['max'])} | "
+                     f"{f(sp['m'])} |")
+        ok = d["err"]["max"] <= 1e-6 and sp["max"] and sp["max"] >= 10
+        goals.append(f"- {r['law']}, {r['radii']}: error {d['err']['max']:.1e} (m {d['err']['m']:.1e}), "
+                     f"{f(sp['max'])} faster than scipy's best at that error: goal (<= 1e-6, >= 10x) "
+                     f"{'met' if ok else 'NOT met'}.")
+    lines += ["", "## Goals", ""] + goals
+    lines += ["", f"- fit-grade solve (rtol 1e-3, the grid of `stz.choose_grid` held, {fit['nodes']} nodes, order "
+              f"{fit['order']}): **{fit['time'] * 1e3:.2f} ms** (goal <= 0.5 ms: "
+              f"{'met' if fit['time'] <= 5e-4 else 'NOT met'}), error {fit['err']['max']:.1e}.",
+              f"- once per process: cold compile import {first['cold']['import']:.2f} s + first solve "
+              f"{first['cold']['first_solve']:.2f} s; warm cache import {first['warm']['import']:.2f} s + first "
+              f"solve {first['warm']['first_solve']:.2f} s.",
+              f"- per-call overhead of `stz.solve` (one-step solve, wall time): {overhead * 1e6:.0f} us."]
+    for r in results:
+        d = r["default"]
+        lines += ["", f"## {r['law']}, {r['radii']}", "",
+                  f"Reference error (vs 1/4 of its panels): {r['reference_error']:.1e}. Default: "
+                  f"{d['time'] * 1e3:.2f} ms, {d['steps']} steps, estimated space {d['err_space']:.1e}, time "
+                  f"{d['err_time']:.1e}, rtol met {d['rtol_met']}; on scipy's best grid and rtol stz takes "
+                  + (f"{r['stz_on_scipy_grid']['time'] * 1e3:.2f} ms." if r["stz_on_scipy_grid"] else "n/a."), "",
+                  "| solver | grid | nodes | rtol | CPU ms | err max | err m |", "|---|---|---|---|---|---|---|"]
+        for q in sorted(r["scipy"], key=lambda q: (q["solver"], q["nodes"], -q["rtol"])):
+            lines.append(f"| {q['solver']} | {q['grid']} | {q['nodes']} | {q['rtol']:.0e} | {q['time'] * 1e3:.1f} | "
+                         f"{q['err']['max']:.1e} | {q['err']['m']:.1e} |")
+        for fl in r["failures"]:
+            lines.append(f"| {fl['solver']} | {fl['grid']} | | {fl['rtol']:.0e} | gave up | | |")
+    lines += ["", f"Benchmark wall time {wall:.0f} s."]
+    return "\n".join(lines) + "\n"
+
+
+def figure(results, out):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        print(f"figure not written: {exc}", file=sys.stderr)
+        return
+    fig, axes = plt.subplots(2, 4, figsize=(16, 7.5), sharex=True, sharey=True)
+    for ax, r in zip(axes.T.flat, results):
+        for method in SCIPY_METHODS:
+            pts = [q for q in r["scipy"] if q["solver"] == method]
+            ax.scatter([q["time"] for q in pts], [q["err"]["max"] for q in pts], s=10, alpha=0.5, label=method)
+        d = r["default"]
+        ax.scatter([d["time"]], [d["err"]["max"]], marker="*", s=150, color="k", label="stz default", zorder=5)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.axhline(1e-6, color="0.6", lw=0.8, ls="--")
+        ax.set_title(f"{r['law']}, {r['radii']}", fontsize=9)
+        ax.legend(fontsize=6)
+    for ax in axes[1]:
+        ax.set_xlabel("CPU time per solve (s)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("max error")
+    fig.tight_layout()
+    fig.savefig(out / "stz_work_precision.png", dpi=100)
+    plt.close(fig)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True)
     ap.add_argument("--quick", action="store_true", help="fewer settings (for a smoke run)")
+    ap.add_argument("--laws", default=",".join(LAWS), help="comma-separated stress laws (default: all)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
-
     print("numba compile / first call ...", flush=True)
     first = first_call_times()
-    print(f"  cold: import {first['cold']['import']:.2f} s, first solve {first['cold']['first_solve']:.2f} s; "
-          f"warm: import {first['warm']['import']:.2f} s, first solve {first['warm']['first_solve']:.2f} s",
-          flush=True)
-    run_stz(1e-3, None)  # compile/load in this process before any timing
+    stz.solve(LAWS["1/r"], CELL, -1.0, SEGMENTS, TAU, R7, rtol=1e-3)   # load the kernels before any timing
     overhead = call_overhead()
-    print(f"  per-call overhead (one-step solve): {overhead * 1e6:.0f} us", flush=True)
-
-    results = {law: work_precision(law, p, args.quick, 512 if law == "1/r" else 1024) for law, p in LAWS.items()}
-
-    # -- fit-grade timing: rtol 1e-3 on a fixed grid (as a fit holds it), paper case ----------------------
-    ref = results["1/r"]["ref"]
-    spec, spec_err = stz.choose_grid(P, CELL, -1.0, SEGMENTS, TAU, RADII, rtol=1e-3)
-    s_fit, t_fit = timed(lambda: stz.solve(P, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=1e-3, grid=spec),
-                         min_time=1.0, max_rep=500)
-    fit = {"rtol": 1e-3, "time": t_fit, "err": errors(s_fit, ref), "n_intervals": spec.n_intervals,
-           "err_space_estimate": spec_err, "steps": s_fit.n_steps}
-    # as in a fit, where zeta changes on every call and the engine's P table is rebuilt (lazily)
-    zcount = [0]
-
-    def fresh_zeta():
-        zcount[0] += 1
-        q = stz.Params(zeta=P.zeta * (1.0 + 1e-9 * zcount[0]), gamma=P.gamma, lam=P.lam, mu_over_sf=P.mu_over_sf)
-        return stz.solve(q, CELL, -1.0, SEGMENTS, tau=TAU, radii=RADII, rtol=1e-3, grid=spec)
-
-    _, t_fresh = timed(fresh_zeta, min_time=1.0, max_rep=500)
-
-    lines = ["# STZ Couette solver: work-precision per stress law", "",
-             "Case: paper's 1 mm parameters, m0 = -1, Theta in [0, 1], 101 output tau, 7 radii. "
-             "Error = max(rel. s_in, u rel. to max_r|u|, abs. m) vs. reference (stz rtol 1e-10 on 512 (1/r) "
-             "or 1024 intervals, its own error in each section). CPU time, one thread, same run for all solvers "
-             "(shared 2-core machine: absolute times are noisy, ratios less so). scipy integrates the same "
-             "equations on the same Simpson grids (right-hand side and analytic Jacobian written in numpy in "
-             "this benchmark). 'stz default settings' is `stz.solve(p, cell, m0, segments, tau, radii)` with "
-             "nothing else: rtol 1e-6, automatic grid.", ""]
-    goals = []
-    for law, res in results.items():
-        summ, ratio, d = res["fastest"], res["speedup_vs_best_scipy"], res["default"]
-        lines += [f"## {law}", "", f"Reference error (vs. half its intervals): {res['reference_error']['max']:.1e}.",
-                  "", "| solver | error <= 1e-3 | error <= 1e-6 |", "|---|---|---|"]
-        for sv in res["solvers"]:
-            lines.append(f"| {sv} | {fmt_best(summ[1e-3][sv])} | {fmt_best(summ[1e-6][sv])} |")
-        lines.append("")
-        lines.append(f"- default settings: {d['time'] * 1e3:.1f} ms, automatic grid n={d['n_intervals']}, error "
-                     f"{d['err']['max']:.1e} (estimated: space {d['err_space']:.1e}, time {d['err_time']:.1e}; "
-                     f"rtol met: {d['rtol_met']}).")
-        for target in (1e-3, 1e-6):
-            r = ratio[target]
-            if r.get("scipy") and r.get(STZ_NUMBA):
-                sc = r["scipy"]
-                lines.append(f"- error <= {target:.0e}: stz is **{r[STZ_NUMBA]:.1f}x** faster than the best scipy "
-                             f"setting ({sc['solver']}, n={sc['n_intervals']}, rtol={sc['rtol']:.0e}, "
-                             f"{sc['time'] * 1e3:.1f} ms); at default settings "
-                             f"{r.get(STZ_DEFAULT, float('nan')):.1f}x.")
-        r6 = ratio[1e-6].get(STZ_NUMBA)
-        goals.append(f"- {law}: speed-up over the best scipy setting at error 1e-6: "
-                     f"{'%.1fx' % r6 if r6 else 'n/a'} (goal >= 10x: {'met' if r6 and r6 >= 10 else 'NOT met'}); "
-                     f"default solve error {d['err']['max']:.1e} (goal <= 1e-6: "
-                     f"{'met' if d['err']['max'] <= 1e-6 else 'NOT met'}).")
-        lines.append("")
-    lines += ["## Goals", ""] + goals
-    lines.append(f"- fit-grade solve (rtol 1e-3, the grid of `stz.choose_grid` held fixed, n={spec.n_intervals}, "
-                 f"estimated spatial error {spec_err:.1e}): **{t_fit * 1e3:.2f} ms** (goal <= 1 ms: "
-                 f"{'met' if t_fit <= 1e-3 else 'NOT met'}), error {fit['err']['max']:.1e} ({fit['steps']} steps); "
-                 f"with a new zeta on every call (P table rebuilt): **{t_fresh * 1e3:.2f} ms**.")
-    lines.append(f"- once per process: cold compile (empty cache) import {first['cold']['import']:.2f} s + first solve "
-                 f"{first['cold']['first_solve']:.2f} s; with the on-disk cache import {first['warm']['import']:.2f} s "
-                 f"+ first solve {first['warm']['first_solve']:.2f} s (wall time, fresh processes).")
-    lines.append(f"- per-call overhead of `stz.solve` (a one-step solve, wall time): {overhead * 1e6:.0f} us.")
-    for law, res in results.items():
-        lines += ["", f"## All runs: {law}", "",
-                  "| solver | n_intervals | rtol | CPU ms | err s_in | err u | err m | err max |",
-                  "|---|---|---|---|---|---|---|---|"]
-        solvers = res["solvers"]
-        for q in sorted(res["points"], key=lambda q: (solvers.index(q["solver"]), q["n_intervals"], -q["rtol"])):
-            e = q["err"]
-            nlab = f"{q['n_intervals']} (auto)" if q.get("grid") == "auto" else f"{q['n_intervals']}"
-            lines.append(f"| {q['solver']} | {nlab} | {q['rtol']:.0e} | {q['time'] * 1e3:.2f} | "
-                         f"{e['s_in']:.1e} | {e['u']:.1e} | {e['m']:.1e} | {e['max']:.1e} |")
-        for fl in res["failures"]:
-            lines.append(f"| {fl['solver']} | {fl['n_intervals']} | {fl['rtol']:.0e} | gave up | | | | |")
-        lines += ["", f"Grid convergence (rtol 1e-10), {law}:", "",
-                  "| n_intervals | nodes | err s_in | err u | err m |", "|---|---|---|---|---|"]
-        for g in res["grid_convergence"]:
-            e = g["err"]
-            lines.append(f"| {g['n_intervals']} | {g['n_nodes']} | {e['s_in']:.1e} | {e['u']:.1e} | {e['m']:.1e} |")
-    lines += ["", f"Benchmark wall time {time.time() - t_start:.0f} s."]
-    (out / "stz.md").write_text("\n".join(lines) + "\n")
-
-    def strip(res):
-        return {k: v for k, v in res.items() if k != "ref"}
-
+    results = [bench_case(law, LAWS[law], rl, args.quick) for law in args.laws.split(",") for rl in RADII]
+    fit = fit_grade()
+    (out / "stz.md").write_text(report(results, fit, first, overhead, time.time() - t_start))
     (out / "stz.json").write_text(json.dumps({
-        "case": {"params": {law: {k: v for k, v in p.__dict__.items()} for law, p in LAWS.items()},
-                 "cell": CELL.__dict__, "segments": SEGMENTS, "n_tau": TAU.size, "radii": RADII.tolist()},
-        "laws": {law: strip(res) for law, res in results.items()},
-        "fit_grade": fit, "fit_grade_fresh_zeta": t_fresh, "first_call": first, "call_overhead": overhead,
+        "case": {"params": {law: dict(p.__dict__) for law, p in LAWS.items()}, "cell": CELL.__dict__,
+                 "segments": SEGMENTS, "tau": TAU.tolist(), "radii": {k: v.tolist() for k, v in RADII.items()}},
+        "results": results, "fit_grade": fit, "first_call": first, "call_overhead": overhead,
     }, indent=1, default=lambda o: float(o) if np.isscalar(o) else str(o)))
-
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, axes = plt.subplots(2, 2, figsize=(11, 8.5), sharex=True, sharey=True)
-        for ax, (law, res) in zip(axes.flat, results.items()):
-            solvers = res["solvers"]
-            colors = dict(zip(solvers, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 3))
-            for sv in solvers:
-                pts = [q for q in res["points"] if q["solver"] == sv]
-                if sv == STZ_DEFAULT:
-                    ax.scatter([q["time"] for q in pts], [q["err"]["max"] for q in pts], marker="*", s=120,
-                               color="k", label=sv, zorder=5)
-                    continue
-                ax.scatter([q["time"] for q in pts], [q["err"]["max"] for q in pts], s=10, alpha=0.3,
-                           color=colors[sv])
-                fr = pareto(pts)
-                ax.plot([q["time"] for q in fr], [q["err"]["max"] for q in fr], "-o", ms=3, color=colors[sv],
-                        label=sv)
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-            ax.axhline(1e-6, color="0.6", lw=0.8, ls="--")
-            ax.axhline(1e-3, color="0.6", lw=0.8, ls=":")
-            ax.set_title(f"stress law {law}", fontsize=10)
-            ax.legend(fontsize=7)
-        for ax in axes[1]:
-            ax.set_xlabel("CPU time per solve (s)")
-        for ax in axes[:, 0]:
-            ax.set_ylabel("max error (s_in rel., u rel., m abs.)")
-        fig.suptitle("STZ Couette cell, paper 1 mm parameters, Theta in [0, 1] (lines: best over grid and tolerance)")
-        fig.tight_layout()
-        fig.savefig(out / "stz_work_precision.png", dpi=110)
-        plt.close(fig)
-        fig, ax = plt.subplots(figsize=(5.5, 4))
-        for law, res in results.items():
-            rows = res["grid_convergence"]
-            ax.loglog([g["n_intervals"] for g in rows], [g["err"]["max"] for g in rows], "-o", ms=4, label=law)
-        ns = np.array([8, 256])
-        ax.loglog(ns, 1e-2 * (ns[0] / ns) ** 4, "k--", lw=0.8, label="h^4")
-        ax.set_xlabel("Simpson intervals across the gap (1/r uniform; others with a node at r_f)")
-        ax.set_ylabel("max error vs. reference")
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out / "stz_grid_convergence.png", dpi=120)
-        plt.close(fig)
-    except Exception as exc:  # the numbers are written; a missing figure is reported, not fatal
-        print(f"figure not written: {exc}", file=sys.stderr)
+    figure(results, out)
     print(f"wrote {out}/stz.md, stz.json, stz_work_precision.png ({time.time() - t_start:.0f} s)")
     return 0
 

@@ -1,5 +1,6 @@
-"""Issue 9: at default settings stz.solve meets rtol = 1e-6 (s_in and u relative, m absolute) against a
-converged reference, on every stress law and the extreme cases, and reports estimates that hold.
+"""Issues 9 and 20: at default settings stz.solve meets rtol = 1e-6 (s_in and u relative, m absolute) against
+a converged reference, on every stress law and the extreme cases, with an achieved error of at least 0.1 rtol
+(it does not buy much more accuracy than asked), and reports estimates that hold (docs/solver.md has the table).
 
 Reference: the same equations at rtol 1e-9 on a grid with a node at the steady yield radius and 4x the
 intervals the automatic grid chose (at least 512 or 1024 for the narrow band gamma = 1e6 and the sharp C at
@@ -45,6 +46,8 @@ def test_default_settings_meet_rtol(law, name, kw, m0, segments):
     err = stz.difference(sol, reference(p, m0, segments, sol.info["n_intervals"]))
     assert sol.info["rtol_met"], sol.info
     assert err <= 1e-6, (err, sol.info)
+    # ... without buying much more accuracy than asked (issue 20: within [0.1, 1] x rtol)
+    assert err >= 0.1e-6, (err, sol.info)
     # the estimate is of the right size: the true error is not far above it
     assert err <= 3.0 * (sol.info["err_space"] + sol.info["err_time"]) + 1e-9
     assert np.all(np.abs(sol.m) <= 1.0)

@@ -65,9 +65,10 @@ def test_default_solve_meets_rtol_against_converged_reference(reference, rtol):
     assert max(es, eu, em) <= rtol, (es, eu, em)
     # the estimates it reports are honest: each below rtol's share, and the total not far below the truth
     assert sol.info["grid"] == "auto" and sol.info["rtol_met"]
-    assert sol.info["err_space"] <= 0.5 * rtol and sol.info["err_time"] <= 0.5 * rtol
+    # the automatic grid aims at 0.35 rtol in space and fills the rest of 0.7 rtol in time
+    assert sol.info["err_space"] <= 0.35 * rtol and sol.info["err_space"] + sol.info["err_time"] <= 0.71 * rtol
     assert max(es, eu, em) <= 3 * (sol.info["err_space"] + sol.info["err_time"])
-    assert sol.grid.n_intervals == sol.info["n_intervals"] and sol.n_grid > sol.grid.n_intervals
+    assert sol.info["n_intervals"] == sol.n_grid - 1 and sol.grid.order == sol.info["order"]
 
 
 def test_fixed_grid_at_fit_grade():
