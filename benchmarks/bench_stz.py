@@ -13,7 +13,8 @@ scipy's P at every node instead of the engine's P table; its own error, against 
 Solvers, all timed in the same run (CPU time, best of repeats): stz.solve at default settings (rtol 1e-6,
 automatic grid) and scipy's LSODA, BDF and Radau (dense analytic Jacobian) with a numpy right-hand side, each
 at ITS OWN best grid: every (method, grid, rtol) of a scan over composite-Simpson grids (uniform, and zoned
-with a node at the steady yield radius) and the automatic grid's Gauss-Lobatto rungs, rtol 1e-4 ... 1e-10.
+with a node at the steady yield radius) and the automatic grid's Gauss-Lobatto rungs, rtol 1e-4 ... 1e-10
+(LSODA on every grid; BDF and Radau, slower per step, on LSODA's two best grids).
 "best scipy at equal error" is the fastest scan point whose error is at most the default call's.
 Writes DIR/stz.json, DIR/stz.md, DIR/stz_work_precision.png.
 """
@@ -207,8 +208,11 @@ def scipy_grids(p, radii, quick):
     out = []
     for n in ([n_min, 4 * n_min] if quick else [max(16, n_min), 2 * n_min, 4 * n_min, 8 * n_min]):
         out.append((f"Simpson {n}", stz.GridSpec(n)))
-        out.append((f"Simpson {n} zoned", stz.GridSpec(n, *zones)))
+        if n > n_min:
+            out.append((f"Simpson {n} zoned", stz.GridSpec(n, *zones)))
     rungs = [(1, 4), (1, 6), (1, 8), (2, 7), (4, 7)] if not quick else [(1, 6), (2, 7)]
+    if radii.size > 10:   # many output radii: the pieces are short, higher rungs only add nodes
+        rungs = rungs[:4]
     for refine, q in rungs:
         out.append((f"Lobatto {q} x{refine}", stz.GridSpec(autogrid.N_BASE, r_f, width, order=q, refine=refine)))
     return out
@@ -232,29 +236,43 @@ def reference(p, radii):
 
 
 def scan_scipy(p, radii, ref, e_goal, quick):
-    """Every (method, grid, rtol) point; on each (method, grid) the rtol scan stops once the error is far
-    below the goal or stops falling (then the grid's spatial error dominates)."""
+    """Every (method, grid, rtol) point: LSODA on every grid, then BDF and Radau on the two grids that were
+    fastest for LSODA at the goal error (they are slower per step; this keeps the bench to minutes).  On each
+    (method, grid) the rtol scan stops once the error is far below the goal or stops falling (then the grid's
+    spatial error dominates)."""
     points, failures = [], []
     rtols = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10]
-    for label, spec in scipy_grids(p, radii, quick):
+    grids = scipy_grids(p, radii, quick)
+
+    def scan(method, label, spec):
         grid = grid_of(p, radii, spec)
-        for method in (("LSODA",) if quick else SCIPY_METHODS):
-            last = np.inf
-            for rtol in rtols:
-                try:
-                    (o, nfev), t = timed(lambda m=method, r=rtol, g=grid: run_scipy(m, r, p, g, radii), min_time=0.3,
-                                         max_rep=3)
-                except TooMuchWork:
-                    failures.append({"solver": method, "rtol": rtol, "grid": label})
-                    break
-                e = errors(o, ref)
-                points.append({"solver": method, "rtol": rtol, "grid": label, "nodes": grid.n, "time": t,
-                               "err": e, "nfev": nfev})
-                print(f"    {method:5s} {label:22s} rtol {rtol:.0e} {t * 1e3:8.1f} ms  err {e['max']:.1e} "
-                      f"(m {e['m']:.1e})", flush=True)
-                if e["max"] < 0.1 * e_goal or e["max"] > 0.7 * last:
-                    break
-                last = e["max"]
+        last = np.inf
+        for rtol in rtols:
+            try:
+                (o, nfev), t = timed(lambda m=method, r=rtol, g=grid: run_scipy(m, r, p, g, radii), min_time=0.3,
+                                     max_rep=3)
+            except TooMuchWork:
+                failures.append({"solver": method, "rtol": rtol, "grid": label})
+                return
+            e = errors(o, ref)
+            points.append({"solver": method, "rtol": rtol, "grid": label, "nodes": grid.n, "time": t, "err": e,
+                           "nfev": nfev})
+            print(f"    {method:5s} {label:22s} rtol {rtol:.0e} {t * 1e3:8.1f} ms  err {e['max']:.1e} "
+                  f"(m {e['m']:.1e})", flush=True)
+            if e["max"] < 0.1 * e_goal or e["max"] > 0.7 * last:
+                return
+            last = e["max"]
+
+    for label, spec in grids:
+        scan("LSODA", label, spec)
+    if not quick:
+        def best_time(label):
+            ok = [q["time"] for q in points if q["grid"] == label and q["err"]["max"] <= e_goal]
+            return min(ok) if ok else np.inf
+        ranked = sorted(grids, key=lambda g: best_time(g[0]))[:2]
+        for method in ("BDF", "Radau"):
+            for label, spec in ranked:
+                scan(method, label, spec)
     return points, failures
 
 

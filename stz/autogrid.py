@@ -73,7 +73,7 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
        e.g. 0.03 then 0.66 on the paper case with a reversal).
     2. Time: the coarsest grid again at 1/5 and 1/25 of the loose tolerance; the global time error grows
        as itol^beta (``_time_tolerance``), which gives the tolerance whose time error fills the rest of
-       (SPACE_SHARE + TIME_SHARE) rtol.
+       (SPACE_SHARE + TIME_SHARE) rtol, but at most the nominal 0.5 rtol.
     3. One solve on that grid at that tolerance; info["err_space"], info["err_time"] are the estimates.
     """
     itol_n = _s._ITOL * rtol
@@ -154,5 +154,7 @@ def _time_tolerance(p, cell, m0, seg, tau, radii, spec0, loose0, itol_l, rtol, e
     beta = BETA if not (d1 > 0 and d2 > 0) else min(BETA, max(BETA_MIN, math.log(d1 / d2) / math.log(5.0)))
     c = max(d1 / itol_l ** beta, d2 / (itol_l / 5.0) ** beta) / (1.0 - 5.0 ** -beta)
     t_target = max(TIME_SHARE * rtol, (SPACE_SHARE + TIME_SHARE) * rtol - e_space)
-    itol = itol_l if c * itol_l ** beta <= t_target else max((t_target / c) ** (1.0 / beta), 1e-15)
+    # at most the nominal tolerance: the time error transfers from the coarsest grid to a finer one only
+    # within a factor ~3 (lambda = 1e-4: 3e-7 on 13 nodes, 1e-6 on 17 at the loose tolerance)
+    itol = min(_s._ITOL * rtol, max((t_target / c) ** (1.0 / beta), 1e-15))
     return c * itol ** beta, itol

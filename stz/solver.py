@@ -1,6 +1,7 @@
 """``stz.solve``: the Couette cell through a protocol of drive segments and stops (eqs. 15-20), with the
-error controlled in time (RODAS4's step control, ``stz.rodas_jit``) and in space (the Simpson grid of eq. 16's
-integrals, refined until a half-grid comparison meets rtol), and ``stz.choose_grid``, the grid a fit holds.
+error controlled in time (RODAS4's step control, ``stz.rodas_jit``) and in space (Gauss-Lobatto panels for
+eq. 16's integrals, ``stz.grid``; the automatic grid and time tolerance of ``stz.autogrid``, docs/solver.md),
+and ``stz.choose_grid``, the grid a fit holds.
 """
 from __future__ import annotations
 
@@ -249,13 +250,15 @@ def solve(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None, radi
     tau: sorted accumulated |Theta| values (rad) at which to report; default: the segment ends.
     radii: output radii (m) in [r_in, r_out]; default: r_in, centre, r_out.  They are grid nodes.
     rtol: the accuracy asked for, in the norm of ``Solution.info`` (relative in s_in and u, absolute in m).
-    grid: "auto" (the default unless n_intervals is given): the Simpson grid (adaptive zones, see GridSpec)
-        is doubled until the difference to the half grid shows a spatial error below rtol/2, with a tighter
-        time tolerance so that the time error stays below rtol/2 too; the solution reports both estimates
-        (info["err_space"], info["err_time"]).  The grid then changes with the parameters: a fit holds one
-        instead (``choose_grid``).  "uniform" (equal intervals between the output radii) or "adaptive":
-        fixed grids of ``n_intervals`` (default from rtol) with no spatial error control.  A GridSpec:
-        that grid, held fixed (info["err_space"] is the estimate made when it was chosen).
+    grid: "auto" (the default unless n_intervals is given): the grid and the time tolerance are chosen by
+        measurement (``stz.autogrid``, docs/solver.md): Gauss-Lobatto panels of rising order and number are
+        compared at a loose time tolerance until one is within 0.35 rtol in space, and the time tolerance
+        is set from the time error measured on the coarsest of them to fill 0.7 rtol in all; the solution
+        reports both estimates (info["err_space"], info["err_time"]).  The grid then changes with the
+        parameters: a fit holds one instead (``choose_grid``).  "uniform" (equal Simpson intervals between
+        the output radii) or "adaptive": fixed Simpson grids of ``n_intervals`` (default from rtol) with no
+        spatial error control.  A GridSpec: that grid, held fixed (info["err_space"] is the estimate made
+        when it was chosen).
     n_intervals: Simpson intervals across the gap of a fixed grid (implies grid="uniform" by default).
     max_steps: RODAS4 steps allowed per segment (then SolverError).
     max_intervals: the automatic grid's limit; reaching it without meeting rtol gives a
