@@ -405,6 +405,7 @@ def main() -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--quick", action="store_true", help="fewer settings (for a smoke run)")
     ap.add_argument("--laws", default=",".join(LAWS), help="comma-separated stress laws (default: all)")
+    ap.add_argument("--radii", default=",".join(RADII), help="comma-separated output grids (default: all)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -413,7 +414,8 @@ def main() -> int:
     first = first_call_times()
     stz.solve(LAWS["1/r"], CELL, -1.0, SEGMENTS, TAU, R7, rtol=1e-3)   # load the kernels before any timing
     overhead = call_overhead()
-    results = [bench_case(law, LAWS[law], rl, args.quick) for law in args.laws.split(",") for rl in RADII]
+    results = [bench_case(law, LAWS[law], rl, args.quick) for law in args.laws.split(",")
+               for rl in args.radii.split(",")]
     fit = fit_grade()
     (out / "stz.md").write_text(report(results, fit, first, overhead, time.time() - t_start))
     (out / "stz.json").write_text(json.dumps({

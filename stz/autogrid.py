@@ -156,5 +156,5 @@ def _time_tolerance(p, cell, m0, seg, tau, radii, spec0, loose0, itol_l, rtol, e
     t_target = max(TIME_SHARE * rtol, (SPACE_SHARE + TIME_SHARE) * rtol - e_space)
     # at most the nominal tolerance: the time error transfers from the coarsest grid to a finer one only
     # within a factor ~3 (lambda = 1e-4: 3e-7 on 13 nodes, 1e-6 on 17 at the loose tolerance)
-    itol = min(_s._ITOL * rtol, max((t_target / c) ** (1.0 / beta), 1e-15))
+    itol = _s._ITOL * rtol if c == 0.0 else min(_s._ITOL * rtol, max((t_target / c) ** (1.0 / beta), 1e-15))
     return c * itol ** beta, itol
