@@ -1,7 +1,7 @@
 """Work-precision benchmark of the STZ Couette solver against scipy's solve_ivp, per stress law and output
 grid: the default call's achieved error and its speed-up over scipy's best setting at equal error.
 
-    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/bench_stz.py --out DIR [--quick]
+    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/bench_stz.py --out DIR [--quick] [--laws L] [--radii R]
 
 Case (issue 20): the paper's 1 mm parameters (zeta 100, gamma 18000, lambda 0.04, mu/s_f 100), m0 = -1, one
 drive segment Theta in [0, 1], 8 output angles from 0.005 to 1 rad (geometric), at 7 radii (equal steps) and
