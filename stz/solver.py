@@ -1,6 +1,7 @@
 """``stz.solve``: the Couette cell through a protocol of drive segments and stops (eqs. 15-20), with the
-error controlled in time (RODAS4's step control, ``stz.rodas_jit``) and in space (the Simpson grid of eq. 16's
-integrals, refined until a half-grid comparison meets rtol), and ``stz.choose_grid``, the grid a fit holds.
+error controlled in time (RODAS4's step control, ``stz.rodas_jit``) and in space (Gauss-Lobatto panels for
+eq. 16's integrals, ``stz.grid``; the automatic grid and time tolerance of ``stz.autogrid``, docs/solver.md),
+and ``stz.choose_grid``, the grid a fit holds.
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import steady
-from .grid import RadialGrid, make_grid
+from .grid import MAX_ORDER, RadialGrid, make_grid
 from .model import CouetteCell, Params, SolverError
 from .rate import RateTable
 
@@ -58,9 +59,11 @@ class Solution:
 
 @dataclass(frozen=True)
 class GridSpec:
-    """A radial grid rule, to hold fixed across solves (a fit): about ``n_intervals`` Simpson intervals
-    across the gap with a node at every output radius; with ``r_f`` a third of them each in the flowing
-    band [r_in, r_f] and in the sub-yield transition [r_f, r_f (1 + width)] (see ``stz.grid.make_grid``).
+    """A radial grid rule, to hold fixed across solves (a fit): about ``n_intervals`` node intervals
+    across the gap in Gauss-Lobatto panels of ``order`` nodes (3: composite Simpson) with a node at every
+    output radius; with ``r_f`` a third of them each in the flowing band [r_in, r_f] and in the sub-yield
+    transition [r_f, r_f (1 + width)] (see ``stz.grid.make_grid``); ``refine`` >= 1: the automatic
+    grid's rungs (``refine`` times the Simpson grid's panels, each of ``order`` nodes).
     ``err_space``: the spatial error estimated when the grid was chosen (not part of the grid's identity).
     """
 
@@ -68,11 +71,17 @@ class GridSpec:
     r_f: float | None = None
     width: float = 0.0
     err_space: float = field(default=math.nan, compare=False)
+    order: int = 3
+    refine: int = 0
 
     def __post_init__(self):
         if isinstance(self.n_intervals, bool) or int(self.n_intervals) != self.n_intervals or self.n_intervals < 2:
             raise ValueError(f"GridSpec.n_intervals must be an integer >= 2, got {self.n_intervals!r}")
         object.__setattr__(self, "n_intervals", int(self.n_intervals))
+        if isinstance(self.order, bool) or int(self.order) != self.order or not 3 <= self.order <= MAX_ORDER:
+            raise ValueError(f"GridSpec.order (nodes per panel) must be an integer in [3, {MAX_ORDER}], "
+                             f"got {self.order!r}")
+        object.__setattr__(self, "order", int(self.order))
 
 
 class SpaceToleranceWarning(UserWarning):
@@ -81,11 +90,6 @@ class SpaceToleranceWarning(UserWarning):
 
 # local error tolerance per unit of rtol (calibrated on the paper's case with a reversal: global error <= rtol)
 _ITOL = 0.5
-# the automatic grid: its time tolerance (a fraction of the fixed-grid one, so that the two solves of the
-# half-grid comparison differ by their spatial error, not by their time errors) and the share of rtol left
-# to space (the rest is the time error's)
-_AUTO_TIME = 0.2
-_AUTO_SPACE = 0.5
 MAX_INTERVALS = 4096
 
 
@@ -154,8 +158,9 @@ def _rate_table(zeta: float, form: str) -> RateTable:
 
 @lru_cache(maxsize=64)
 def _grid_cached(r_in: float, r_out: float, radii: tuple, n_intervals: int, r_f: float | None = None,
-                 width: float = 0.0) -> RadialGrid:
-    return make_grid(r_in, r_out, np.array(radii), n_intervals, r_f=r_f, width=width)
+                 width: float = 0.0, order: int = 3, refine: int = 0) -> RadialGrid:
+    return make_grid(r_in, r_out, np.array(radii), n_intervals, r_f=r_f, width=width, order=order,
+                     refine=refine)
 
 
 def _adaptive_zones(p: Params, cell: CouetteCell, snap: bool = True):
@@ -245,13 +250,15 @@ def solve(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None, radi
     tau: sorted accumulated |Theta| values (rad) at which to report; default: the segment ends.
     radii: output radii (m) in [r_in, r_out]; default: r_in, centre, r_out.  They are grid nodes.
     rtol: the accuracy asked for, in the norm of ``Solution.info`` (relative in s_in and u, absolute in m).
-    grid: "auto" (the default unless n_intervals is given): the Simpson grid (adaptive zones, see GridSpec)
-        is doubled until the difference to the half grid shows a spatial error below rtol/2, with a tighter
-        time tolerance so that the time error stays below rtol/2 too; the solution reports both estimates
-        (info["err_space"], info["err_time"]).  The grid then changes with the parameters: a fit holds one
-        instead (``choose_grid``).  "uniform" (equal intervals between the output radii) or "adaptive":
-        fixed grids of ``n_intervals`` (default from rtol) with no spatial error control.  A GridSpec:
-        that grid, held fixed (info["err_space"] is the estimate made when it was chosen).
+    grid: "auto" (the default unless n_intervals is given): the grid and the time tolerance are chosen by
+        measurement (``stz.autogrid``, docs/solver.md): Gauss-Lobatto panels of rising order and number are
+        compared at a loose time tolerance until one is within 0.35 rtol in space, and the time tolerance
+        is set from the time error measured on the coarsest of them to fill 0.7 rtol in all; the solution
+        reports both estimates (info["err_space"], info["err_time"]).  The grid then changes with the
+        parameters: a fit holds one instead (``choose_grid``).  "uniform" (equal Simpson intervals between
+        the output radii) or "adaptive": fixed Simpson grids of ``n_intervals`` (default from rtol) with no
+        spatial error control.  A GridSpec: that grid, held fixed (info["err_space"] is the estimate made
+        when it was chosen).
     n_intervals: Simpson intervals across the gap of a fixed grid (implies grid="uniform" by default).
     max_steps: RODAS4 steps allowed per segment (then SolverError).
     max_intervals: the automatic grid's limit; reaching it without meeting rtol gives a
@@ -268,52 +275,8 @@ def solve(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None, radi
         sol.info = {"rtol": rtol, "n_intervals": spec.n_intervals, "grid": label, "err_space": spec.err_space,
                     "err_time": math.nan, "rtol_met": None, "method": "rodas4"}
         return sol
-    return _solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, warn)
-
-
-def _solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, warn):
-    """The automatic grid: solves on N and 2N intervals, doubling N until the estimated error of the finer
-    one is below _AUTO_SPACE rtol.  Estimate: the difference d_k between the two grids, divided by
-    2^p - 1 with the order p observed from the last two differences (2^p = d_{k-1}/d_k, at most Simpson's
-    p = 4); on the first pair, no order known, d itself.  The time error is estimated on the last pair's
-    coarse grid against a 5x looser time tolerance (the global error of the step control is about
-    proportional to its tolerance, so err(itol) ~ d/4; the time error hardly depends on the grid); when it
-    exceeds the time share of rtol the fine grid is solved again with the tolerance scaled down to fit."""
-    itol = _AUTO_TIME * _ITOL * rtol
-    zones = _adaptive_zones(p, cell, snap=False)
-    n = max(8, default_intervals(rtol) // 2)
-    coarse = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(n, *zones), itol, max_steps)
-    d_prev = math.nan
-    while True:
-        fine = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(2 * n, *zones), itol, max_steps)
-        d = difference(coarse, fine)
-        ratio = d_prev / d if d > 0 else math.inf
-        err_space = d / (min(ratio, 16.0) - 1.0) if ratio > 2.0 else d
-        met = err_space <= _AUTO_SPACE * rtol
-        if met or 4 * n > max_intervals:
-            break
-        coarse, n, d_prev = fine, 2 * n, d
-    loose = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(n, *zones), 5.0 * itol, max_steps)
-    per_itol = difference(loose, coarse) / (4.0 * itol)   # time error per unit of the local tolerance
-    err_time = per_itol * itol
-    time_target = (1.0 - _AUTO_SPACE) * rtol
-    if err_time > time_target:
-        # stiff cases (mu/s_f ~ 1e4, gamma ~ 1e6) have global errors of several tolerances: tighten the time
-        # tolerance in proportion and solve the fine grid again
-        itol = max(0.7 * time_target / per_itol, 1e-15)
-        fine = _solve_on(p, cell, m0, seg, tau, radii, GridSpec(2 * n, *zones), itol, max_steps)
-        err_time = per_itol * itol
-    met = met and err_time <= time_target
-    spec = GridSpec(2 * n, *zones, err_space=err_space)
-    fine.grid = spec
-    fine.info = {"rtol": rtol, "n_intervals": 2 * n, "grid": "auto", "err_space": err_space,
-                 "err_time": err_time, "rtol_met": met, "method": "rodas4"}
-    if not met and warn:
-        import warnings
-        warnings.warn(f"stz.solve could not meet rtol={rtol:g}: estimated spatial error {err_space:.2g} on "
-                      f"{2 * n} intervals (max_intervals={max_intervals}), time error {err_time:.2g}",
-                      SpaceToleranceWarning, stacklevel=3)
-    return fine
+    from .autogrid import solve_auto
+    return solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, warn)
 
 
 def choose_grid(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None, radii=None,
@@ -373,7 +336,7 @@ def _layout(p_law: Params, cell: CouetteCell, radii: tuple, spec: GridSpec):
     parameters reuses one layout."""
     rad = np.array(radii)
     grid = _grid_cached(cell.r_in, cell.r_out, tuple(np.unique(rad).tolist()), spec.n_intervals, spec.r_f,
-                        spec.width)
+                        spec.width, spec.order, spec.refine)
     sh = steady.shape(p_law, cell)
     nodes = np.ascontiguousarray(np.vstack([sh.g(grid.r), grid.w, grid.r]))
     idx, bidx = _output_index(grid, rad)
