@@ -175,6 +175,12 @@ def main() -> int:
         best = results["scenes"]["default_1mm"]["best_throughput"]
         results["make_dem_prediction"] = predicted_make_dem("default", best)
     (out / "dem.json").write_text(json.dumps(results, indent=2) + "\n")
+    (out / "dem.md").write_text(markdown(results, args.repeat))
+    return 0
+
+
+def markdown(results: dict, repeat: int) -> str:
+    """dem.md: the throughput tables and the predicted DEM stage of make dem."""
     lines = [("| scene | grains | grain-steps/s, 1 rank | 2 ranks | 2/1 speed-up | no outputs, 1 rank | "
               "output overhead (A/B) | output overhead (Outpt time) | dump bytes |"),
              "|---|---|---|---|---|---|---|---|---|"]
@@ -200,13 +206,12 @@ def main() -> int:
                      f"grain-steps at the best throughput {mp['throughput']:.3g} grain-steps/s): "
                      f"{mp['dem_wall_s'] / 60:.1f} min (fill and settle counted at the shear rate).")
     lines.append("")
-    lines.append(f"{results['protocol']}; timed: {results['timed']}; fastest of {args.repeat} interleaved runs. "
+    lines.append(f"{results['protocol']}; timed: {results['timed']}; fastest of {repeat} interleaved runs. "
                  "Goal: output overhead <= 10 %. At once: a lower bound, the batch's shear phases overlap only "
                  "partly in so short a protocol (the report's DEM table gives the default set's real runs). "
                  f"Load average at start {results['load_average_start'][0]:.2f} on {os.cpu_count()} cores "
                  "(the 2-rank numbers suffer most from other jobs).")
-    (out / "dem.md").write_text("\n".join(lines) + "\n")
-    return 0
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

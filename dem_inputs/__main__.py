@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m dem_inputs", description="LIGGGHTS Couette scenes")
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scene or a scene set (reuses finished runs)")
@@ -51,7 +51,11 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--runs", default="runs", help="runs root on the shared filesystem (default: runs)")
     b.add_argument("--launcher", default="srun -n {ranks}", help='MPI launcher in a task (default "srun -n {ranks}")')
     b.add_argument("--dry-run", action="store_true", help="print the batch script, submit nothing")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
 
     from .runner import RunError
     from .scene import SceneError

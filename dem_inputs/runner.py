@@ -15,10 +15,8 @@ import fcntl
 import json
 import math
 import os
-import platform
 import shlex
 import shutil
-import signal
 import subprocess
 import sys
 import threading
@@ -29,25 +27,28 @@ from .lid import LID_FILE, read_lid, servo_check
 from .log import LogState, read_log
 from .stops import STOPS_FILE, read_stops
 from .meta import (
-    SCHEMA,
-    TYPE_INNER_WALL,
-    TYPE_MOBILE,
-    TYPE_OUTER_WALL,
     RunError,
     atomic_write_text,
     is_finished,
     meta_hash,
-    phase_entry,
 )
 
 from .clean import dumps_removed
+from .run_meta import new_meta as _meta
+from .run_meta import scene_text as _scene_text
+from .processes import env as _env
+from .processes import install_sigterm as _install_sigterm
+from .processes import live as _live
+from .processes import processes_in as _processes_in
+from .processes import stop as _stop
+from .processes import stop_live as _stop_live
 from .deck import plan as make_plan
 from .deck import render
 from .resume import ResumeError, merge_parts, resume_deck
 from .resume import last_complete as last_complete_restart
 from .resume import prepare as prepare_resume
 from .resume import prune as prune_restarts
-from .scene import expand_replicas, load_scene, resolve, scene_hash, scene_path, set_replicas
+from .scene import expand_replicas, load_scene, resolve, scene_hash, set_replicas
 
 # --bind-to none: OpenMPI binds the ranks of every mpirun from core 0 on, so replicas launched side by side by
 # separate mpiruns would all share core 0 (measured: three single-rank replicas on one of two cores, half the
@@ -59,76 +60,6 @@ RESUME_DECK_NAME = "in.resume"   # written when a killed run is resumed (dem_inp
 # Bump when what the runner writes into a run directory changes: it joins the hash, so old runs are not reused.
 RUN_FORMAT = 3
 _version_cache: dict[str, str] = {}
-_live: set[subprocess.Popen] = set()       # LIGGGHTS launches in flight (stopped on SIGTERM / Ctrl-C)
-
-
-def _descendants(pid: int) -> list[int]:
-    """Every process below pid (Linux /proc; empty elsewhere): mpirun starts its ranks in their own process
-    group, so a signal to the launcher's group does not reach them."""
-    out, todo = [], [pid]
-    while todo:
-        p = todo.pop()
-        for task in Path(f"/proc/{p}/task").glob("*"):
-            try:
-                kids = [int(c) for c in (task / "children").read_text().split()]
-            except (OSError, ValueError):
-                continue
-            out += kids
-            todo += kids
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return not Path(f"/proc/{pid}/stat").is_file() or ") Z " not in Path(f"/proc/{pid}/stat").read_text()
-
-
-def _stop(proc: subprocess.Popen, grace: float = 10.0) -> None:
-    """Stop a launch and everything it started (launcher, mpirun, every local LIGGGHTS rank): SIGTERM to the
-    launcher's group, then wait up to `grace` s for it and its ranks, then SIGKILL what is left. Returns when
-    they are gone, so that no LIGGGHTS keeps writing into a run directory nobody watches."""
-    kids = _descendants(proc.pid)
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        for target in ([proc.pid] if proc.poll() is None else []) + [k for k in kids if _alive(k)]:
-            try:
-                (os.killpg if target == proc.pid else os.kill)(target, sig)
-            except (ProcessLookupError, PermissionError):
-                pass
-        deadline = time.monotonic() + (grace if sig == signal.SIGTERM else 5.0)
-        while time.monotonic() < deadline and (proc.poll() is None or any(_alive(k) for k in kids)):
-            time.sleep(0.05)
-        if proc.poll() is not None and not any(_alive(k) for k in kids):
-            break
-    proc.wait()
-
-
-def _stop_live() -> None:
-    for proc in list(_live):
-        _stop(proc)
-
-
-def _on_sigterm(signum, frame):
-    # A killed runner must not leave LIGGGHTS running (mpirun does not always pass SIGTERM on in time).
-    _stop_live()
-    raise KeyboardInterrupt
-
-
-def _install_sigterm() -> None:
-    if threading.current_thread() is threading.main_thread() and \
-            signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
-        signal.signal(signal.SIGTERM, _on_sigterm)
-
-
-def _env() -> dict:
-    env = dict(os.environ)
-    # OpenMPI refuses to run as root without these; harmless otherwise.
-    env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
-    env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-    env.setdefault("OMP_NUM_THREADS", "1")
-    return env
 
 
 def find_binary(binary: str = DEFAULT_BINARY) -> str:
@@ -178,71 +109,6 @@ def _tail(path: Path, n: int = 25) -> str:
         return ""
     lines = path.read_text(errors="replace").splitlines()
     return "\n".join(lines[-n:])
-
-
-def _meta(scene: dict, p: dict, h: str, set_name: str | None, version: str, binary: str, command: list[str],
-          ranks: int) -> dict:
-    inner, outer = p["inner_layer"], p["outer_layer"]
-    gr = scene["grains"]
-    phases = [phase_entry(ph["name"], ph["kind"], ph["drive"], ph["step_start"], ph["step_end"], ph["theta_start"],
-                          ph["theta_end"], ph["wall_travel_d"], dump_every=ph["every"]) for ph in p["phases"]]
-    return {
-        "schema": SCHEMA, "status": "running",
-        "scene": {"name": scene["name"], "hash": h, "set": set_name,
-                  "convergence_of": scene["scene"].get("convergence_of") or None, **_replica_meta(scene)},
-        "seeds": dict(scene["seeds"]),
-        "walls": _walls_meta(scene, p),
-        "liggghts": {"version": version, "binary": binary},
-        "launch": {"command": command, "ranks": ranks, "processors": p["processors"] or [0, 0, 1]},
-        "timestep": p["dt"], "rayleigh_time": p["rayleigh_time"], "hertz_time": p["hertz_time"],
-        "geometry": p["geometry"],
-        "grains": {"d_mean": p["d_mean"], "d_min": p["d_min"], "d_max": p["d_max"], "density": gr["density"],
-                   "youngs_modulus": gr["youngs_modulus"], "poisson": gr["poisson"],
-                   "restitution": gr["restitution"], "friction": gr["friction"], "n_mobile": None,
-                   "n_inner_wall": inner["n"], "n_outer_wall": outer["n"], "sizes": p["sizes"],
-                   "wall_grain_d": inner["d"], "packing_fraction": p["packing_fraction"]},
-        "types": {"mobile": [TYPE_MOBILE], "inner_wall": TYPE_INNER_WALL, "outer_wall": TYPE_OUTER_WALL},
-        "drive": p["drive"],
-        "gravity": p["gravity"],
-        "phases": phases,
-        "dumps": p["dumps"],
-        "total_steps": p["total_steps"],
-        "performance": {"wall_time_s": None, "grain_steps_per_s": None},
-        "checks": {},
-        "host": platform.node(),
-        **({"confinement": p["lid"]} if p.get("lid") else {}),
-    }
-
-
-def _replica_meta(scene: dict) -> dict:
-    """meta["scene"] keys that let the analysis pool replicas: base (the scene file's name), replica (index
-    1.., or None for a plain run). How many replicas a set asks for is not a property of a run (a run is
-    reused when the set grows), so it is not recorded here."""
-    rep = scene.get("replica") or {}
-    return {"base": rep.get("base", scene["name"]), "replica": rep.get("index"),
-            "convergence_of_base": rep.get("convergence_of_base", scene["scene"].get("convergence_of") or None)}
-
-
-def _walls_meta(scene: dict, p: dict) -> dict:
-    w = scene["walls"]
-    out = {"model": w["model"], "bottom": w["bottom"], "bottom_friction": w["bottom_friction"]}
-    for side in ("inner", "outer"):
-        layer = p[f"{side}_layer"]
-        out[side] = {k: layer[k] for k in ("n", "n_target", "n_holes_filled", "largest_hole", "min_distance")
-                     if k in layer}
-    return out
-
-
-def _scene_text(sc: dict, scene) -> str:
-    """What scene.toml of a run directory holds: the scene file (with a replica header) or the canonical dict."""
-    rep = sc.get("replica")
-    if rep and scene_path(rep["base"]).exists():
-        seeds = " ".join(f"{k}={v}" for k, v in sc["seeds"].items())
-        return (f"# replica {rep['index']} of the scene below; its seeds (derived from the "
-                f"index): {seeds}\n" + scene_path(rep["base"]).read_text())
-    if isinstance(scene, dict):
-        return "# scene given as a dict; its canonical form (defaults filled in):\n# " + json.dumps(sc) + "\n"
-    return scene_path(scene).read_text()
 
 
 def _write_json(path: Path, obj: dict) -> None:
@@ -406,18 +272,6 @@ def _command(launcher: str, ranks: int, exe: str, deck: str, *extra: str) -> lis
     prefix = shlex.split(launcher.format(ranks=ranks)) if launcher.strip() else []
     stdbuf = shutil.which("stdbuf")
     return ([stdbuf, "-o0", "-e0"] if stdbuf else []) + prefix + [exe, "-in", deck, *extra]
-
-
-def _processes_in(run_dir: Path) -> list[int]:
-    """Ids of processes whose working directory is run_dir (Linux /proc; elsewhere none are seen)."""
-    out, target = [], os.path.realpath(run_dir)
-    for d in Path("/proc").glob("[0-9]*"):
-        try:
-            if os.path.realpath(d / "cwd") == target and int(d.name) != os.getpid():
-                out.append(int(d.name))
-        except OSError:
-            continue
-    return out
 
 
 def _resume(sc, run_dir: Path, h: str, p: dict, deck: str, exe: str, launcher: str, ranks: int, say,

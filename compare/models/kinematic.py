@@ -263,22 +263,12 @@ def fit_lambda_replicas(replicas, bounds=LAMBDA_BOUNDS, level=0.95, block=None, 
     """One lambda for several replicas, each (m_dem, eps_pl, s, m0) with its own frames: the summed misfit.
     frame_weights: per replica, a weight per frame (a bootstrap draw's counts: refit on a draw while m is still
     integrated along the whole history)."""
-    reps = []
-    for i, (y, e, s, m0) in enumerate(replicas):
-        y = _frames_rings(y, f"replica {i}: m_dem")
-        e = _frames_rings(e, f"replica {i}: eps_pl")
-        if e.shape != y.shape:
-            raise ValueError(f"fit_lambda: replica {i}: eps_pl has shape {e.shape}, m_dem {y.shape}")
-        reps.append((y, e, s, m0))
-    if not reps:
-        raise ValueError("fit_lambda: no replica")
-    y_all = np.concatenate([r[0].ravel() for r in reps])
+    reps = [(*_paired("fit_lambda", i, y, e, "eps_pl"), s, m0) for i, (y, e, s, m0) in enumerate(replicas)]
 
     def predict(lam):
         return np.concatenate([kinematic_m(e, s, m0, lam, backward).ravel() for _, e, s, m0 in reps])
 
-    shapes = [r[0].shape for r in reps]
-    return _fit_log(predict, y_all, bounds, level, _block_labels(shapes, block), _point_weights(shapes, frame_weights))
+    return _fit_replicas("fit_lambda", reps, predict, bounds, level, block, frame_weights)
 
 
 def fit_eps_c(m_dem, m_pre, m_post, clock, bounds=EPS_C_BOUNDS, level=0.95, block=None) -> OneParamFit:
@@ -292,19 +282,30 @@ def fit_eps_c_replicas(replicas, bounds=EPS_C_BOUNDS, level=0.95, block=None, fr
     ``fit_lambda_replicas``."""
     reps = []
     for i, (y, pre, post, g) in enumerate(replicas):
-        y = _frames_rings(y, f"replica {i}: m_dem")
-        g = _frames_rings(g, f"replica {i}: clock")
-        if g.shape != y.shape:
-            raise ValueError(f"fit_eps_c: replica {i}: clock has shape {g.shape}, m_dem {y.shape}")
+        y, g = _paired("fit_eps_c", i, y, g, "clock")
         if g.min() < 0:
             raise ValueError(f"fit_eps_c: replica {i}: the clock is negative somewhere; pass relax_clock(eps_pl)")
         reps.append((y, np.asarray(pre, float), np.asarray(post, float), g))
-    if not reps:
-        raise ValueError("fit_eps_c: no replica")
-    y_all = np.concatenate([r[0].ravel() for r in reps])
 
     def predict(ec):
         return np.concatenate([np.broadcast_to(relax(pre, post, g, ec), y.shape).ravel() for y, pre, post, g in reps])
 
+    return _fit_replicas("fit_eps_c", reps, predict, bounds, level, block, frame_weights)
+
+
+def _paired(fn: str, i: int, y, x, what: str):
+    """Replica i's m_dem and its driver (strain or clock) as [frame, ring] arrays of one shape."""
+    y = _frames_rings(y, f"replica {i}: m_dem")
+    x = _frames_rings(x, f"replica {i}: {what}")
+    if x.shape != y.shape:
+        raise ValueError(f"{fn}: replica {i}: {what} has shape {x.shape}, m_dem {y.shape}")
+    return y, x
+
+
+def _fit_replicas(fn: str, reps: list, predict, bounds, level, block, frame_weights) -> OneParamFit:
+    """The summed misfit of `predict(theta)` against every replica's m_dem (reps[k][0]), fitted in ln theta."""
+    if not reps:
+        raise ValueError(f"{fn}: no replica")
+    y_all = np.concatenate([r[0].ravel() for r in reps])
     shapes = [r[0].shape for r in reps]
     return _fit_log(predict, y_all, bounds, level, _block_labels(shapes, block), _point_weights(shapes, frame_weights))
