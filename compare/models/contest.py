@@ -140,9 +140,13 @@ class _Table:
     def __init__(self):
         self.rows = []
 
-    def add(self, quantity, dem, stz_v, ngf_v, rule, ring=None, unit=""):
+    def add(self, quantity, dem, stz_v, ngf_v, rule, ring=None, unit="", positive=False):
+        """rule: how `better` is decided (`_better`; "none": a row that is not a closeness, e.g. a parameter
+        count). positive: the quantity cannot be negative (chi-square, rms, AIC): its interval across replicas
+        is taken on a log scale (`compare_group`)."""
+        better = "" if rule == "none" else _better(rule, dem, stz_v, ngf_v)
         self.rows.append({"quantity": quantity, "ring": ring, "unit": unit, "dem": dem, "stz": stz_v, "ngf": ngf_v,
-                          "better": _better(rule, dem, stz_v, ngf_v)})
+                          "better": better, "positive": positive})
 
 
 def _steady_rows(tab: _Table, r, om, omega_sem, models: dict, jammed, drive: float, sigma_floor: float) -> dict:
@@ -154,15 +158,16 @@ def _steady_rows(tab: _Table, r, om, omega_sem, models: dict, jammed, drive: flo
     nan = float("nan")
     for i in range(r.size):
         tab.add("steady residual (noise units)", nan, float(res["stz"][i]), float(res["ngf"][i]), "abs", ring=i)
-    tab.add("steady chi2 (pooled)", nan, chi2["stz"], chi2["ngf"], "low")
+    tab.add("steady chi2 (pooled)", nan, chi2["stz"], chi2["ngf"], "low", positive=True)
     rms = {m: float(np.sqrt(np.nanmean(lr[m] ** 2))) if np.isfinite(lr[m]).any() else nan for m in lr}
-    tab.add("steady rms ln(omega_model/omega) (resolved rings)", nan, rms["stz"], rms["ngf"], "low")
+    tab.add("steady rms ln(omega_model/omega) (resolved rings)", nan, rms["stz"], rms["ngf"], "low", positive=True)
     if jammed.any():
         gm = {k: float(np.exp(np.mean(np.log(np.maximum(drive * v[jammed], 1e-300)))))
               for k, v in {"dem": om, **models}.items()}
-        tab.add("creep rings omega (geometric mean)", gm["dem"], gm["stz"], gm["ngf"], "logdem", unit="rad/s")
+        tab.add("creep rings omega (geometric mean)", gm["dem"], gm["stz"], gm["ngf"], "logdem", unit="rad/s",
+                positive=True)
         crms = {m: float(np.sqrt(np.mean(res[m][jammed] ** 2))) for m in models}
-        tab.add("creep rings rms residual (noise units)", nan, crms["stz"], crms["ngf"], "low")
+        tab.add("creep rings rms residual (noise units)", nan, crms["stz"], crms["ngf"], "low", positive=True)
     return chi2
 
 
@@ -176,7 +181,7 @@ def _transient_rows(tab: _Table, theta, torque: dict, u: dict | None, jammed, re
                 float(tq["ngf"][0]), "dem")
         tab.add("torque rms error after reversal (normalised)", nan,
                 float(np.sqrt(np.mean((tq["stz"] - tq["dem"]) ** 2))),
-                float(np.sqrt(np.mean((tq["ngf"] - tq["dem"]) ** 2))), "low")
+                float(np.sqrt(np.mean((tq["ngf"] - tq["dem"]) ** 2))), "low", positive=True)
         rec = {k: recovery_length(theta, v, recovery_level) for k, v in tq.items()}
         tab.add(f"recovery length (torque to {recovery_level:g})", rec["dem"], rec["stz"], rec["ngf"], "dem",
                 unit="rad")
@@ -187,7 +192,8 @@ def _transient_rows(tab: _Table, theta, torque: dict, u: dict | None, jammed, re
                 "dem", unit="m")
         tab.add("jammed rings displacement rms error", nan,
                 float(np.sqrt(np.mean((u["stz"][:, jammed] - u["dem"][:, jammed]) ** 2))),
-                float(np.sqrt(np.mean((u["ngf"][:, jammed] - u["dem"][:, jammed]) ** 2))), "low", unit="m")
+                float(np.sqrt(np.mean((u["ngf"][:, jammed] - u["dem"][:, jammed]) ** 2))), "low", unit="m",
+                positive=True)
 
 
 def compare_models(r, omega_dem, omega_sem, omega_stz, omega_ngf, jammed, n_params: dict, *,
@@ -218,9 +224,11 @@ def compare_models(r, omega_dem, omega_sem, omega_stz, omega_ngf, jammed, n_para
     k = {m: int(n_params[m]) for m in models}
     n = r.size
     nan = float("nan")
-    tab.add("fitted parameters", nan, k["stz"], k["ngf"], "low")
-    tab.add("AIC (steady, chi2 + 2k)", nan, aic(chi2["stz"], n, k["stz"]), aic(chi2["ngf"], n, k["ngf"]), "low")
-    tab.add("BIC (steady, chi2 + k ln n)", nan, bic(chi2["stz"], n, k["stz"]), bic(chi2["ngf"], n, k["ngf"]), "low")
+    tab.add("fitted parameters", nan, k["stz"], k["ngf"], "none")
+    tab.add("AIC (steady, chi2 + 2k)", nan, aic(chi2["stz"], n, k["stz"]), aic(chi2["ngf"], n, k["ngf"]), "low",
+            positive=True)
+    tab.add("BIC (steady, chi2 + k ln n)", nan, bic(chi2["stz"], n, k["stz"]), bic(chi2["ngf"], n, k["ngf"]), "low",
+            positive=True)
     return pd.DataFrame(tab.rows)
 
 
@@ -243,14 +251,17 @@ def compare_group(runs: list, per: list | None = None) -> pd.DataFrame | None:
     for key, grp in pd.concat([t.assign(replica=i) for i, t in enumerate(tabs)]).groupby(keys, sort=False,
                                                                                           dropna=False):
         row = {"quantity": key[0], "ring": key[1], "unit": grp["unit"].iloc[0], "n_replicas": len(grp)}
+        positive = bool(grp["positive"].iloc[0]) if "positive" in grp else False
         for col in ("dem", "stz", "ngf"):
             v = pd.to_numeric(grp[col], errors="coerce").to_numpy(float)
             if np.isfinite(v).all() and v.size:
-                iv = ensemble.interval(v, name=f"{key[0]} ({col})")
+                # a positive quantity's interval on a log scale: a t-interval of 122 +- 256 would reach below 0
+                how = ensemble.log_interval if positive and np.all(v > 0) else ensemble.interval
+                iv = how(v, name=f"{key[0]} ({col})")
                 row[col], row[f"{col}_lo"], row[f"{col}_hi"] = iv.mean, iv.lo, iv.hi
             else:
                 row[col] = row[f"{col}_lo"] = row[f"{col}_hi"] = np.nan
-        votes = grp["better"].value_counts()
+        votes = grp["better"][grp["better"] != ""].value_counts()     # "": not a closeness (or not finite)
         row["better"] = ", ".join(f"{k} {v}/{len(grp)}" for k, v in votes.items())
         rows.append(row)
     out = pd.DataFrame(rows)

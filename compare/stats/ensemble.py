@@ -13,6 +13,8 @@ beyond the scatter". The methods and their coverage are in docs/statistics.md:
 """
 from __future__ import annotations
 
+import dataclasses
+
 import math
 import warnings
 from collections.abc import Mapping, Sequence
@@ -92,6 +94,19 @@ def t_interval(x: np.ndarray, level: float) -> tuple[float, float]:
     one-sample t test gives it."""
     ci = stats.ttest_1samp(x, 0.0).confidence_interval(confidence_level=level)
     return float(ci.low), float(ci.high)
+
+
+def log_interval(values, level: float = 0.95, name: str = "values") -> Interval:
+    """For a positive quantity (a scale, a chi-square, an rms): the geometric mean with a multiplicative
+    interval, i.e. ``interval`` of the log values taken back, so the interval cannot reach below zero.
+    sd is the scatter of the values themselves."""
+    v = _values(values, name)
+    if np.any(v <= 0):
+        raise ValueError(f"{name}: a log-scale interval needs positive values, got {v.tolist()}")
+    iv = interval(np.log(v), level=level, name=name)
+    return dataclasses.replace(iv, mean=float(np.exp(iv.mean)), lo=float(np.exp(iv.lo)), hi=float(np.exp(iv.hi)),
+                               sd=float(np.std(v, ddof=1)) if v.size > 1 else iv.sd,
+                               method=f"{iv.method} on log (geometric mean)")
 
 
 def interval(values, level: float = 0.95, method: str = "auto", n_resamples: int = 9999, seed=0,

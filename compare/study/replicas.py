@@ -185,10 +185,7 @@ LOG_SCALE = {"lam", "gamma", "zeta", "mu_over_sf", "a*", "lambda from fabric", "
 def interval_of(key: str, values, level: float = 0.95, name: str = "") -> ensemble.Interval:
     v = np.asarray(values, float)
     if key in LOG_SCALE and np.all(v > 0):
-        iv = ensemble.interval(np.log(v), level=level, name=name)
-        return dataclasses.replace(iv, mean=float(np.exp(iv.mean)), lo=float(np.exp(iv.lo)), hi=float(np.exp(iv.hi)),
-                                   sd=float(np.std(v, ddof=1)) if v.size > 1 else iv.sd,
-                                   method=f"{iv.method} on log (geometric mean)")
+        return ensemble.log_interval(v, level=level, name=name)
     return ensemble.interval(v, level=level, name=name)
 
 

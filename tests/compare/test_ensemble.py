@@ -240,3 +240,12 @@ if __name__ == "__main__":
     for n in (2, 3, 5, 10, 20):
         row = [_coverage(truth, estimate, n, m, seed=100 + n)[0] for m in ("t", "percentile", "bca")]
         print(f"{n:5d}  " + "  ".join(f"{c:>10d}" for c in row))
+
+
+def test_log_interval_is_a_geometric_mean_that_stays_positive():
+    from compare.stats.ensemble import interval, log_interval
+    iv = log_interval([1.0, 10.0, 100.0])
+    assert iv.mean == pytest.approx(10.0) and 0 < iv.lo < 1.0 and iv.hi > 100.0
+    assert interval([1.0, 10.0, 100.0]).lo < 0          # the linear t-interval reaches below zero
+    with pytest.raises(ValueError, match="positive"):
+        log_interval([1.0, -1.0, 2.0])

@@ -42,3 +42,25 @@ def test_the_wall_stress_is_the_torque_balance_at_the_inner_edge_of_ngfs_domain(
 def test_information_criteria_are_one_function_each():
     assert contest.aic(10.0, 7, 3) == 16.0
     assert contest.bic(10.0, 7, 3) == pytest.approx(10.0 + 3 * np.log(7))
+
+
+def test_positive_rows_get_log_intervals_and_a_parameter_count_is_no_vote():
+    """Across replicas, a chi-square, rms or AIC gets a geometric mean with a multiplicative interval (a t-interval
+    of widely scattered chi-squares reaches below zero); the parameter count is shown, not scored."""
+    r = np.linspace(1.0, 2.0, 6)
+    om = 1e-2 * np.exp(-3 * (r - 1))
+    per = []
+    for scale in (1.0, 3.0, 30.0):                     # STZ misses the profile by very different amounts
+        stz_om = om * np.exp(0.3 * scale * (r - 1.5))
+        tab = contest.compare_models(r, om, 0.05 * om, stz_om, om * 1.01, r > 1.6, {"stz": 4, "ngf": 2})
+        per.append({"table": tab})
+    out = contest.compare_group([], per)
+    chi = out[out["quantity"] == "steady chi2 (pooled)"].iloc[0]
+    assert 0 < chi["stz_lo"] < chi["stz"] < chi["stz_hi"]
+    lin_lo = np.mean(per_v := [p["table"].set_index("quantity").loc["steady chi2 (pooled)", "stz"] for p in per]) - \
+        4.303 * np.std(per_v, ddof=1) / np.sqrt(3)
+    assert lin_lo < 0                                   # what the old t-interval gave
+    aic_row = out[out["quantity"].str.startswith("AIC")].iloc[0]
+    assert aic_row["stz_lo"] > 0 and aic_row["ngf_lo"] > 0
+    k = out[out["quantity"] == "fitted parameters"].iloc[0]
+    assert k["stz"] == 4 and k["ngf"] == 2 and k["better"] == ""
