@@ -294,3 +294,71 @@ def stress_band(group: Group) -> StressBand | None:
     law = {a: float(np.mean([sl[a] for sl in sls])) for a in ("A1", "A2")}
     return StressBand(b, np.interp(b.x, r, sem), law, k,
                       float(np.mean([sl["k_se"] for sl in sls])), float(np.mean(ts)) if ts else None)
+
+
+# --- Fig. 5: which replica a DEM error-cost row is, and scipy's best setting from the benchmark ----------------
+
+
+def with_replicas(dem_points, groups=()):
+    """``dem_points`` (rows of ``study.error_cost.dem_error_cost``, concatenated run by run in the order of the
+    groups' runs) with a column "replica": the run's name where the rows match the groups' runs, else
+    "replica k" counted from 1 within its scene label. A run's rows have each (observable, windows) once, so
+    a pair seen again in the same label starts the next replica."""
+    df = dem_points.copy()
+    if not len(df):
+        df["replica"] = []
+        return df
+    names = {}
+    for g in as_groups(groups):
+        for ra in g.runs:
+            names.setdefault(ra.label, []).append(ra.name)
+    idx, seen, count = [], {}, {}
+    for run, obs, win in zip(df["run"], df["observable"], df["windows"]):
+        k = count.setdefault(run, 0)
+        if (obs, win) in seen.setdefault(run, set()):
+            count[run] = k = k + 1
+            seen[run] = set()
+        seen[run].add((obs, win))
+        idx.append(k)
+    out = []
+    for run, k in zip(df["run"], idx):
+        known = names.get(run, [])
+        out.append(known[k] if len(known) == count[run] + 1 else f"replica {k + 1}")
+    df["replica"] = out
+    return df
+
+
+def scipy_best(bench_dir, law: str = "1/r"):
+    """Scipy's best setting per error from ``make bench`` (``bench_dir``/stz.json, written by
+    benchmarks/bench_stz.py): the lower-left front of every scipy solver's (CPU time, max error) points for
+    one stress law, as a DataFrame (time_s, error, setting), sorted by time. None when the file is absent,
+    unreadable or has no usable scipy rows (the figure then says to run make bench)."""
+    import json
+    from pathlib import Path
+
+    import pandas as pd
+
+    if bench_dir is None:
+        return None
+    path = Path(bench_dir) / "stz.json"
+    try:
+        points = json.loads(path.read_text())["laws"][law]["points"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    rows = []
+    for q in points if isinstance(points, list) else []:
+        try:
+            solver, t = str(q["solver"]), float(q["time"])
+            e = float(q["err"]["max"] if isinstance(q["err"], dict) else q["err"])
+        except (KeyError, TypeError, ValueError):
+            continue
+        if solver.startswith("stz") or not (np.isfinite(t) and np.isfinite(e) and t > 0 and e > 0):
+            continue
+        rows.append({"time_s": t, "error": e,
+                     "setting": f"{solver}, rtol {q.get('rtol', '?'):.0e}, {q.get('n_intervals', '?')} intervals"
+                     if isinstance(q.get("rtol"), float) else solver})
+    if not rows:
+        return None
+    df = pd.DataFrame(rows).sort_values(["time_s", "error"])
+    front = df[df["error"] < df["error"].cummin().shift(fill_value=np.inf)]   # each faster point is also better
+    return front.reset_index(drop=True)

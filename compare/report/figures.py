@@ -14,6 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from compare.report import figure_data  # noqa: E402
 from compare.report.figure_data import (  # noqa: E402
     torque_frame,
     as_groups,
@@ -60,19 +61,33 @@ def _ring_colors(n):
     return plt.cm.viridis(np.linspace(0.0, 0.9, n))
 
 
-def _shade_phases(ax, ra: RunAnalysis, x0_step: float, x_per_step: float):
-    """Grey stops, pink reversal, a +/- label per phase; x = (step - x0_step) * x_per_step."""
-    for p in ra.proto.phases:
+LABEL_GAP = 0.07          # axes fraction between phase-label centres below which a label moves up a row
+
+
+def _shade_phases(ax, ra: RunAnalysis, x0_step: float, x_per_step: float) -> int:
+    """Grey stops, pink reversal, a +/- label per phase; x = (step - x0_step) * x_per_step.
+
+    A label closer than LABEL_GAP to the one before it in its row goes one row up (short stops between
+    shear phases), so no two labels overlap; returns the number of label rows (for the title's pad)."""
+    lo, hi = ax.get_xlim()
+    last: list[float] = []          # x (axes fraction) of the last label in each row
+    for i, p in enumerate(ra.proto.phases):
         x0, x1 = ((p["step_start"] - x0_step) * x_per_step, (p["step_end"] - x0_step) * x_per_step)
         if p["kind"] == "stop":
             ax.axvspan(x0, x1, color="0.88", lw=0)
-        elif ra.proto.phases.index(p) == ra.proto.i_rev:
+        elif i == ra.proto.i_rev:
             ax.axvspan(x0, x1, color="#fde0dd", lw=0)
-        lo, hi = ax.get_xlim()
-        if (x0 + x1) / 2 < lo or (x0 + x1) / 2 > hi:
+        xm = (x0 + x1) / 2
+        if xm < lo or xm > hi:
             continue
-        ax.text((x0 + x1) / 2, 1.0, {"stop": "stop", "shear": "+" if p["drive"] > 0 else "−"}[p["kind"]],
-                transform=ax.get_xaxis_transform(), ha="center", va="bottom", fontsize=7)
+        f = (xm - lo) / (hi - lo)
+        row = next((k for k, x in enumerate(last) if f - x >= LABEL_GAP), len(last))
+        if row == len(last):
+            last.append(f)
+        last[row] = f
+        ax.text(f, 1.0 + 0.075 * row, {"stop": "stop", "shear": "+" if p["drive"] > 0 else "−"}[p["kind"]],
+                transform=ax.transAxes, ha="center", va="bottom", fontsize=7)
+    return max(len(last), 1)
 
 
 def fig_ring_omega(groups):
@@ -94,13 +109,13 @@ def fig_ring_omega(groups):
         t_end = max(rb.band.x.max() for rb in lin)
         for a in (ax, axl):
             a.set_xlim(0, t_end)
-            _shade_phases(a, ra, t_first / dt, dt)
+            rows = _shade_phases(a, ra, t_first / dt, dt)
             a.set_xlabel("time since the first shear (s)")
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel(r"$\omega_{ring}/\omega_{wall}$")
         axl.set_ylabel(r"$|\omega_{ring}|/\omega_{wall}$")
         axl.set_ylim(1e-5, 2)
-        ax.set_title(f"{g.label} ({replicas_text(g.n)})", loc="left", pad=12)
+        ax.set_title(f"{g.label} ({replicas_text(g.n)})", loc="left", pad=4 + 9 * rows)
         axl.legend(*ax.get_legend_handles_labels(), loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=6)
     return fig
 
@@ -150,12 +165,12 @@ def fig_torque(groups):
         if model is not None:
             ax.plot(model.x, model.mean, "-", color="tab:red", lw=1.0, label="STZ")
         ax.set_xlim(0, dem.x.max())
-        _shade_phases(ax, ra, t0 / dt, dt * scale)
+        rows = _shade_phases(ax, ra, t0 / dt, dt * scale)
         ax.axhline(0, color="k", lw=0.5)
         ax.set_xlabel(r"$\omega r_{in} t$ ($d$)")
         if k == 0:
             ax.set_ylabel("torque / steady torque")
-        ax.set_title(f"({chr(97 + k)}) {g.label}", loc="left", pad=12)
+        ax.set_title(f"({chr(97 + k)}) {g.label}", loc="left", pad=4 + 9 * rows)
         ax.legend(loc="lower right")
     return fig
 
@@ -196,7 +211,7 @@ def fig_m_fabric(groups):
         etxt = ""
         if mb.empty_rings:
             etxt = f"; no contacts at r = {', '.join(f'{1e3 * r:.1f}' for r in mb.empty_rings)} mm"
-        ax.set_title(f"{g.label}: {wtxt} fabric, a* = {_spread(mb.a_star, '.3g')}; {replicas_text(g.n)}{etxt}",
+        ax.set_title(f"{g.label}, {replicas_text(g.n)}\n{wtxt} fabric, a* = {_spread(mb.a_star, '.3g')}{etxt}",
                      loc="left")
         ax.legend(ncol=2, loc="lower right")
         lim = [-big, big]
@@ -205,31 +220,47 @@ def fig_m_fabric(groups):
         axs.set_ylim(lim)
         axs.set_xlabel(r"$m_{STZ}$")
         axs.set_ylabel(r"$m_{DEM}$")
-        axs.set_title(f"r = {_spread(mb.pearson_r)}, rms = {_spread(mb.rms)}", loc="left")
+        axs.set_title(f"Pearson r = {_spread(mb.pearson_r)}\nrms = {_spread(mb.rms)}", loc="left")
     return fig
 
 
-def fig_error_cost(solver_table, dem_points, conv_table=None):
-    """Fig. 5: error against run time, (a) the STZ solver, (b) DEM observables' standard error."""
+def fig_error_cost(solver_table, dem_points, conv_table=None, scipy_front=None, groups=()):
+    """Fig. 5: error against run time, (a) the STZ solver beside scipy's best setting from ``make bench``
+    (``figure_data.scipy_best``; None: the panel says to run it), (b) DEM observables' standard error, one
+    line per replica (``figure_data.with_replicas`` names them) and, with a convergence set, stars."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(8.0, 3.8), layout="constrained")
     for method, g in solver_table.groupby("method"):
         g = g.sort_values("time_s")
-        a.loglog(g["time_s"], g["error"], "o-", ms=3, label=method)
+        a.loglog(g["time_s"], g["error"], "o-", ms=3, label=f"{method} (this run)")
+    if scipy_front is not None and len(scipy_front):
+        a.loglog(scipy_front["time_s"], scipy_front["error"], "s--", ms=3, color="tab:gray",
+                 label="scipy, best setting per error (make bench)")
+    else:
+        a.text(0.03, 0.03, "run make bench for scipy's best setting", transform=a.transAxes, fontsize=7,
+               color="0.3", va="bottom")
     a.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     a.set_xlabel("CPU time per solve (s)")
     a.set_ylabel("max relative error")
     a.set_title("(a) STZ solve, paper 1 mm case", loc="left")
-    a.legend()
-    for (label, obs), g in dem_points.groupby(["run", "observable"]):
-        b.loglog(g["cost_s"], g["sem_rel"], "o-", ms=3, label=f"{label}: {obs}")
+    a.legend(loc="upper right")
+    pts = figure_data.with_replicas(dem_points, groups)
+    colors = dict(zip(sorted(pts["observable"].unique()) if len(pts) else [], ("tab:blue", "tab:orange", "tab:green")))
+    markers = "osD^v<>p"
+    for k, ((label, rep), g) in enumerate(pts.groupby(["run", "replica"], sort=False) if len(pts) else []):
+        for obs, go in g.groupby("observable"):
+            b.loglog(go["cost_s"], go["sem_rel"], "-", marker=markers[k % len(markers)], ms=3, lw=0.8,
+                     color=colors.get(obs), label=f"{rep}: {obs}" + (f" ({label})" if pts["run"].nunique() > 1
+                                                                      else ""))
+    stars = False
     if conv_table is not None and len(conv_table):
         for (label, q), g in conv_table.groupby(["run", "quantity"]):
             if q not in ("torque after reversal / steady", "steady omega / wall, ring 1"):
                 continue
+            stars = True
             b.loglog(g["cost_base_s"], np.abs(g["rel_change"]), "*", ms=9,
                      label=f"{label}: |change of {q}| ({g['twin'].iloc[0]})")
     b.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    b.set_xlabel("DEM cost (CPU s): averaging window; stars: whole run")
+    b.set_xlabel("DEM cost (CPU s): averaging window" + ("; stars: whole run" if stars else ""))
     b.set_ylabel("relative error of a window average")
     b.set_title("(b) DEM steady observables", loc="left")
     b.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
@@ -301,13 +332,15 @@ def fig_models(groups):
     return fig
 
 
-def draw_all(groups, solver_table, dem_points, conv_table=None):
-    """(key, file name, Figure or None) for every figure of the report; groups as ``as_groups`` reads them."""
+def draw_all(groups, solver_table, dem_points, conv_table=None, bench_dir=None):
+    """(key, file name, Figure or None) for every figure of the report; groups as ``as_groups`` reads them;
+    ``bench_dir``: where ``make bench`` wrote stz.json (Fig. 5(a) draws scipy's best setting from it)."""
     groups = as_groups(groups)
     return [("fig1", "fig1_ring_omega", fig_ring_omega(groups)),
             ("fig2", "fig2_displacement", fig_displacement(groups)),
             ("fig3", "fig3_torque", fig_torque(groups)),
             ("fig4", "fig4_m_fabric", fig_m_fabric(groups)),
-            ("fig5", "fig5_error_cost", fig_error_cost(solver_table, dem_points, conv_table)),
+            ("fig5", "fig5_error_cost", fig_error_cost(solver_table, dem_points, conv_table,
+                                                                 figure_data.scipy_best(bench_dir), groups)),
             ("fig6", "fig6_stress", fig_stress(groups)),
             ("fig7", "fig7_stz_vs_ngf", fig_models(groups))]

@@ -4,12 +4,14 @@ Real data: the smoke run (LIGGGHTS), analysed once. Its "replicas" are the same 
 have zero width and the mean must be the single run) and a copy whose DEM tables are the first's scaled by C
 (for two replicas y and C y: mean (1 + C) y / 2, sd |C - 1| |y| / sqrt(2), exactly).
 """
+import json
 from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 import pytest
-from figure_checks import _finite_artists
+from figure_checks import _finite_artists, overlapping_texts
 from matplotlib.collections import PolyCollection
 
 from compare.report import figure_data, figures
@@ -210,3 +212,70 @@ def test_groups_from_what_the_caller_has_and_replicas_that_are_not(ra):
     meta = {**ra.meta, "grains": {**ra.meta["grains"], "d_mean": 2 * ra.meta["grains"]["d_mean"]}}
     with pytest.raises(ValueError, match="must share the grain size"):
         Group([ra, replace(ra, name="other", meta=meta)])
+
+
+def test_no_text_overlaps_in_the_figures_with_phase_labels_and_two_titles(ra):
+    """Figs. 1, 3 (phase labels over short stops) and 4 (two panel titles side by side): no two text boxes
+    overlap once drawn; the short stops put their labels on a second row."""
+    groups = [Group([ra, scaled(ra)], label="d = 1 mm, gap 10 d"), [ra]]
+    for fig in (figures.fig_ring_omega(groups), figures.fig_torque(groups), figures.fig_m_fabric(groups)):
+        assert overlapping_texts(fig) == []
+        figures.plt.close(fig)
+
+
+def test_phase_labels_closer_than_the_gap_go_up_a_row(ra):
+    fig, ax = figures.plt.subplots()
+    ph = ra.proto.phases
+    t_end = (ph[-1]["step_end"] - ph[0]["step_start"]) * ra.meta["timestep"]
+    ax.set_xlim(0, t_end)
+    rows = figures._shade_phases(ax, ra, ph[0]["step_start"], ra.meta["timestep"])
+    labels = [t for t in ax.texts]
+    assert len(labels) == len(ph)
+    assert rows == len({round(t.get_position()[1], 6) for t in labels})
+    assert overlapping_texts(fig) == []
+    figures.plt.close(fig)
+
+
+def _bench_json(path, points):
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "stz.json").write_text(json.dumps({"laws": {"1/r": {"points": points}}}))
+
+
+def test_fig5_names_each_replica_and_draws_scipy_from_the_bench_or_says_to_run_it(ra, tmp_path):
+    twin = replace(ra, name=f"{ra.name}_twin")
+    pts = pd.concat([dem_error_cost(ra), dem_error_cost(twin)], ignore_index=True)
+    solver = solver_error_cost(rtols=(1e-3, 1e-5))
+    group = Group([ra, twin])
+
+    def legend(fig, k):
+        return [t.get_text() for t in fig.axes[k].get_legend().get_texts()]
+
+    fig = figures.fig_error_cost(solver, pts, scipy_front=figure_data.scipy_best(tmp_path / "absent"), groups=[group])
+    assert any(ra.name + ":" in s for s in legend(fig, 1)) and any(twin.name + ":" in s for s in legend(fig, 1))
+    assert "stars" not in fig.axes[1].get_xlabel()             # no convergence set: no stars, none promised
+    assert "run make bench for scipy's best setting" in _texts(fig.axes[0])
+    figures.plt.close(fig)
+    bench = tmp_path / "bench"
+    _bench_json(bench, [{"solver": "stz (numba RODAS4)", "rtol": 1e-6, "n_intervals": 64, "time": 1e-3,
+                         "err": {"max": 1e-7}},
+                        {"solver": "LSODA", "rtol": 1e-6, "n_intervals": 64, "time": 0.02, "err": {"max": 1e-6}},
+                        {"solver": "LSODA", "rtol": 1e-8, "n_intervals": 128, "time": 0.08, "err": {"max": 1e-8}},
+                        {"solver": "BDF", "rtol": 1e-6, "n_intervals": 64, "time": 0.05, "err": {"max": 1e-5}},
+                        {"solver": "Radau", "time": "n/a"}])           # a row without numbers is left out
+    front = figure_data.scipy_best(bench)
+    assert list(front["time_s"]) == [0.02, 0.08] and list(front["error"]) == [1e-6, 1e-8]   # BDF is dominated
+    fig = figures.fig_error_cost(solver, pts, scipy_front=front, groups=[group])
+    assert any("scipy" in s for s in legend(fig, 0)) and "run make bench" not in _texts(fig.axes[0])
+    figures.plt.close(fig)
+    for bad in ("{not json", json.dumps({"laws": {}}), json.dumps({"laws": {"1/r": {"points": [{"x": 1}]}}})):
+        (bench / "stz.json").write_text(bad)
+        assert figure_data.scipy_best(bench) is None
+
+
+def test_error_cost_rows_are_named_by_replica_counted_from_one(ra):
+    pts = pd.concat([dem_error_cost(ra)] * 3, ignore_index=True)
+    named = figure_data.with_replicas(pts)
+    assert list(dict.fromkeys(named["replica"])) == ["replica 1", "replica 2", "replica 3"]
+    assert (named["replica"] == "replica 1").sum() == len(dem_error_cost(ra))
+    runs = [replace(ra, name=f"run_{k}") for k in range(3)]
+    assert list(dict.fromkeys(figure_data.with_replicas(pts, [Group(runs)])["replica"])) == ["run_0", "run_1", "run_2"]
