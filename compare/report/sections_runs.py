@@ -17,6 +17,7 @@ from compare.report.text import (
     plus_minus,
     png_of,
     profile_drift,
+    replica_text,
     ReportInputs,
     ring_text,
     skill_interval_text,
@@ -184,8 +185,8 @@ def section_fit(doc: Doc, inputs: ReportInputs):
         ra = g.runs[0]
         est = next((st for st in ra.fit.starts if st.get("zeta") == 100.0), None)
         if est:
-            doc.p(f"Section-IV steady-state estimates, {g.label}, replica 0 (zeta = 100; r_f from the steady ring "
-                  f"velocities, lambda from eq. 21 on the rings outside r_f, gamma from eq. 22): "
+            doc.p(f"Section-IV steady-state estimates, {g.label}, {replica_text(g)} (zeta = 100; r_f from the "
+                  f"steady ring velocities, lambda from eq. 21 on the rings outside r_f, gamma from eq. 22): "
                   f"lam = {est['lam']:.3g}, gamma = {est['gamma']:.3g}. Each fit starts from these, one start per "
                   "zeta of a coarse scan; the joint fit starts from every replica's optimum.")
         fit0 = g.joint or ra.fit

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from compare.report.figure_data import with_replicas
 from compare.stats.stationarity import PROFILE
 from compare.study import replicas
 from compare.study.sensitivity import quoted_interval, side
@@ -194,3 +195,34 @@ def stationarity_sentence(g) -> str:
 
 def mean_interval_text(m, lo, hi, fmt=".3g") -> str:
     return f"{num(m, fmt)} [{num(lo, fmt)}, {num(hi, fmt)}]" if np.isfinite(lo) else num(m, fmt)
+
+
+def numbers_text(values, fmt=".3g") -> str:
+    """A list of numbers in the report's format ('6.41, 5.52, 5.49'), e.g. the bootstrap block lengths."""
+    return ", ".join(num(v, fmt) for v in values)
+
+
+def replica_text(g, i: int = 0) -> str:
+    """Replica i of group g as the report counts them, from 1, with its run name: 'replica 1 (default_1mm_r1)'."""
+    return f"replica {i + 1} ({g.runs[i].name})"
+
+
+def numerical_settings_text(conv_tab) -> str:
+    """Where the DEM's timestep and stiffness are checked: the convergence section when its set ran, else how
+    to run it."""
+    if conv_tab is not None and len(conv_tab):
+        return "DEM numerical settings (timestep, stiffness): see 'Numerical convergence on ensemble means'."
+    return ("DEM numerical settings (timestep, stiffness): not checked in this report; run the convergence set "
+            "(`make dem SCENE=convergence`: dt / 2 and 10 x stiffer twins of the default scene) for the section "
+            "'Numerical convergence on ensemble means'.")
+
+
+ERROR_COST_HEADER = ["scene", "replica", "observable", "frames per window", "independent windows", "cost (CPU s)",
+                     "relative error of one window"]
+
+
+def error_cost_rows(dem_tab, groups) -> list[list]:
+    """Rows under ERROR_COST_HEADER: the DEM error-vs-cost table with each replica named
+    (``figure_data.with_replicas``: the run's name, else 'replica k' from 1)."""
+    return [[r.run, r.replica, r.observable, r.frames, r.windows, num(r.cost_s), num(r.sem_rel)]
+            for r in with_replicas(dem_tab, groups).itertuples()]

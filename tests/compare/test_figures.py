@@ -227,10 +227,10 @@ def test_phase_labels_closer_than_the_gap_go_up_a_row(ra):
     fig, ax = figures.plt.subplots()
     ph = ra.proto.phases
     t_end = (ph[-1]["step_end"] - ph[0]["step_start"]) * ra.meta["timestep"]
-    ax.set_xlim(0, t_end)
+    ax.set_xlim(0, 4 * t_end)          # the phases squeezed into a quarter of the axis: their labels crowd
     rows = figures._shade_phases(ax, ra, ph[0]["step_start"], ra.meta["timestep"])
     labels = [t for t in ax.texts]
-    assert len(labels) == len(ph)
+    assert len(labels) == len(ph) and rows > 1
     assert rows == len({round(t.get_position()[1], 6) for t in labels})
     assert overlapping_texts(fig) == []
     figures.plt.close(fig)
@@ -279,3 +279,20 @@ def test_error_cost_rows_are_named_by_replica_counted_from_one(ra):
     assert (named["replica"] == "replica 1").sum() == len(dem_error_cost(ra))
     runs = [replace(ra, name=f"run_{k}") for k in range(3)]
     assert list(dict.fromkeys(figure_data.with_replicas(pts, [Group(runs)])["replica"])) == ["run_0", "run_1", "run_2"]
+
+
+def test_report_text_names_replicas_from_one_formats_numbers_and_points_only_to_sections_that_exist(ra):
+    from compare.report import text
+
+    assert text.numbers_text([6.405965924791348, 5.522363556130178]) == "6.41, 5.52"
+    runs = (ra, replace(ra, name="smoke_b"))
+    assert text.replica_text(Group(runs)) == f"replica 1 ({ra.name})"
+    assert text.replica_text(Group(runs), 1) == "replica 2 (smoke_b)"
+    for missing in (None, pd.DataFrame()):
+        s = text.numerical_settings_text(missing)
+        assert "make dem SCENE=convergence" in s and "see 'Numerical" not in s
+    assert "see 'Numerical convergence on ensemble means'" in text.numerical_settings_text(pd.DataFrame([{"x": 1}]))
+    pts = pd.concat([dem_error_cost(r) for r in runs], ignore_index=True)
+    rows = text.error_cost_rows(pts, [Group(runs)])
+    assert len(rows) == len(pts) and len(rows[0]) == len(text.ERROR_COST_HEADER)
+    assert [r[1] for r in rows] == [ra.name] * len(dem_error_cost(ra)) + ["smoke_b"] * len(dem_error_cost(ra))
