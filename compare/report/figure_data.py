@@ -328,11 +328,12 @@ def with_replicas(dem_points, groups=()):
     return df
 
 
-def scipy_best(bench_dir, law: str = "1/r"):
+def scipy_best(bench_dir, law: str = "1/r", ours: bool = False):
     """Scipy's best setting per error from ``make bench`` (``bench_dir``/stz.json, written by
     benchmarks/bench_stz.py): the lower-left front of every scipy solver's (CPU time, max error) points for
-    one stress law, as a DataFrame (time_s, error, setting), sorted by time. None when the file is absent,
-    unreadable or has no usable scipy rows (the figure then says to run make bench)."""
+    one stress law, as a DataFrame (time_s, error, setting), sorted by time; ``ours``: the front of the stz
+    solver's points instead (the same benchmark case, so the two compare like with like). None when the file
+    is absent, unreadable or has no usable rows (the figure then says to run make bench)."""
     import json
     from pathlib import Path
 
@@ -352,7 +353,7 @@ def scipy_best(bench_dir, law: str = "1/r"):
             e = float(q["err"]["max"] if isinstance(q["err"], dict) else q["err"])
         except (KeyError, TypeError, ValueError):
             continue
-        if solver.startswith("stz") or not (np.isfinite(t) and np.isfinite(e) and t > 0 and e > 0):
+        if solver.startswith("stz") != ours or not (np.isfinite(t) and np.isfinite(e) and t > 0 and e > 0):
             continue
         rows.append({"time_s": t, "error": e,
                      "setting": f"{solver}, rtol {q.get('rtol', '?'):.0e}, {q.get('n_intervals', '?')} intervals"

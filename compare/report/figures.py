@@ -224,17 +224,21 @@ def fig_m_fabric(groups):
     return fig
 
 
-def fig_error_cost(solver_table, dem_points, conv_table=None, scipy_front=None, groups=()):
+def fig_error_cost(solver_table, dem_points, conv_table=None, scipy_front=None, groups=(), stz_front=None):
     """Fig. 5: error against run time, (a) the STZ solver beside scipy's best setting from ``make bench``
-    (``figure_data.scipy_best``; None: the panel says to run it), (b) DEM observables' standard error, one
-    line per replica (``figure_data.with_replicas`` names them) and, with a convergence set, stars."""
+    (``figure_data.scipy_best``; None: the panel says to run it; ``stz_front`` the stz solver on the bench's
+    own case), (b) DEM observables' standard error, one line per replica (``figure_data.with_replicas``
+    names them) and, with a convergence set, stars."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(8.0, 3.8), layout="constrained")
     for method, g in solver_table.groupby("method"):
         g = g.sort_values("time_s")
         a.loglog(g["time_s"], g["error"], "o-", ms=3, label=f"{method} (this run)")
     if scipy_front is not None and len(scipy_front):
+        if stz_front is not None and len(stz_front):
+            a.loglog(stz_front["time_s"], stz_front["error"], "o:", ms=3, color="tab:blue", alpha=0.6,
+                     label="stz.solve, best setting (make bench case)")
         a.loglog(scipy_front["time_s"], scipy_front["error"], "s--", ms=3, color="tab:gray",
-                 label="scipy, best setting per error (make bench)")
+                 label="scipy, best setting (make bench case)")
     else:
         a.text(0.03, 0.03, "run make bench for scipy's best setting", transform=a.transAxes, fontsize=7,
                color="0.3", va="bottom")
@@ -242,7 +246,7 @@ def fig_error_cost(solver_table, dem_points, conv_table=None, scipy_front=None, 
     a.set_xlabel("CPU time per solve (s)")
     a.set_ylabel("max relative error")
     a.set_title("(a) STZ solve, paper 1 mm case", loc="left")
-    a.legend(loc="upper right")
+    a.legend(loc="upper right", fontsize=6)
     pts = figure_data.with_replicas(dem_points, groups)
     colors = dict(zip(sorted(pts["observable"].unique()) if len(pts) else [], ("tab:blue", "tab:orange", "tab:green")))
     markers = "osD^v<>p"
@@ -341,6 +345,7 @@ def draw_all(groups, solver_table, dem_points, conv_table=None, bench_dir=None):
             ("fig3", "fig3_torque", fig_torque(groups)),
             ("fig4", "fig4_m_fabric", fig_m_fabric(groups)),
             ("fig5", "fig5_error_cost", fig_error_cost(solver_table, dem_points, conv_table,
-                                                                 figure_data.scipy_best(bench_dir), groups)),
+                                                                 figure_data.scipy_best(bench_dir), groups,
+                                                                 figure_data.scipy_best(bench_dir, ours=True))),
             ("fig6", "fig6_stress", fig_stress(groups)),
             ("fig7", "fig7_stz_vs_ngf", fig_models(groups))]

@@ -253,7 +253,7 @@ def test_fig5_names_each_replica_and_draws_scipy_from_the_bench_or_says_to_run_i
     fig = figures.fig_error_cost(solver, pts, scipy_front=figure_data.scipy_best(tmp_path / "absent"), groups=[group])
     assert any(ra.name + ":" in s for s in legend(fig, 1)) and any(twin.name + ":" in s for s in legend(fig, 1))
     assert "stars" not in fig.axes[1].get_xlabel()             # no convergence set: no stars, none promised
-    assert "run make bench for scipy's best setting" in _texts(fig.axes[0])
+    assert "run make bench for scipy's best setting" in [t.get_text() for t in fig.axes[0].texts]
     figures.plt.close(fig)
     bench = tmp_path / "bench"
     _bench_json(bench, [{"solver": "stz (numba RODAS4)", "rtol": 1e-6, "n_intervals": 64, "time": 1e-3,
@@ -264,8 +264,9 @@ def test_fig5_names_each_replica_and_draws_scipy_from_the_bench_or_says_to_run_i
                         {"solver": "Radau", "time": "n/a"}])           # a row without numbers is left out
     front = figure_data.scipy_best(bench)
     assert list(front["time_s"]) == [0.02, 0.08] and list(front["error"]) == [1e-6, 1e-8]   # BDF is dominated
+    assert list(figure_data.scipy_best(bench, ours=True)["time_s"]) == [1e-3]                # the stz point alone
     fig = figures.fig_error_cost(solver, pts, scipy_front=front, groups=[group])
-    assert any("scipy" in s for s in legend(fig, 0)) and "run make bench" not in _texts(fig.axes[0])
+    assert any("scipy" in s for s in legend(fig, 0)) and not fig.axes[0].texts
     figures.plt.close(fig)
     for bad in ("{not json", json.dumps({"laws": {}}), json.dumps({"laws": {"1/r": {"points": [{"x": 1}]}}})):
         (bench / "stz.json").write_text(bad)
