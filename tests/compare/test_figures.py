@@ -214,13 +214,18 @@ def test_groups_from_what_the_caller_has_and_replicas_that_are_not(ra):
         Group([ra, replace(ra, name="other", meta=meta)])
 
 
-def test_no_text_overlaps_in_the_figures_with_phase_labels_and_two_titles(ra):
-    """Figs. 1, 3 (phase labels over short stops) and 4 (two panel titles side by side): no two text boxes
-    overlap once drawn; the short stops put their labels on a second row."""
+def test_no_text_overlaps_in_any_figure(ra):
+    """Every figure, notably 1 and 3 (phase labels over short stops) and 4 (two panel titles side by side):
+    no two text boxes overlap once drawn (the old Fig. 4 titles fail this on the smoke run)."""
     groups = [Group([ra, scaled(ra)], label="d = 1 mm, gap 10 d"), [ra]]
-    for fig in (figures.fig_ring_omega(groups), figures.fig_torque(groups), figures.fig_m_fabric(groups)):
-        assert overlapping_texts(fig) == []
-        figures.plt.close(fig)
+    twin = replace(ra, name=f"{ra.name}_b")
+    pts = pd.concat([dem_error_cost(ra), dem_error_cost(twin)], ignore_index=True)
+    drawn = figures.draw_all(groups, solver_error_cost(rtols=(1e-3, 1e-5)), pts)
+    assert {k for k, _, fig in drawn if fig is not None} == {f"fig{i}" for i in range(1, 7)}
+    for key, _, fig in drawn:
+        if fig is not None:
+            assert overlapping_texts(fig) == [], key
+            figures.plt.close(fig)
 
 
 def test_phase_labels_closer_than_the_gap_go_up_a_row(ra):
