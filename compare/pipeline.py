@@ -258,7 +258,8 @@ def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None
         dem_tab = pd.concat([dem_error_cost(ra) for ra in runs], ignore_index=True)
     with timer("figures"):
         figs = {key: figures.save(fig, fig_dir, fname)
-                for key, fname, fig in figures.draw_all(main, solver_tab, dem_tab, conv_tab)}
+                for key, fname, fig in figures.draw_all(main, solver_tab, dem_tab, conv_tab,
+                                                        bench_dir or Path("runs/bench"))}
     with timer("report"):
         path = document.write(Path(out_dir), name, main, figs, solver_tab, dem_tab, timer.stages,
                             bench_dir or Path("runs/bench"), conv_tab)

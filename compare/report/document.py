@@ -29,14 +29,15 @@ def write(out_dir: Path, name: str, groups, figs: dict, solver_tab, dem_tab, sta
     out_dir.mkdir(parents=True, exist_ok=True)
     doc = Doc()
     doc.h(1, f"STZ theory against DEM: shear reversal in a Taylor-Couette cell ({name})")
+    inputs = ReportInputs(groups, figs, solver_tab, dem_tab, stages, Path(bench_dir), conv_tab)
+    section_verdict(doc, inputs)          # first on the page: the table at a glance, then its paragraph
+    doc.h(2, "What was run")
     doc.p("DEM: LIGGGHTS runs of the scenes below through the protocol: shear negative to steady state, stop, "
           "restart negative, stop, positive (the reversal), stop, positive again. STZ: the model of Falk, Toiya & "
           "Losert (eqs. 12-20) solved for the cell and fitted to the ring displacements after the reversal and to "
           "the normalised torque. Every number is the mean over independent replicas (seeds only differ) with its "
           "95 % interval across them, unless it says otherwise.")
-
-    inputs = ReportInputs(groups, figs, solver_tab, dem_tab, stages, Path(bench_dir), conv_tab)
-    for section in (section_verdict, section_dem_runs, section_fit, section_observations, section_m_fabric,
+    for section in (section_dem_runs, section_fit, section_observations, section_m_fabric,
                     section_stress_law, section_models, section_convergence, section_error_cost, section_stages):
         section(doc, inputs)
 

@@ -10,6 +10,11 @@ import numpy as np
 from compare.report.text import (
     beats,
     Doc,
+    ERROR_COST_HEADER,
+    error_cost_rows,
+    numbers_text,
+    numerical_settings_text,
+    replica_text,
     num,
     interval_text,
     mean_interval_text,
@@ -46,7 +51,7 @@ def section_m_fabric(doc: Doc, inputs: ReportInputs):
                              ", ".join(f"{num(p.mean, '.2f')}" for p in r.per_ring),
                              num(r.eps_c, ".2g") if r.eps_c is not None else ""])
         doc.p(f"{g.label}: {g.skill.n_rep} replica(s), {g.skill.n_rings} rings, frames per replica "
-              f"{g.skill.n_frames}, bootstrap blocks {g.skill.block_length}.")
+              f"{g.skill.n_frames}, bootstrap blocks {numbers_text(g.skill.block_length)} frames.")
         doc.table(["model", "null", "skill [95 %] (quoted interval)", "STZ is", "skill across replicas [95 %]",
                    "skill per ring (inner to outer)", "eps_c (relax)"], rows)
         doc.table(["quantity", "mean [95 %] across replicas"],
@@ -54,7 +59,8 @@ def section_m_fabric(doc: Doc, inputs: ReportInputs):
                                             "lambda from fabric / from kinematics")])
         mt = g.runs[0].m_track
         if mt:
-            doc.p("Sign change of m after the reversal, replica 0 (d of wall travel, inner to outer ring): DEM "
+            doc.p(f"Sign change of m after the reversal, {replica_text(g)} (d of wall travel, inner to outer ring): "
+                  "DEM "
                   + ", ".join(num(v, ".2g") for v in mt["sign_change_dem_d"]) + "; STZ "
                   + ", ".join(num(v, ".2g") for v in mt["sign_change_model_d"]) + ".")
             doc.table(["fabric variant", "a* (ideal profile)", "Pearson r", "rms"],
@@ -197,10 +203,8 @@ def section_error_cost(doc: Doc, inputs: ReportInputs):
               [[num(r.rtol, ".0e"), num(r.time_s), num(r.error, ".2e")] for r in solver_tab.itertuples()])
     doc.p("DEM: the error of a steady observable averaged over a window (scatter of independent windows' means, "
           "relative to the mean) against the DEM cost of the window:")
-    doc.table(["run", "observable", "frames per window", "independent windows", "cost (CPU s)",
-               "relative error of one window"],
-              [[r.run, r.observable, r.frames, r.windows, num(r.cost_s), num(r.sem_rel)] for r in dem_tab.itertuples()])
-    doc.p("DEM numerical settings (timestep, stiffness): see 'Numerical convergence on ensemble means'.")
+    doc.table(ERROR_COST_HEADER, error_cost_rows(dem_tab, inputs.groups))
+    doc.p(numerical_settings_text(inputs.conv_tab))
     if png_of(figs.get("fig5")):
         doc.img(png_of(figs["fig5"]), "Fig. 5: error against run time.")
     bench = sorted(Path(bench_dir).glob("*.md")) if Path(bench_dir).exists() else []
