@@ -172,7 +172,7 @@ def test_compare_models_table_picks_the_model_that_matches():
     assert best["torque rms error after reversal (normalised)"] == "stz"
     assert best["recovery length (torque to 0.9)"] == "stz"
     assert best["jammed rings displacement rms error"] == "stz"
-    assert best["fitted parameters"] == "ngf"
+    assert best["fitted parameters"] == ""        # a parameter count is shown, not scored as closeness
     row = tab.set_index("quantity")
     chi = row.loc["steady chi2 (pooled)"]
     assert row.loc["AIC (steady, chi2 + 2k)", "stz"] == pytest.approx(chi["stz"] + 8)
