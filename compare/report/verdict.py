@@ -36,15 +36,23 @@ def _m_rows(g) -> list[list[str]]:
     return rows
 
 
-def _law_row(g) -> list[str]:
+def _preferred_law(g) -> tuple[str, str] | None:
+    """(the stress law with delta AIC = 0, 'law +delta, ...' of the others), or None when none was fitted."""
     best = [r for r in (g.stress_fits or []) if r.get("delta_aic") == 0]
-    k = interval_text(g, "stress exponent k", ".2f")
     if not best:
-        return ["which stress law?", "not compared", f"k = {k}" if "stress exponent k" in g.summary else "–",
-                "no contact stress" if "stress exponent k" not in g.summary else "STZ fits failed"]
+        return None
     others = ", ".join(f"{r['law']} +{r['delta_aic']:.3g}" for r in g.stress_fits
                        if r.get("delta_aic") not in (None, 0))
-    return ["which stress law do the data prefer?", best[0]["law"], f"k = {k}; delta AIC {others}",
+    return best[0]["law"], others
+
+
+def _law_row(g) -> list[str]:
+    law = _preferred_law(g)
+    k = interval_text(g, "stress exponent k", ".2f")
+    if law is None:
+        return ["which stress law?", "not compared", f"k = {k}" if "stress exponent k" in g.summary else "–",
+                "no contact stress" if "stress exponent k" not in g.summary else "STZ fits failed"]
+    return ["which stress law do the data prefer?", law[0], f"k = {k}; delta AIC {law[1]}",
             f"contact stress of {g.n} replicas; STZ fits with each law"]
 
 
@@ -111,11 +119,9 @@ def _paragraph(g) -> str:
     s3 = (f"The steady shear stress falls as r^-k with k = {interval_text(g, 'stress exponent k', '.2f')} "
           "(2 is torque balance with a bottom that carries no torque; eq. 15 assumes 1)"
           if "stress exponent k" in g.summary else "No contact stress measured")
-    best = [r for r in (g.stress_fits or []) if r.get("delta_aic") == 0]
-    if best:
-        others = ", ".join(f"{r['law']} +{r['delta_aic']:.3g}" for r in g.stress_fits
-                           if r.get("delta_aic") not in (None, 0))
-        s3 += f"; of the STZ fits with 1/r, 1/r^2 and the measured law, the AIC prefers {best[0]['law']} ({others})"
+    law = _preferred_law(g)
+    if law is not None:
+        s3 += f"; of the STZ fits with 1/r, 1/r^2 and the measured law, the AIC prefers {law[0]} ({law[1]})"
     return " ".join([s1, s2, s3 + ".", stationarity_sentence(g)])
 
 
