@@ -39,7 +39,6 @@ import math
 import numpy as np
 import pandas as pd
 from scipy import stats
-from statsmodels.stats.multitest import multipletests
 
 COLUMNS = ["ring", "r_mid", "quantity", "n_q2", "mean_q2", "n_q3", "mean_q3", "sem_q3", "n_q4", "mean_q4", "sem_q4",
            "diff", "se_diff", "df", "tol", "p", "p_holm", "flowing", "stationary"]
@@ -91,11 +90,19 @@ def half_width(se: float, df: float, level: float = 0.95) -> float:
 
 def holm(p) -> np.ndarray:
     """Holm's step-down adjusted p values (family-wise error control; reject where p_holm < alpha):
-    statsmodels' multipletests(method="holm")."""
+    p_(i) * (n - i + 1) in ascending order, made monotone, capped at 1.
+
+    The same numbers as statsmodels' ``multipletests(method="holm")`` (tests/compare/test_stationarity.py checks
+    it), written out because that function runs a full ``gc.collect()`` on every call (statsmodels 0.15): the
+    bench's AR(1) sets call it thousands of times, and in a large process each collection takes seconds."""
     p = np.asarray(p, float)
     if p.size == 0:
         return p
-    return multipletests(p, method="holm")[1]
+    order = np.argsort(p, kind="stable")
+    adjusted = np.minimum(np.maximum.accumulate(p[order] * np.arange(p.size, 0, -1)), 1.0)
+    out = np.empty_like(p)
+    out[order] = adjusted
+    return out
 
 
 def _judge(table: pd.DataFrame, alpha: float) -> pd.DataFrame:

@@ -123,6 +123,18 @@ def test_standard_error_by_batch_means_when_the_quarter_has_frames_enough():
     assert _quarter_stats(v[:5], 3)[2] == pytest.approx(v[:5].std(ddof=1) / np.sqrt(5))  # too few for batches
 
 
+def test_holm_equals_statsmodels_on_random_families():
+    # Holm is written out (statsmodels' multipletests runs gc.collect() per call); it must give its numbers,
+    # ties and p values near 1 included.
+    from statsmodels.stats.multitest import multipletests
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 5, 14, 40):
+        for _ in range(50):
+            p = rng.uniform(0, 1, n) ** 3
+            p[rng.integers(0, n)] = p[0]
+            assert holm(p) == pytest.approx(multipletests(p, method="holm")[1], abs=1e-15)
+
+
 def test_holm_and_welch_satterthwaite_by_hand():
     assert holm([0.01, 0.04, 0.03]).tolist() == pytest.approx([0.03, 0.06, 0.06])   # 3p, max(2p, 3p_1), ...
     assert holm([0.5, 0.9]).tolist() == pytest.approx([1.0, 1.0])
