@@ -329,11 +329,12 @@ def restart_commands(p: dict, k: int) -> list[str]:
 
 
 def _lid_on(p: dict, k: int) -> bool:
-    """Phase k runs with the servo lid on. No restart files are written then: dem_inputs.resume does not yet
-    declare the lid (fix lid, lid_wall, lid_out) in a resumed deck, so a resume from such a file would go on
-    without it; a killed lid run resumes from the last restart before the lid phase, or is redone."""
+    """Phase k runs with the servo lid on and the scene writes no restart files then (run.restarts_with_lid
+    absent: the lid decks of before resuming with a lid, kept byte for byte); a killed run of such a deck
+    resumes from the last restart before the lid phase. With run.restarts_with_lid = true the lid phases
+    write restarts like any other, and dem_inputs.resume declares the lid again (lid.resume_lines)."""
     k_lid = sections.lid_phase_index(p)
-    return k_lid is not None and k >= k_lid
+    return k_lid is not None and k >= k_lid and not p["lid"]["restarts"]
 
 
 def restart_setup(p: dict) -> list[str]:

@@ -86,7 +86,8 @@ def lid_plan(scene: dict, geometry: dict, every: int) -> dict | None:
             "gap": c["lid_gap_d"] * d, "vel_max": vel_max, "kp": c["kp"], "ki": c["ki"], "kd": c["kd"],
             "n_segments": n_seg, "r_in": geometry["r_mobile_lo"], "r_out": geometry["r_mobile_hi"],
             "stl": "lid.stl", "every": every, "tolerance": c["servo_tolerance"],
-            "hold_tolerance": c["hold_tolerance"], "window_d": c["servo_window_d"]}
+            "hold_tolerance": c["hold_tolerance"], "window_d": c["servo_window_d"],
+            "restarts": scene["run"].get("restarts_with_lid", False)}
 
 
 def engage_lines(p: dict) -> list[str]:
@@ -103,15 +104,37 @@ def engage_lines(p: dict) -> list[str]:
         f"variable        zlid equal bound(mobile,zmax)+{f(lid['gap'])}   # above the highest grain centre",
         f"if              \"${{zlid}} > {f(g['z_top'])}\" then &",
         f"                \"print 'ERROR: lid above the box top (z = ${{zlid}} m > {f(g['z_top'])} m)'\" \"quit\"",
-        f"fix             lid all mesh/surface/stress/servo file {lid['stl']} type {TYPE_LID} move 0 0 ${{zlid}} "
-        f"com 0 0 ${{zlid}} ctrlPV force axis 0 0 1 target_val {f(-fz)} vel_max {f(lid['vel_max'])} "
+    ] + fix_lines(p, "${zlid}", "file")
+
+
+def fix_lines(p: dict, z: str, mode: str) -> list[str]:
+    """The lid's mesh fix at height ``z`` (a number or a deck variable), its wall and its output to lid.txt
+    (``mode`` "file" starts it, "append" continues it in a resumed run)."""
+    lid = p["lid"]
+    title = f"title \"# {' '.join(LID_COLUMNS)}\"" if mode == "file" else "title none"
+    return [
+        f"fix             lid all mesh/surface/stress/servo file {lid['stl']} type {TYPE_LID} move 0 0 {z} "
+        f"com 0 0 {z} ctrlPV force axis 0 0 1 target_val {f(-lid['target_force'])} vel_max {f(lid['vel_max'])} "
         f"kp {f(lid['kp'])} ki {f(lid['ki'])} kd {f(lid['kd'])}",
         "fix             lid_wall mobile wall/gran model hertz tangential history mesh n_meshes 1 meshes lid",
         "variable        lid_fz equal f_lid[3]",
         "variable        lid_z equal f_lid[9]",
         f"fix             lid_out all print {lid['every']} \"${{stp}} ${{time}} ${{lid_fz}} ${{lid_z}}\" "
-        f"file {LID_FILE} screen no title \"# {' '.join(LID_COLUMNS)}\"",
+        f"{mode} {LID_FILE} screen no {title}",
     ]
+
+
+def resume_lines(p: dict, z: float) -> list[str]:
+    """Deck lines of a run resumed after the lid went on: gravity off, the lid declared again under the same
+    fix IDs at the height ``z`` it had at the restart (lid.txt's row), lid.txt appended.
+
+    Measured (smoke_lid, LIGGGHTS 3.8): read_restart restores the mesh's nodes, centre and servo velocity
+    into a ``fix lid`` of the same ID (its ``move``/``com`` are then ignored: declared 4 mm off, the lid went
+    on from its restart height), and the wall contact histories into ``lid_wall``; the first steps differ from
+    the uninterrupted run by 2e-5 in the force (the mesh node velocities are not in the restart)."""
+    grav = ["unfix           grav"] if p["gravity"] > 0 else []
+    return deck_sections.banner(f"Servo lid, resumed at z = {z:.10g} m (mesh and servo state from the restart)") \
+        + grav + fix_lines(p, f(z), "append")
 
 
 def runaway_lines(p: dict, phase_name: str) -> list[str]:

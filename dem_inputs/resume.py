@@ -18,7 +18,9 @@ Resuming a run directory at restart step R (:func:`prepare`):
   building the cell, no insertion, the same materials, walls, computes and fixes (the wall and pair contact
   histories come back from the file under the same fix IDs), the torque printed with ``append``, the log
   appended (``log log.liggghts append``), and the protocol from R on (the phase R falls in continues with
-  its remaining ``run S upto`` pieces).
+  its remaining ``run S upto`` pieces); with the servo lid on at R (a scene with ``run.restarts_with_lid``)
+  gravity off and the lid declared again under its fix IDs (``lid.resume_lines``), lid.txt cut to R and
+  appended.
 
 What LIGGGHTS guarantees: a restart file holds positions, velocities, angular velocities and the per-atom
 contact histories (pair and walls) in full double precision, so the state at R is exact. What differs
@@ -37,7 +39,10 @@ import re
 import struct
 from pathlib import Path
 
+from . import lid
 from .deck import RESTART_DIR, restart_file
+from .deck_sections import lid_phase_index
+from .lid import read_lid
 
 _RESTART = re.compile(r"^couette\.(\d+)\.restart$")
 _RESTART_IN = re.compile(r"couette\.(\d+)\.restart")
@@ -250,10 +255,9 @@ def prepare(run_dir: Path, p: dict, step: int) -> dict:
             with open(f, "r+b") as fh:          # a frame cut by the kill goes first
                 fh.truncate(_complete_end(f, "custom_bin", frames))
         kept[kind] = _cut(f, frames, step, keep_equal=not rewritten_at(p, step, kind))
-    if "torque" in p["dumps"]:
-        f = run_dir / p["dumps"]["torque"]["files"][0]
-        if f.exists():
-            kept["torque"] = cut_torque(f, step)
+    for kind in ("torque", "lid"):           # fix print tables: rows up to the restart step
+        if kind in p["dumps"] and (f := run_dir / p["dumps"][kind]["files"][0]).exists():
+            kept[kind] = cut_torque(f, step)
     if "vtk" in p["dumps"]:
         again = rewritten_at(p, step, "vtk")
         for f in run_dir.glob(p["dumps"]["vtk"]["files"][0]):
@@ -265,8 +269,29 @@ def prepare(run_dir: Path, p: dict, step: int) -> dict:
 
 # -- the resume deck -----------------------------------------------------------------------------------------
 
-def resume_deck(deck: str, p: dict, step: int) -> str:
-    """The run's deck (``deck.render``) turned into one that continues from restart ``step`` (pure)."""
+def lid_engaged(p: dict, step: int) -> bool:
+    """Whether the servo lid is on at restart ``step`` (declared in an earlier phase, or earlier in this one)."""
+    k = lid_phase_index(p)
+    return k is not None and step > p["phases"][k - 1]["step_start"]
+
+
+def lid_z_at(path: Path, step: int) -> float:
+    """The lid's height in lid.txt's last row at or before ``step`` (a phase-end restart need not fall on
+    its interval; LIGGGHTS restores the exact height from the restart anyway, lid.resume_lines)."""
+    z = None
+    for s, _t, _fz, zr in read_lid(path):
+        if s <= step:
+            z = zr
+    if z is None:
+        raise ResumeError(f"{path}: no row up to the restart step {step}: the lid's height there is unknown")
+    return z
+
+
+def resume_deck(deck: str, p: dict, step: int, lid_z: float | None = None) -> str:
+    """The run's deck (``deck.render``) turned into one that continues from restart ``step`` (pure).
+    With the lid on at ``step`` (:func:`lid_engaged`) it is declared again at ``lid_z`` (:func:`lid_z_at`)."""
+    if lid_engaged(p, step) and lid_z is None:
+        raise ResumeError(f"the servo lid is on at the restart step {step}: give its height there (lid_z)")
     i = phase_of(p, step)
     ph = p["phases"][i]
     fd = first_dumped(p)
@@ -301,6 +326,10 @@ def resume_deck(deck: str, p: dict, step: int) -> str:
     phase1 = next(k for k in range(proto, len(lines)) if lines[k].startswith("# Phase 1/"))
     out.extend(_rename_drive(ln) for ln in lines[proto:phase1]
                if ln.startswith(("#-", "# Protocol", "restart ", "fix             drive ")))
+    skip: set[int] = set()
+    if lid_engaged(p, step):
+        out += lid.resume_lines(p, lid_z)
+        skip = _engage_block(lines, p, start)     # the lid phase's own declaration, when it is copied below
     mid = step > ph["step_start"]
     declared = fd is not None and (i > fd or (i == fd and mid))    # dumps exist already: write .part files
     dump_defs = []
@@ -309,7 +338,9 @@ def resume_deck(deck: str, p: dict, step: int) -> str:
         k1 = next(k for k in range(k0, len(lines)) if lines[k].startswith("run "))
         dump_defs = [_to_part(ln) for ln in lines[k0:k1] if ln.startswith("dump ")]
     done_upto = step if mid else -1       # pieces of the resumed phase up to the restart are done
-    for ln in lines[start:]:
+    for k, ln in enumerate(lines[start:], start):
+        if k in skip:
+            continue
         if declared and ln.startswith(("dump ", "shell           mkdir dump", "# Outputs from here on")):
             continue
         w = ln.split()
@@ -324,6 +355,17 @@ def resume_deck(deck: str, p: dict, step: int) -> str:
             out.extend(dump_defs)
             dump_defs = []
     return "\n".join(out) + "\n"
+
+
+def _engage_block(lines: list[str], p: dict, start: int) -> set[int]:
+    """Indices of the lid's declaration (lid.engage_lines) from ``start`` on: empty when it lies before."""
+    block = lid.engage_lines(p)
+    for k in range(start, len(lines) - len(block) + 1):
+        if lines[k:k + len(block)] == block:
+            return set(range(k, k + len(block)))
+    if any(ln.startswith("fix             lid ") for ln in lines[start:]):
+        raise ResumeError("the deck declares the lid otherwise than dem_inputs.lid writes it: cannot resume it")
+    return set()
 
 
 def _to_part(line: str) -> str:

@@ -44,7 +44,7 @@ from .processes import stop as _stop
 from .processes import stop_live as _stop_live
 from .deck import plan as make_plan
 from .deck import render
-from .resume import ResumeError, merge_parts, resume_deck
+from .resume import ResumeError, lid_engaged, lid_z_at, merge_parts, resume_deck
 from .resume import last_complete as last_complete_restart
 from .resume import prepare as prepare_resume
 from .resume import prune as prune_restarts
@@ -302,7 +302,12 @@ def _resume(sc, run_dir: Path, h: str, p: dict, deck: str, exe: str, launcher: s
     except ResumeError as e:
         say(f"[{sc['name']}] cannot resume {run_dir}: {e}")
         return None                 # moved aside and redone from step 0
-    (run_dir / RESUME_DECK_NAME).write_text(resume_deck(deck, p, step))
+    try:
+        z = lid_z_at(run_dir / LID_FILE, step) if lid_engaged(p, step) else None
+    except (ResumeError, OSError) as e:
+        say(f"[{sc['name']}] cannot resume {run_dir}: {e}")
+        return None
+    (run_dir / RESUME_DECK_NAME).write_text(resume_deck(deck, p, step, z))
     command = _command(launcher, ranks, exe, RESUME_DECK_NAME, "-log", "none")
     meta.setdefault("resumed", []).append({"from_step": step, "last_logged_step": old.last_step,
                                            "command": command, "kept": kept})

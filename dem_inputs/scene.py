@@ -13,7 +13,7 @@ import json
 import tomllib
 from pathlib import Path
 
-from .scene_options import OPTIONAL_CHECKS, OPTIONAL_SCHEMA
+from .scene_options import OPTIONAL_CHECKS, OPTIONAL_KEYS, OPTIONAL_SCHEMA
 
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"
 REQUIRED = object()
@@ -198,10 +198,11 @@ def _check(value, spec, where: str, src: str):
 def _fill_section(raw: dict, schema: dict, where: str, src: str) -> dict:
     if not isinstance(raw, dict):
         raise SceneError(f"{src}: [{where}] must be a table")
-    unknown = sorted(set(raw) - set(schema))
+    opt = OPTIONAL_KEYS.get(where, {})      # keys that join the canonical scene only when the file gives them
+    unknown = sorted(set(raw) - set(schema) - set(opt))
     if unknown:
-        raise SceneError(f"{src}: unknown key {where}.{unknown[0]} (known: {', '.join(sorted(schema))})")
-    out = {}
+        raise SceneError(f"{src}: unknown key {where}.{unknown[0]} (known: {', '.join(sorted({**schema, **opt}))})")
+    out = {k: _check(raw[k], spec, f"{where}.{k}", src) for k, spec in opt.items() if k in raw}
     for key, spec in schema.items():
         if key in raw:
             out[key] = _check(raw[key], spec, f"{where}.{key}", src)

@@ -60,6 +60,21 @@ OPTIONAL_SCHEMA: dict[str, dict[str, tuple]] = {
     },
 }
 
+# Opt-in keys of the always-present sections and of [confinement]: in the canonical scene only when the file
+# gives them (read with .get(key, default)), so the decks and hashes of scenes without them do not move.
+OPTIONAL_KEYS: dict[str, dict[str, tuple]] = {
+    "outputs": {
+        # The z force of the bottom plate and of the lid on each grain as particle-dump columns
+        # (formats.WALL_FORCE_COLUMNS; store_force on their fix wall/gran): the stress closure's wall terms.
+        "wall_forces": ((bool,), False, None, ""),
+    },
+    "run": {
+        # Restart files also once the servo lid is on (resumed with the lid re-declared, dem_inputs.resume).
+        # Absent = false: the lid decks written before resuming with a lid existed keep their text (and hash).
+        "restarts_with_lid": ((bool,), False, None, ""),
+    },
+}
+
 
 def check_stops(scene: dict) -> str | None:
     """The [stops] section: a threshold, stop phases to apply it to, chunks no longer than the shortest stop."""
