@@ -22,7 +22,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import deck_sections as sections
-from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS
+from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS, WALL_FORCE_COLUMNS
 from . import stops
 from .lid import LID_COLUMNS, LID_FILE, lid_plan
 from .stops import stops_plan
@@ -283,6 +283,7 @@ def plan(scene: dict) -> dict:
         "restart_every": every(scene["run"]["restart_every_d"]) if scene["run"]["restart_every_d"] > 0 else 0,
     }
     out = _with_lid(scene, out, base)
+    out = _with_wall_forces(scene, out)
     if (st := stops_plan(scene, steps_of)) is not None:
         out["stops"] = st
     return out
@@ -298,6 +299,16 @@ def _with_lid(scene: dict, p: dict, base: int) -> dict:
                          f"= {p['skin'] / (2 * p['dt']):.4g} m/s (LIGGGHTS' servo limit)")
     p["lid"] = lp
     p["dumps"]["lid"] = {"format": "fix_print", "files": [LID_FILE], "every": base, "columns": list(LID_COLUMNS)}
+    return p
+
+
+def _with_wall_forces(scene: dict, p: dict) -> dict:
+    """With ``[outputs] wall_forces``: the walls whose z force on each grain the particle dump carries
+    (formats.WALL_FORCE_COLUMNS; the plate, and the lid when there is one)."""
+    if not scene["outputs"].get("wall_forces") or "particles" not in p["dumps"]:
+        return p
+    p["wall_forces"] = ["plate"] + (["lid"] if "lid" in p else [])
+    p["dumps"]["particles"]["columns"] += [WALL_FORCE_COLUMNS[w] for w in p["wall_forces"]]
     return p
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 from . import lid
-from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS
+from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS, wall_force_dump_column
 from .meta import TYPE_INNER_WALL as TYPE_INNER
 from .meta import TYPE_MOBILE
 from .meta import TYPE_OUTER_WALL as TYPE_OUTER
@@ -159,8 +159,13 @@ def walls(scene: dict, p: dict) -> list[str]:
         "# Only mobile grains feel them, so the torque on the inner layer is the grains' torque alone.",
         f"fix             wall_in mobile {w} type 1 zcylinder {f(g['r_in'])} 0 0",
         f"fix             wall_out mobile {w} type 1 zcylinder {f(g['r_out'])} 0 0",
-        f"fix             wall_bot mobile {w} type {TYPE_BOTTOM} zplane 0",
+        f"fix             wall_bot mobile {w} type {TYPE_BOTTOM} zplane 0" + store_force(p, "plate"),
     ]
+
+
+def store_force(p: dict, wall: str) -> str:
+    """`` store_force yes`` on a wall whose force on each grain the particle dump carries (formats)."""
+    return " store_force yes" if wall in p.get("wall_forces", ()) else ""
 
 
 def grains(scene: dict, p: dict) -> list[str]:
@@ -228,7 +233,8 @@ def dump_definitions(p: dict) -> list[str]:
         L.append("shell           mkdir dump")
     if "particles" in dumps:
         dp = dumps["particles"]
-        L.append(f"dump            particles all custom {dp['every']} {dp['files'][0]} {' '.join(PARTICLE_COLUMNS)}")
+        cols = PARTICLE_COLUMNS + [wall_force_dump_column(w) for w in p.get("wall_forces", ())]
+        L.append(f"dump            particles all custom {dp['every']} {dp['files'][0]} {' '.join(cols)}")
     if "contacts" in dumps:
         dc = dumps["contacts"]
         cols = " ".join(f"c_contacts[{i}]" for i in range(1, len(CONTACT_COLUMNS) + 1))

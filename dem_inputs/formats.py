@@ -8,6 +8,26 @@ defaults are pos vel id force torque history contactArea.
 from __future__ import annotations
 
 PARTICLE_COLUMNS = ["id", "type", "x", "y", "z", "vx", "vy", "vz", "radius"]
+
+# Wall forces in the particle dump (scene ``[outputs] wall_forces = true``): the z force of the bottom plate and
+# of the lid ON each grain (N; > 0 up: the plate pushes grains up, the lid down, so sum f_lid_z = -lid.txt's fz),
+# stored by ``store_force yes`` on their ``fix wall/gran`` in LIGGGHTS' per-atom vector ``force_<fix id>``
+# (reset every step, so a grain off the wall has 0). The names the parsed particle table carries (the stress
+# closure reads exactly these) and the fix ids / dump column names they come from:
+WALL_FORCE_COLUMNS = {"plate": "f_plate_z", "lid": "f_lid_z"}
+WALL_FORCE_FIXES = {"plate": "wall_bot", "lid": "lid_wall"}
+LIGGGHTS_WALL_FORCE_NAMES = {f"f_force_{fix}[3]": WALL_FORCE_COLUMNS[w] for w, fix in WALL_FORCE_FIXES.items()}
+
+
+def wall_force_dump_column(wall: str) -> str:
+    """The dump custom column of a wall's stored z force (``f_force_<fix id>[3]``: fix property/atom, 3rd
+    component)."""
+    return f"f_force_{WALL_FORCE_FIXES[wall]}[3]"
+
+
+def particle_table_columns(header: list[str]) -> list[str]:
+    """A particle dump's column names as LIGGGHTS writes them (text header) -> the names the tables carry."""
+    return [LIGGGHTS_WALL_FORCE_NAMES.get(c, c) for c in header]
 TORQUE_COLUMNS = ["step", "time", "theta", "torque"]
 
 # keyword -> column names, in the order the source writes them

@@ -35,9 +35,39 @@ def pressure_from_kappa(kappa: float, youngs_modulus: float, poisson: float) -> 
     return youngs_modulus / ((1 - poisson**2) * kappa**1.5)
 
 
+def youngs_for_kappa(kappa: float, pressure: float, poisson: float) -> float:
+    """Young's modulus E = (1 - nu^2) P kappa^(3/2) that gives stiffness number kappa at pressure P."""
+    return (1 - poisson**2) * pressure * kappa**1.5
+
+
 def kappa_of(pressure: float, youngs_modulus: float, poisson: float) -> float:
     """The stiffness number kappa = (E / ((1 - nu^2) P))^(2/3) of a bed at pressure P."""
     return (youngs_modulus / ((1 - poisson**2) * pressure)) ** (2 / 3)
+
+
+# The servo's loop gain (LIGGGHTS' ctrlPV: lid velocity = vel_max kp (F_target - F) / F_target, the error
+# normalised by the target, kp dimensionless) against the bed's stiffness. A lid displacement dz changes the
+# force by about (kappa / d) F dz (Hertz: overlap / d ~ 1 / kappa), so the loop's rate is kappa vel_max kp / d,
+# and it must stay below the rate of the grains' contacts, sqrt(kappa P / rho) / d (a contact period
+# d sqrt(rho / (kappa P))): the dimensionless gain G = vel_max kp sqrt(rho kappa / P) sets whether the lid
+# holds or oscillates, whatever the cell and the grain size. Measured on smoke_lid twins (docs/liggghts.md):
+# G = 4.6 held at kappa 268, 1e3 and 1e4 (worst 1 d window 0.57 %, 0.87 %, 0.27 %), G = 7.4 and 8.9
+# oscillated (5.8 %, 26 %). The rule keeps G at SERVO_GAIN (and kp at most KP_MAX, the tuned gain, where the
+# bed is soft enough); the scene check refuses G above SERVO_GAIN_MAX.
+SERVO_GAIN = 4.0
+SERVO_GAIN_MAX = 6.0
+KP_MAX = 5.0
+
+
+def servo_gain(kp: float, vel_max: float, pressure: float, density: float, kappa: float) -> float:
+    """G = vel_max kp sqrt(rho kappa / P): the servo's loop rate over the rate of the grains' contacts."""
+    return vel_max * kp * math.sqrt(density * kappa / pressure)
+
+
+def servo_kp(vel_max: float, pressure: float, density: float, kappa: float) -> float:
+    """The proportional gain of the rule: G = SERVO_GAIN, at most KP_MAX (kp at kappa 390 in the default cell:
+    G = 1.2, unchanged)."""
+    return min(KP_MAX, SERVO_GAIN / (vel_max * math.sqrt(density * kappa / pressure)))
 
 
 def annulus_stl(r_in: float, r_out: float, n_seg: int, name: str = "lid") -> str:
@@ -116,7 +146,8 @@ def fix_lines(p: dict, z: str, mode: str) -> list[str]:
         f"fix             lid all mesh/surface/stress/servo file {lid['stl']} type {TYPE_LID} move 0 0 {z} "
         f"com 0 0 {z} ctrlPV force axis 0 0 1 target_val {f(-lid['target_force'])} vel_max {f(lid['vel_max'])} "
         f"kp {f(lid['kp'])} ki {f(lid['ki'])} kd {f(lid['kd'])}",
-        "fix             lid_wall mobile wall/gran model hertz tangential history mesh n_meshes 1 meshes lid",
+        "fix             lid_wall mobile wall/gran model hertz tangential history mesh n_meshes 1 meshes lid"
+        + deck_sections.store_force(p, "lid"),
         "variable        lid_fz equal f_lid[3]",
         "variable        lid_z equal f_lid[9]",
         f"fix             lid_out all print {lid['every']} \"${{stp}} ${{time}} ${{lid_fz}} ${{lid_z}}\" "

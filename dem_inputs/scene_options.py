@@ -115,10 +115,29 @@ def check_confinement(scene: dict) -> str | None:
     if g["fill_height"] + c["lid_gap_d"] * gr["d_mean"] + r_grain >= g["height"]:
         return (f"confinement.lid_gap_d = {c['lid_gap_d']}: a lid that far above the bed is above the box top "
                 f"(geometry.height = {g['height']})")
+    if scene["outputs"].get("wall_forces") and any(p["kind"] not in ("fill", "settle") for p in scene["phases"][:k]):
+        return (f"outputs.wall_forces with confinement.lid_phase = {c['lid_phase']!r}: the lid must go on before "
+                f"the first shear or stop phase (the particle dump, declared there, carries the lid's force)")
+    if (why := _servo_gain_too_high(scene)):
+        return why
     if c["servo_tolerance"] < c["hold_tolerance"]:
         return (f"confinement.servo_tolerance = {c['servo_tolerance']} is below confinement.hold_tolerance = "
                 f"{c['hold_tolerance']}")
     return None
+
+
+def _servo_gain_too_high(scene: dict) -> str | None:
+    """A servo gain at which the lid oscillates (dem_inputs.lid.servo_gain above SERVO_GAIN_MAX)."""
+    from .lid import SERVO_GAIN_MAX, kappa_of, pressure_from_kappa, servo_gain, servo_kp
+    c, gr = scene["confinement"], scene["grains"]
+    p = c["pressure"] or pressure_from_kappa(c["kappa"], gr["youngs_modulus"], gr["poisson"])
+    kappa, v = kappa_of(p, gr["youngs_modulus"], gr["poisson"]), c["vel_max"] or scene["numerics"]["wall_speed"]
+    g = servo_gain(c["kp"], v, p, gr["density"], kappa)
+    if g <= SERVO_GAIN_MAX:
+        return None
+    return (f"confinement.kp = {c['kp']:g}: at kappa = {kappa:.4g} the servo's gain vel_max kp sqrt(rho kappa / P) "
+            f"= {g:.3g} is above {SERVO_GAIN_MAX:g}, where the lid oscillates (measured); the rule "
+            f"(dem_inputs.lid.servo_kp) gives kp = {servo_kp(v, p, gr['density'], kappa):.3g}")
 
 
 # section -> check(scene) -> message naming the key, or None

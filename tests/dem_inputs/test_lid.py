@@ -63,6 +63,7 @@ def test_pressure_and_kappa_exclude_each_other():
 def test_a_lid_faster_than_the_skin_allows_is_refused():
     raw = _raw()
     raw["confinement"]["vel_max"] = 100.0
+    raw["confinement"]["kp"] = 1e-5          # a servo gain G below the limit: the speed limit is what fails
     with pytest.raises(SceneError, match=r"x: confinement.vel_max = 100 m/s must be below skin / \(2 dt\)"):
         plan(validate(raw, "x", "x.toml"))
 
