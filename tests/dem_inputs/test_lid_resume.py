@@ -160,5 +160,13 @@ def test_killed_lid_run_resumes_with_the_lid_where_it_was(tmp_path, reference, w
     # above the grains and would fall at vel_max)
     z_r, z_next = b[before][-1, 3], b[soon][0, 3]
     assert abs(z_next - z_r) <= p["lid"]["vel_max"] * p["dumps"]["lid"]["every"] * p["dt"] * 1.01
+    # the particle dump (with the wall-force columns, the lid's declared again before it) frame for frame
+    from compare.io.series import open_particles
+    cols = p["dumps"]["particles"]["columns"]
+    pa = open_particles(str(reference / p["dumps"]["particles"]["files"][0]), columns=cols)
+    pb = open_particles(str(run_dir / p["dumps"]["particles"]["files"][0]), columns=cols)
+    assert list(pa.steps) == list(pb.steps) and cols[-1] == "f_lid_z"
+    last = int(pb.steps[-1])
+    assert -pb.at_step(last)["f_lid_z"].sum() == pytest.approx(b[b[:, 0] == last][0, 2], rel=1e-6)
     deck = (run_dir / "in.resume").read_text()
     assert deck.index("unfix           grav") < deck.index("\nrun ")        # gravity off before the first run
