@@ -22,7 +22,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import deck_sections as sections
-from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS
+from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS, WALL_FORCE_COLUMNS
 from . import stops
 from .lid import LID_COLUMNS, LID_FILE, lid_plan
 from .stops import stops_plan
@@ -283,6 +283,7 @@ def plan(scene: dict) -> dict:
         "restart_every": every(scene["run"]["restart_every_d"]) if scene["run"]["restart_every_d"] > 0 else 0,
     }
     out = _with_lid(scene, out, base)
+    out = _with_wall_forces(scene, out)
     if (st := stops_plan(scene, steps_of)) is not None:
         out["stops"] = st
     return out
@@ -298,6 +299,16 @@ def _with_lid(scene: dict, p: dict, base: int) -> dict:
                          f"= {p['skin'] / (2 * p['dt']):.4g} m/s (LIGGGHTS' servo limit)")
     p["lid"] = lp
     p["dumps"]["lid"] = {"format": "fix_print", "files": [LID_FILE], "every": base, "columns": list(LID_COLUMNS)}
+    return p
+
+
+def _with_wall_forces(scene: dict, p: dict) -> dict:
+    """With ``[outputs] wall_forces``: the walls whose z force on each grain the particle dump carries
+    (formats.WALL_FORCE_COLUMNS; the plate, and the lid when there is one)."""
+    if not scene["outputs"].get("wall_forces") or "particles" not in p["dumps"]:
+        return p
+    p["wall_forces"] = ["plate"] + (["lid"] if "lid" in p else [])
+    p["dumps"]["particles"]["columns"] += [WALL_FORCE_COLUMNS[w] for w in p["wall_forces"]]
     return p
 
 
@@ -329,11 +340,12 @@ def restart_commands(p: dict, k: int) -> list[str]:
 
 
 def _lid_on(p: dict, k: int) -> bool:
-    """Phase k runs with the servo lid on. No restart files are written then: dem_inputs.resume does not yet
-    declare the lid (fix lid, lid_wall, lid_out) in a resumed deck, so a resume from such a file would go on
-    without it; a killed lid run resumes from the last restart before the lid phase, or is redone."""
+    """Phase k runs with the servo lid on and the scene writes no restart files then (run.restarts_with_lid
+    absent: the lid decks of before resuming with a lid, kept byte for byte); a killed run of such a deck
+    resumes from the last restart before the lid phase. With run.restarts_with_lid = true the lid phases
+    write restarts like any other, and dem_inputs.resume declares the lid again (lid.resume_lines)."""
     k_lid = sections.lid_phase_index(p)
-    return k_lid is not None and k >= k_lid
+    return k_lid is not None and k >= k_lid and not p["lid"]["restarts"]
 
 
 def restart_setup(p: dict) -> list[str]:

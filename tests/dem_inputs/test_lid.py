@@ -63,6 +63,7 @@ def test_pressure_and_kappa_exclude_each_other():
 def test_a_lid_faster_than_the_skin_allows_is_refused():
     raw = _raw()
     raw["confinement"]["vel_max"] = 100.0
+    raw["confinement"]["kp"] = 1e-5          # a servo gain G below the limit: the speed limit is what fails
     with pytest.raises(SceneError, match=r"x: confinement.vel_max = 100 m/s must be below skin / \(2 dt\)"):
         plan(validate(raw, "x", "x.toml"))
 
@@ -121,7 +122,8 @@ def test_smoke_lid_deck_has_the_lid_only_from_its_phase_on():
 
 
 def test_no_restart_file_is_written_with_the_lid_on():
-    """dem_inputs.resume does not declare the lid in a resumed deck: restarts stop where the lid goes on."""
+    """Without run.restarts_with_lid (the lid decks of before, default_1mm_lid's among them, kept byte for byte)
+    restarts stop where the lid goes on; test_lid_resume.py has the scenes that ask for them."""
     raw = _raw()
     raw["run"] = {"restart_every_d": 0.5}
     sc = validate(raw, "x", "x.toml")
