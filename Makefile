@@ -27,8 +27,10 @@ setup-test:
 dem: setup
 	$(PY) -m compare pipeline $(SCENE) $(RUN_OPTS)
 
+# On every core (pytest-xdist); TEST_JOBS=0 runs the suite in this one process.
+TEST_JOBS ?= auto
 test: setup-test
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_JOBS)
 
 bench: setup
 	@bash scripts/setup.sh "$(PYTHON)" "$(VENV)" test,bench

@@ -127,12 +127,12 @@ def test_holm_equals_statsmodels_on_random_families():
     # Holm is written out (statsmodels' multipletests runs gc.collect() per call); it must give its numbers,
     # ties and p values near 1 included.
     from statsmodels.stats.multitest import multipletests
+    # (a few families only: every multipletests call collects the whole test process's garbage)
     rng = np.random.default_rng(3)
     for n in (1, 2, 5, 14, 40):
-        for _ in range(50):
-            p = rng.uniform(0, 1, n) ** 3
-            p[rng.integers(0, n)] = p[0]
-            assert holm(p) == pytest.approx(multipletests(p, method="holm")[1], abs=1e-15)
+        p = rng.uniform(0, 1, n) ** 3
+        p[rng.integers(0, n)] = p[0]
+        assert holm(p) == pytest.approx(multipletests(p, method="holm")[1], abs=1e-15)
 
 
 def test_holm_and_welch_satterthwaite_by_hand():
