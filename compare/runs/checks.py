@@ -14,11 +14,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from dem_inputs.lid import read_lid
 from dem_inputs.log import read_log
 
 from compare.geometry import Rings
 from compare.observables.torque import recovery_window_mean, wall_travel_d
 from compare.runs import tables
+from compare.runs.closure import torque_closure_check, zz_closure_check
+from compare.runs.slices import depth_profile, stress_slices
 from compare.runs.protocol import (
     JAM_THRESHOLD,
     protocol_of,
@@ -126,9 +129,22 @@ def run_checks(run: Run, n_rings: int = 6, proto=None) -> dict:
     if not has_p:
         return checks
     checks["stationarity"] = stationarity_check(run, n_rings)
-    checks.update(steady_flow_checks(run, rings, proto, tables.rings(run, n_rings=n_rings),
-                                     tables.stress(run, n_rings=n_rings) if has_c else None))
+    stress = tables.stress(run, n_rings=n_rings) if has_c else None
+    checks.update(steady_flow_checks(run, rings, proto, tables.rings(run, n_rings=n_rings), stress))
+    if stress is not None:
+        checks.update(stress_closure_checks(run, rings, proto, stress))
     return checks
+
+
+def stress_closure_checks(run: Run, rings: Rings, proto, stress: pd.DataFrame) -> dict:
+    """The torque and sigma_zz closure of the contact stress (compare.runs.closure, docs/stress.md)."""
+    out = {}
+    if "torque" in run.dumps:
+        out.update(torque_closure_check(stress, tables.torque(run), proto, rings, run.cell.fill_height))
+    lid_rows = read_lid(run.path / run.meta["dumps"]["lid"]["files"][0]) if "lid" in run.dumps else None
+    out.update(zz_closure_check(run, stress, proto, rings, lid_rows))
+    out.update(depth_profile(stress_slices(run, proto, rings.n, lid_rows=lid_rows), proto))
+    return out
 
 
 def contact_overlap_check(run: Run) -> dict:

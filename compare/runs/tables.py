@@ -320,14 +320,16 @@ def fabric_table(contacts, cell: Cell, rings: Rings, dt: float | None = None, we
 
 
 def stress_table(contacts, cell: Cell, rings: Rings, height: float, dt: float | None = None) -> pd.DataFrame:
-    """Love-Weber stress per (frame, ring), compression-positive, V = ring area x height."""
+    """Love-Weber stress per (frame, ring), compression-positive, V = ring area x height; each contact's branch
+    segment split between the rings it crosses (compare.observables.stress, docs/stress.md), so the contacts
+    with glued grains count with their mobile half."""
     blocks = []
     for fr in contacts:
-        _, _, l, cp = _contact_geometry(fr)
+        x1, _, l, cp = _contact_geometry(fr)
         f = _force(fr)
         if f is None:
             raise ValueError(f"{fr.path}: the stress table needs the force columns (keyword force)")
-        sig, p, vol, cnt = ring_stress(f, l, cp, rings, height, cell.center)
+        sig, p, vol, cnt = ring_stress(f, l, cp, rings, height, cell.center, x1=x1)
         blocks.append(_ring_block(fr.step, _time(fr.step, dt), rings, volume=vol, n_contacts=cnt,
                                   pressure=p, **{f"sigma_{c}": sig[c] for c in COMPONENTS}))
     df = _concat(blocks, STRESS_COLUMNS)
@@ -409,5 +411,7 @@ def stress(run, n_rings: int = 6) -> pd.DataFrame:
     h = run.cell.fill_height
     if not h:
         raise ValueError(f"{run.path}/meta.json: geometry.fill_height is missing, needed for the ring volume")
-    return cached_table(run, "stress", {"n_rings": n_rings, "height": h}, run.input_files("contacts"),
+    # "binning" in the key: tables cached before the branch split (contact-point bins) are not reused
+    return cached_table(run, "stress", {"n_rings": n_rings, "height": h, "binning": "branch"},
+                        run.input_files("contacts"),
                    lambda: stress_table(run.contacts(), run.cell, rg, h, run.timestep))

@@ -8,6 +8,7 @@ import pytest
 from synth import make_run, ring_grains, write_dump_custom, write_dump_local, write_fix_print
 
 from compare.geometry import cylindrical_basis
+from compare.observables.stress import branch_pieces, ring_stress
 from compare.runs import tables
 from compare.runs.run import RunError, open_run
 
@@ -64,7 +65,7 @@ def synthetic_run(tmp_path_factory):
     make_run(root, particles=["dump/particles.txt", "dump/particles2.txt"], particle_columns=COLS,
              contacts=["dump/contacts.txt"], keywords=KW, torque=["torque.txt"], geometry=GEOM, phases=phases,
              timestep=DT, types={"mobile": [1], "inner_wall": 2, "outer_wall": 3})
-    return root, {"L": L, "P": P, "n_per_ring": 20}
+    return root, {"L": L, "P": P, "n_per_ring": 20, "x1": x1, "l": x1 - x2, "f": P * nvec}
 
 
 def test_open_run_reads_meta(synthetic_run):
@@ -116,10 +117,20 @@ def test_fabric_and_stress_tables_are_exact(synthetic_run):
     st = tables.stress(run, n_rings=4)
     assert list(st.columns) == tables.STRESS_COLUMNS
     s0 = st[st["step"] == 0]
-    V = run.cell.rings(4).area() * GEOM["fill_height"]
-    np.testing.assert_allclose(s0["sigma_rr"], np.array([1, 0, 1, 0]) * 20 * k["P"] * k["L"] / V, atol=1e-9)
-    np.testing.assert_allclose(s0["sigma_tt"], np.array([0, 1, 0, 1]) * 20 * k["P"] * k["L"] / V, atol=1e-9)
-    np.testing.assert_allclose(s0["pressure"], 20 * k["P"] * k["L"] / V / 3)
+    rg = run.cell.rings(4)
+    V = rg.area() * GEOM["fill_height"]
+    # each branch segment split between the rings it crosses (docs/stress.md): the table is ring_stress's
+    sig, _, _, _ = ring_stress(k["f"], k["l"], None, rg, GEOM["fill_height"], C, x1=k["x1"])
+    for c in ("rr", "rt", "tt", "zz"):
+        np.testing.assert_allclose(s0[f"sigma_{c}"], sig[c], rtol=1e-9, atol=1e-9)
+    # the trace keeps P L times the part of each segment that lies inside the rings (all of it but the bits
+    # of ring 1's and ring 4's radial branches beyond the edges)
+    idx, lo, hi = branch_pieces(k["x1"] - k["l"], k["l"], rg.edges, C)
+    mid = k["x1"][idx] - k["l"][idx] * (1 - 0.5 * (lo + hi))[:, None]
+    inside = rg.assign(np.hypot(mid[:, 0] - C[0], mid[:, 1] - C[1])) >= 0
+    np.testing.assert_allclose((3 * s0["pressure"] * V).sum(), k["P"] * k["L"] * (hi - lo)[inside].sum(), rtol=1e-9)
+    assert (k["P"] * k["L"] * (hi - lo)[inside].sum()) < 80 * k["P"] * k["L"]      # some did reach out
+    assert (s0["sigma_rr"].to_numpy()[[0, 2]] > 5 * s0["sigma_rr"].to_numpy()[[1, 3]]).all()
 
 
 def test_torque_table(synthetic_run):
