@@ -34,14 +34,13 @@ from the positions at R at the same omega.
 from __future__ import annotations
 
 import re
-import struct
 from pathlib import Path
 
+from . import frames
 from .deck import RESTART_DIR, restart_file
 
 _RESTART = re.compile(r"^couette\.(\d+)\.restart$")
 _RESTART_IN = re.compile(r"couette\.(\d+)\.restart")
-_BIN_HEADER = struct.Struct("<qqi6i6dii")   # step, natoms, triclinic, boundary[6], box[6], size_one, nchunk
 PART = ".part"
 # Commands that build the cell or set grain state: dropped from the deck before the protocol when resuming.
 CELL_BUILDING = {"create_box", "create_atoms", "read_data", "delete_atoms", "lattice", "set", "displace_atoms",
@@ -121,54 +120,25 @@ def rewritten_at(p: dict, step: int, kind: str) -> bool:
 # -- cutting and merging the outputs -------------------------------------------------------------------------
 
 def text_frames(path: Path) -> list[tuple[int, int]]:
-    """(byte offset, step) of every frame of a LIGGGHTS text dump (``ITEM: TIMESTEP`` blocks)."""
-    out, off, want = [], 0, None
-    with open(path, "rb") as fh:
-        for line in fh:
-            if want is not None:
-                try:
-                    out.append((want, int(line)))
-                except ValueError:
-                    raise ResumeError(f"{path}: byte {want}: ITEM: TIMESTEP not followed by a step") from None
-                want = None
-            elif line.startswith(b"ITEM: TIMESTEP"):
-                want = off
-            off += len(line)
-    return out
+    """(byte offset, step) of every frame of a LIGGGHTS text dump (``dem_inputs.frames.text_frames``)."""
+    try:
+        return frames.text_frames(path)
+    except frames.FrameLayoutError as e:
+        raise ResumeError(str(e)) from None
 
 
 def binary_frames(path: Path) -> list[tuple[int, int]]:
-    """(byte offset, step) of every complete frame of a LIGGGHTS binary custom dump (orthogonal box):
-    header then nchunk blocks of (int n, n doubles)."""
-    out, data = [], Path(path).read_bytes()
-    off = 0
-    while off + _BIN_HEADER.size <= len(data):
-        h = _BIN_HEADER.unpack_from(data, off)
-        step, triclinic, nchunk = h[0], h[2], h[-1]
-        if triclinic != 0 or nchunk < 1:
-            raise ResumeError(f"{path}: byte {off}: not a LIGGGHTS binary dump frame (triclinic {triclinic}, "
-                              f"{nchunk} chunks)")
-        pos = off + _BIN_HEADER.size
-        for _ in range(nchunk):
-            if pos + 4 > len(data):
-                return out            # cut inside the frame (the kill): this frame is not complete
-            (n,) = struct.unpack_from("<i", data, pos)
-            pos += 4 + 8 * n
-        if pos > len(data):
-            return out
-        out.append((off, step))
-        off = pos
-    return out
+    """(byte offset, step) of every complete frame of a LIGGGHTS binary custom dump (orthogonal box), a frame
+    cut by the kill left out (``dem_inputs.frames.binary_frames``)."""
+    try:
+        return frames.binary_frames(path)
+    except frames.FrameLayoutError as e:
+        raise ResumeError(str(e)) from None
 
 
-def _cut(path: Path, frames: list[tuple[int, int]], keep_upto: int, keep_equal: bool) -> int:
+def _cut(path: Path, frames_: list[tuple[int, int]], keep_upto: int, keep_equal: bool) -> int:
     """Truncate ``path`` at the first frame after keep_upto (or at keep_upto when not keep_equal)."""
-    cut = next((off for off, s in frames if s > keep_upto or (s == keep_upto and not keep_equal)), None)
-    if cut is None:
-        return len(frames)
-    with open(path, "r+b") as fh:
-        fh.truncate(cut)
-    return sum(1 for off, _ in frames if off < cut)
+    return frames.cut(path, frames_, keep_upto, keep_equal)
 
 
 def cut_torque(path: Path, step: int) -> int:
@@ -218,19 +188,10 @@ def part_name(path: str) -> str:
     return f"{head}{PART}.{ext}" if dot and "/" not in ext else path + PART
 
 
-def _complete_end(path: Path, fmt: str, frames: list[tuple[int, int]]) -> int:
+def _complete_end(path: Path, fmt: str, frames_: list[tuple[int, int]]) -> int:
     """Byte length of the complete frames of a dump (a binary frame cut by a kill is dropped; text frames
     are cut again at the resume step before use, so the whole file counts)."""
-    if fmt != "custom_bin":
-        return path.stat().st_size
-    last_off = frames[-1][0]
-    data = path.read_bytes()
-    h = _BIN_HEADER.unpack_from(data, last_off)
-    pos = last_off + _BIN_HEADER.size
-    for _ in range(h[-1]):
-        (n,) = struct.unpack_from("<i", data, pos)
-        pos += 4 + 8 * n
-    return pos
+    return frames.complete_end(path, fmt == "custom_bin", frames_)
 
 
 def prepare(run_dir: Path, p: dict, step: int) -> dict:

@@ -27,10 +27,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dem_inputs import frames
+
 from compare.io._textrows import parse_rows
 from compare.io.errors import DumpFormatError
 
-_TIMESTEP = b"ITEM: TIMESTEP"
+_TIMESTEP = frames.TIMESTEP        # the frame marker, named once in dem_inputs.frames
 
 
 @dataclass(frozen=True)

@@ -21,14 +21,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dem_inputs import frames
+
 from compare.io._textdump import Frame
 from compare.io.errors import DumpFormatError
 
 __all__ = ["BinaryFrameInfo", "DumpCustomBinary", "write_dump_binary"]
 
-_HEAD = struct.Struct("<qqi6i6d")          # 100 - 8 bytes: up to the box (without size_one, nchunks)
-_TRI = struct.Struct("<3d")
-_TAIL = struct.Struct("<ii")
+_HEAD, _TAIL = frames.BIN_HEAD, frames.BIN_TAIL     # the layout, walked once in dem_inputs.frames
 _BOUNDARY = {0: "p", 1: "f", 2: "s", 3: "m"}
 
 
@@ -86,31 +86,28 @@ class DumpCustomBinary:
                 k += 1
 
     def _read_header(self, fh, pos, k, size) -> BinaryFrameInfo:
-        fh.seek(pos)
-        raw = fh.read(_HEAD.size)
-        if len(raw) < _HEAD.size:
-            raise _Truncated("header cut", None)
-        step, natoms, triclinic, *rest = _HEAD.unpack(raw)
-        bnd, box = rest[:6], rest[6:]
-        if step < 0 or triclinic not in (0, 1) or any(b not in _BOUNDARY for b in bnd):
-            hint = ("this looks like a newer LAMMPS binary dump (magic string header), not LIGGGHTS/LAMMPS "
-                    "2013; convert it with that LAMMPS' tools/binary2txt" if step < 0 else
-                    "not a LIGGGHTS binary dump custom file (wrong file, or the previous frame is damaged)")
-            raise self._err(f"implausible binary header (timestep {step}, triclinic {triclinic}, "
-                            f"boundary {bnd}) at byte {pos}", frame=k, hint=hint)
-        box = np.array(box, dtype=float).reshape(3, 2)
-        if triclinic:
-            raw = fh.read(_TRI.size)
-            if len(raw) < _TRI.size:
-                raise _Truncated("header cut", step)
-            box = np.column_stack([box, _TRI.unpack(raw)])
+        """One frame's header and chunks, walked by dem_inputs.frames; checked and named here."""
+
+        def check(step, natoms, triclinic, bnd, box):
+            if step < 0 or triclinic not in (0, 1) or any(b not in _BOUNDARY for b in bnd):
+                hint = ("this looks like a newer LAMMPS binary dump (magic string header), not LIGGGHTS/LAMMPS "
+                        "2013; convert it with that LAMMPS' tools/binary2txt" if step < 0 else
+                        "not a LIGGGHTS binary dump custom file (wrong file, or the previous frame is damaged)")
+                raise self._err(f"implausible binary header (timestep {step}, triclinic {triclinic}, "
+                                f"boundary {bnd}) at byte {pos}", frame=k, hint=hint)
+
+        try:
+            head = frames.binary_header(fh, pos, size, check)
+        except frames.Truncated as t:
+            raise _Truncated(str(t), t.step) from None
+        step, natoms, bnd = head.step, head.natoms, head.boundary
+        box = np.array(head.box[:6], dtype=float).reshape(3, 2)
+        if head.triclinic:
+            box = np.column_stack([box, head.box[6:]])
         if not np.isfinite(box).all() or (box[:, 0] > box[:, 1]).any():
             raise self._err(f"inconsistent box bounds {box.tolist()}", frame=k, step=step,
                             hint="the header is damaged")
-        raw = fh.read(_TAIL.size)
-        if len(raw) < _TAIL.size:
-            raise _Truncated("header cut", step)
-        size_one, nchunks = _TAIL.unpack(raw)
+        size_one, nchunks = head.size_one, head.nchunks
         if size_one != len(self._columns):
             raise self._err(f"the file has {size_one} values per atom but {len(self._columns)} columns are "
                             f"declared ({list(self._columns)})", frame=k, step=step,
@@ -118,21 +115,13 @@ class DumpCustomBinary:
         if nchunks < 1 or natoms < 0:
             raise self._err(f"implausible header: {natoms} atoms in {nchunks} chunks", frame=k, step=step,
                             hint="the file is damaged")
-        chunks, p, total = [], fh.tell(), 0
-        for _ in range(nchunks):
-            fh.seek(p)
-            raw = fh.read(4)
-            if len(raw) < 4:
-                raise _Truncated("chunk header cut", step)
-            (nval,) = struct.unpack("<i", raw)
-            if nval < 0 or nval % size_one:
-                raise self._err(f"chunk of {nval} values is not a multiple of {size_one} columns",
-                                frame=k, step=step, hint="the file is damaged")
-            if p + 4 + 8 * nval > size:
-                raise _Truncated(f"chunk of {nval} values runs past the end of the file", step)
-            chunks.append((p + 4, nval))
-            p += 4 + 8 * nval
-            total += nval // size_one
+        try:
+            chunks = tuple(frames.binary_chunks(fh, head, size))
+        except frames.Truncated as t:
+            raise _Truncated(str(t), t.step) from None
+        except frames.FrameLayoutError as e:
+            raise self._err(str(e), frame=k, step=step, hint="the file is damaged") from None
+        total = sum(nval for _, nval in chunks) // size_one
         if total != natoms:
             raise self._err(f"header declares {natoms} atoms, the chunks hold {total}", frame=k, step=step,
                             hint="the file is damaged")
@@ -140,7 +129,7 @@ class DumpCustomBinary:
             raise self._err("frame with no rows (0 atoms)", frame=k, step=step,
                             hint="drop this frame or dump a group that has atoms")
         boundary = tuple(_BOUNDARY[bnd[2 * i]] + _BOUNDARY[bnd[2 * i + 1]] for i in range(3))
-        return BinaryFrameInfo(k, step, natoms, box, boundary, size_one, tuple(chunks), pos)
+        return BinaryFrameInfo(k, step, natoms, box, boundary, size_one, chunks, pos)
 
     @property
     def steps(self) -> np.ndarray:
