@@ -20,7 +20,7 @@ from compare.report.sections_models import (
     section_stages,
     section_stress_law,
 )
-from compare.report.sections_runs import section_dem_runs, section_fit, section_observations
+from compare.report.sections_runs import section_cell, section_dem_runs, section_fit, section_observations
 from compare.report.verdict import section_verdict
 
 
@@ -37,7 +37,9 @@ def write(out_dir: Path, name: str, groups, figs: dict, solver_tab, dem_tab, sta
           "Losert (eqs. 12-20) solved for the cell and fitted to the ring displacements after the reversal and to "
           "the normalised torque. Every number is the mean over independent replicas (seeds only differ) with its "
           "95 % interval across them, unless it says otherwise.")
-    for section in (section_dem_runs, section_fit, section_observations, section_m_fabric,
+    section_dem_runs(doc, inputs)
+    section_cell(doc, inputs, out_dir)        # the cell's own checks: stresses that close, P(z), stops, lid
+    for section in (section_fit, section_observations, section_m_fabric,
                     section_stress_law, section_models, section_convergence, section_error_cost, section_stages):
         section(doc, inputs)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from compare.models.stz_fit import PAPER
-from compare.runs.checks import replica_table
+from compare.runs.checks import STRAIN_MIN, replica_table
 from compare.study import replicas
 from compare.report.text import (
     Doc,
@@ -60,7 +60,33 @@ def _replica_checks(doc: Doc, g):
               [[r["run"]] + [num(r.get(c[0]), c[2]) for c in cols] for r in tab.to_dict(orient="records")])
 
 
+def _strain_cell(strains, ring) -> str:
+    """A ring's preparation strain gamma (mean over the replicas given) with the mark of a ring below 1."""
+    if not isinstance(ring, int | np.integer) or ring < 0 or not strains:      # PROFILE rows: the whole profile
+        return ""
+    vals = [s[ring] for s in strains if s and ring < len(s) and s[ring] is not None]
+    if not vals:
+        return "–"
+    v = float(np.mean(vals))
+    return f"{v:.2g}" + ("" if v >= STRAIN_MIN else " (below 1: not strained)")
+
+
+def _strain_sentence(doc: Doc, g):
+    per = [(ra.meta["scene"]["name"], (ra.checks or {}).get("rings_strained"), (ra.checks or {}).get("ring_strained"))
+           for ra in g.runs]
+    per = [p for p in per if p[1] is not None]
+    if not per:
+        doc.p(f"Strain gating, {g.label}: not measured (no ring strain in the checks).")
+        return
+    doc.p(f"Strain gating, {g.label}: a ring qualifies when its shear strain over the preparation, gamma = "
+          f"2 |integral of eps_rtheta dt| with eps_rtheta = -(r/2) d omega/dr, is at least {STRAIN_MIN:g} (a fabric "
+          "reorients over a strain of order 1); below it the ring's 'steady' fabric is the pouring fabric. Rings "
+          "that qualify: " + "; ".join(f"{n}: {k} of {len(ok)}" for n, k, ok in per) + ".")
+
+
 def _stationarity_tables(doc: Doc, g):
+    _strain_sentence(doc, g)
+    strains = [(ra.checks or {}).get("ring_strain_prepare") for ra in g.runs]
     st = replicas.stationarity(g)
     if st.get("stationary") is None:
         doc.p(f"Stationarity of the preparation, {g.label}: not tested ({st.get('why')}).")
@@ -75,11 +101,13 @@ def _stationarity_tables(doc: Doc, g):
               "95 % half-width of the drift, the smallest drift the test sees; 'error / batch error' above 1 "
               "means the within-run batch errors are too small there (a slow wander), which this test does not "
               "rely on.")
-        doc.table(["ring", "quantity", "drift Q4 - Q3 ± se", "resolves", "error / batch error", "p (Holm)", "test"],
+        doc.table(["ring", "quantity", "drift Q4 - Q3 ± se", "resolves", "error / batch error", "p (Holm)", "test",
+                   "strain (prep.)"],
                   [[ring_text(r["ring"]), r["quantity"], plus_minus(r["diff"], r["se_diff"], ".2g"),
                     num(r["tol"], ".2g"),
                     num(r["scatter_over_se"], ".2g"), num(r["p_holm"], ".2g"),
-                    ("ok" if r["stationary"] else "FAILS") if r["flowing"] else "not flowing"] for r in st["table"]])
+                    ("ok" if r["stationary"] else "FAILS") if r["flowing"] else "not flowing",
+                    _strain_cell(strains, r["ring"])] for r in st["table"]])
         rf = st["replica_failing"]
         doc.p("Within-run test of each replica (" + st["within_rule"] + "): " +
               ("passes in every replica." if not rf else
@@ -95,10 +123,11 @@ def _stationarity_tables(doc: Doc, g):
             rows.append([ra.meta["scene"]["name"], ring_text(r["ring"]), r["quantity"],
                          plus_minus(r["mean_q3"], r["sem_q3"]), plus_minus(r["mean_q4"], r["sem_q4"]),
                          num(r["tol"], ".2g"), num(r.get("p_holm"), ".2g"),
-                         ("ok" if r["stationary"] else "FAILS") if r["flowing"] else "not flowing"])
+                         ("ok" if r["stationary"] else "FAILS") if r["flowing"] else "not flowing",
+                         _strain_cell([(ra.checks or {}).get("ring_strain_prepare")], r["ring"])])
     if rows:
         doc.table(["run", "ring", "quantity", "Q3 mean ± se", "Q4 mean ± se", "resolves", "p (Holm)",
-                   "within-run test"], rows)
+                   "within-run test", "strain (prep.)"], rows)
 
 
 def section_fit(doc: Doc, inputs: ReportInputs):
@@ -169,3 +198,111 @@ def section_observations(doc: Doc, inputs: ReportInputs):
             doc.img(png_of(figs[k]), {"fig1": "Fig. 1: ring angular velocities (DEM), phases marked; reversal shaded.",
                                     "fig2": "Fig. 2: ring displacement after reversal, DEM points and STZ lines.",
                                     "fig3": "Fig. 3: normalised torque, DEM points and STZ line."}[k])
+
+
+def _runs(inputs: ReportInputs):
+    return [ra for g in inputs.groups for ra in g.runs]
+
+
+def section_cell(doc: Doc, inputs: ReportInputs, out_dir=None):
+    """Does the cell hold together: stresses that close, P(z), sigma_rtheta per depth, stops at rest, the lid."""
+    doc.h(2, "Stresses, depth profile, stops and lid")
+    _stress_closure(doc, inputs)
+    _depth_slices(doc, inputs)
+    _stops(doc, inputs)
+    _lid(doc, inputs, out_dir)
+
+
+def _stress_closure(doc: Doc, inputs: ReportInputs):
+    rows, zz = [], []
+    for ra in _runs(inputs):
+        c = ra.checks or {}
+        ratio = c.get("ring_torque_over_wall")
+        if ratio:
+            rows.append([ra.meta["scene"]["name"]] + [num(v, ".3f") for v in ratio] +
+                         [{True: "yes", False: "NO"}.get(c.get("torque_closes"), "–")])
+        if "sigma_zz_contact" in c:
+            closes = c.get("sigma_zz_closes")
+            ratio_zz = c.get("sigma_zz_total_over_reference", c.get("sigma_zz_contact_over_reference"))
+            zz.append([ra.meta["scene"]["name"], num(c["sigma_zz_contact"]), num(c.get("sigma_zz_wall")),
+                       num(c.get("sigma_zz_reference")), num(ratio_zz, ".3f"),
+                       "wall term missing" if closes is None else ("yes" if closes else "NO"),
+                       c.get("sigma_zz_reference_from", "")])
+    if rows:
+        n = len(rows[0]) - 2
+        doc.p("Torque closure (docs/stress.md): the torque each ring's depth-integrated sigma_rtheta carries, "
+              "2 pi r^2 H sigma_rtheta, over the wall torque, steady window; each contact split along its branch "
+              "between the rings it crosses, so the contacts with glued grains count. It closes within 2 % when "
+              "every ring is within 2 % (a plate with friction takes torque: then the outer rings carry less).")
+        doc.table(["run"] + [f"ring {i + 1}" for i in range(n)] + ["closes (2 %)"], rows)
+    if zz:
+        doc.p("sigma_zz closure: the mean contact sigma_zz plus the walls' Love term (plate, lid: the per-atom wall "
+              "forces of the particle dump) against the virial reference F_plate (z_ref - z_plate) / V (z_ref the "
+              "lid's height in a lid run, the grains' centre of mass under gravity). Without the wall-force columns "
+              "the plate (and lid) term is missing and the ratio is the contact stress's shortfall.")
+        doc.table(["run", "contact sigma_zz (Pa)", "wall term (Pa)", "reference (Pa)", "ratio", "closes (2 %)",
+                   "reference from"], zz)
+
+
+def _depth_slices(doc: Doc, inputs: ReportInputs):
+    rows = []
+    for ra in _runs(inputs):
+        c = ra.checks or {}
+        for s in c.get("depth_slices") or []:
+            rows.append([ra.meta["scene"]["name"], s["slice"] + 1, num(1e3 * s["z_mid"], ".2f"), num(s["pressure"]),
+                         num(s["sigma_zz"]), plus_minus(s["sigma_rt_exponent"], s["sigma_rt_exponent_se"])])
+    if not rows:
+        return
+    flat = [(ra.meta["scene"]["name"], (ra.checks or {}).get("pressure_depth_flatness")) for ra in _runs(inputs)
+            if (ra.checks or {}).get("depth_slices")]
+    doc.p("Pressure and sigma_rtheta in depth slices (steady window; slices from the plate up to the lid, or to "
+          "the fill height; contact stress only, so the bottom and top slices miss the plate's and lid's "
+          "contacts): P(z) is flat within 10 % when max |P / mean - 1| <= 0.1, here "
+          + "; ".join(f"{n}: {num(v, '.2f')}" for n, v in flat) + ". Torque balance fixes only the depth-integrated "
+          "sigma_rtheta ~ r^-2; k per slice (sigma_rtheta = A r^-k over the rings, ± its standard error) says "
+          "whether every depth follows it.")
+    doc.table(["run", "slice", "z (mm)", "P (Pa)", "sigma_zz (Pa)", "k ± se"], rows)
+
+
+def _stops(doc: Doc, inputs: ReportInputs):
+    rows = []
+    for ra in _runs(inputs):
+        c = ra.checks or {}
+        thr = c.get("stops_ke_threshold")
+        for s in c.get("stops") or []:
+            rows.append([ra.meta["scene"]["name"], s["phase"], num(s.get("ke_dump"), ".2g"),
+                         "not measured" if thr is None else num(s.get("ke_end"), ".2g"),
+                         "–" if thr is None else num(thr, ".2g"),
+                         "–" if s.get("rest_step") is None else str(s["rest_step"])])
+    if rows:
+        doc.p("Kinetic energy at the end of each stop (J per mobile grain): from the last particle frame of the stop "
+              "(1/2 m v^2), and from LIGGGHTS at the planned end where the scene sets [stops] ke_threshold "
+              "('not measured' where it does not: such a stop ends by the clock).")
+        doc.table(["run", "stop", "KE, last dump frame", "KE at the end (LIGGGHTS)", "threshold", "at rest from step"],
+                  rows)
+
+
+def _lid(doc: Doc, inputs: ReportInputs, out_dir=None):
+    rows = []
+    for ra in _runs(inputs):
+        lid = (ra.checks or {}).get("lid")
+        if not lid:
+            continue
+        sv = lid["servo"]
+        for ph in lid["phases"]:
+            err = next((p for p in sv["phases"] if p["phase"] == ph["phase"]), {})
+            rows.append([ra.meta["scene"]["name"], ph["phase"], num(ph["force_over_target"], ".4f"),
+                         num(err.get("worst_window_error"), ".2g"), num(1e3 * ph["z_mean"], ".3f"),
+                         num(1e6 * ph["z_sd"], ".2g"),
+                         "failed" if sv["failed"] else ("holds" if sv["holds"] else "NOT within tolerance")])
+    if not rows:
+        return
+    doc.p("The servo lid (lid.txt; dem_inputs.lid.servo_check): per shear phase the lid's mean force over its "
+          "target P A, the worst window-mean error (windows of the scene's window_d of wall travel), and its "
+          "height; the servo holds P when every window is within the scene's hold_tolerance.")
+    doc.table(["run", "phase", "force / target", "worst window error", "z mean (mm)", "z sd (um)", "servo"], rows)
+    if out_dir is not None:
+        from compare.report.figures_cell import lid_figure
+        png = lid_figure([ra for ra in _runs(inputs) if (ra.checks or {}).get("lid")], out_dir)
+        if png is not None:
+            doc.img(png, "The lid's force over its target and its height over time, per run (shear phases shaded).")

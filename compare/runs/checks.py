@@ -18,10 +18,12 @@ from dem_inputs.lid import read_lid
 from dem_inputs.log import read_log
 
 from compare.geometry import Rings
+from compare.observables.rings import ring_shear_strain
 from compare.observables.torque import recovery_window_mean, wall_travel_d
 from compare.runs import tables
 from compare.runs.closure import torque_closure_check, zz_closure_check
 from compare.runs.slices import depth_profile, stress_slices
+from compare.runs.stops_lid import lid_check, stops_check
 from compare.runs.protocol import (
     JAM_THRESHOLD,
     protocol_of,
@@ -31,7 +33,12 @@ from compare.runs.protocol import (
     steady_torque_last_quarter,
 )
 from compare.runs.run import Run
-from compare.stats.stationarity import StationarityError, preparation_stationarity, set_verdict
+from compare.stats.stationarity import (
+    StationarityError,
+    preparation_stationarity,
+    preparation_window,
+    set_verdict,
+)
 
 
 def inertial_number(shear_rate: float, d: float, pressure: float, density: float) -> float:
@@ -126,9 +133,11 @@ def run_checks(run: Run, n_rings: int = 6, proto=None) -> dict:
         checks.update(torque_recovery(run.torque_series(), proto.phases[0], proto.phases[proto.i_rev],
                                       proto.omega, meta["drive"]["r_drive"], meta["grains"]["d_mean"],
                                       meta["timestep"], window_d=0.5))
+    checks.update(stops_check(run))
     if not has_p:
         return checks
     checks["stationarity"] = stationarity_check(run, n_rings)
+    checks.update(ring_strain_check(tables.rings(run, n_rings=n_rings), rings, meta))
     stress = tables.stress(run, n_rings=n_rings) if has_c else None
     checks.update(steady_flow_checks(run, rings, proto, tables.rings(run, n_rings=n_rings), stress))
     if stress is not None:
@@ -144,6 +153,7 @@ def stress_closure_checks(run: Run, rings: Rings, proto, stress: pd.DataFrame) -
     lid_rows = read_lid(run.path / run.meta["dumps"]["lid"]["files"][0]) if "lid" in run.dumps else None
     out.update(zz_closure_check(run, stress, proto, rings, lid_rows))
     out.update(depth_profile(stress_slices(run, proto, rings.n, lid_rows=lid_rows), proto))
+    out.update(lid_check(run, lid_rows))
     return out
 
 
@@ -220,6 +230,30 @@ def steady_ring_pressure(stress: pd.DataFrame, proto, n_rings: int) -> tuple[np.
     return per_ring, float((by_step / inner["volume"].groupby(inner["step"]).sum()).mean())
 
 
+STRAIN_MIN = 1.0      # a fabric reorients over a shear strain of order 1 (Aarons, Sun & Sundaresan 2010)
+
+
+def ring_strain_check(ring_table: pd.DataFrame, rings: Rings, meta: dict) -> dict:
+    """checks keys ring_strain_prepare (each ring's shear strain gamma over the preparation,
+    `observables.rings.ring_shear_strain`), ring_strained (gamma >= STRAIN_MIN per ring), rings_strained (how
+    many). A ring below it hardly moved: its "steady" fabric is the pouring fabric. Pure."""
+    try:
+        s0, s1, _ = preparation_window(meta)
+    except StationarityError as exc:
+        return {"ring_strain_why_none": str(exc)}
+    sel = ring_table[(ring_table["step"] >= s0) & (ring_table["step"] <= s1)]
+    piv = sel.pivot_table(index="step", columns="ring", values="omega").reindex(columns=range(rings.n))
+    if len(piv) < 2:
+        return {"ring_strain_why_none": f"fewer than two particle frames in the preparation (steps {s0}..{s1})"}
+    gamma = ring_shear_strain(rings.r_mid, piv.to_numpy(float), piv.index.to_numpy(float) * meta["timestep"])
+    ok = [bool(g >= STRAIN_MIN) for g in gamma]
+    return {"ring_strain_prepare": [None if not np.isfinite(g) else float(g) for g in gamma],
+            "ring_strained": ok, "rings_strained": int(sum(ok)),
+            "ring_strain_rule": f"gamma = 2 |integral of eps_rtheta dt| over the preparation, eps_rtheta = "
+                                f"-(r/2) d omega/dr (the rings table, centred differences); strained: gamma >= "
+                                f"{STRAIN_MIN:g}"}
+
+
 def stationarity_check(run: Run, n_rings: int) -> dict:
     """compare.stats.stationarity over the run's preparation: {"verdict", "table" (records)} or {"error": why}."""
     fabric = tables.fabric(run, n_rings=n_rings) if "contacts" in run.dumps else None
@@ -230,8 +264,8 @@ def stationarity_check(run: Run, n_rings: int) -> dict:
     return {"verdict": verdict, "table": table.to_dict(orient="records")}
 
 
-REPLICA_KEYS = ("inertial_number_wall", "max_overlap_over_d_after_settle", "torque_steady_last_quarter",
-                "torque_end_of_reversal_over_steady", "travel_d_to_95pct_of_steady")
+REPLICA_KEYS = ("inertial_number_wall", "rings_strained", "max_overlap_over_d_after_settle",
+                "torque_steady_last_quarter", "torque_end_of_reversal_over_steady", "travel_d_to_95pct_of_steady")
 
 
 def replica_table(metas: list[dict], checks: list[dict], keys=REPLICA_KEYS) -> pd.DataFrame:

@@ -1,0 +1,40 @@
+"""checks.json keys of the stops (kinetic energy at their end) and of the servo lid."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from compare.runs.stops_lid import lid_check
+
+
+def _lid_run():
+    conf = {"target_force": 0.1453, "window_d": 1.0, "hold_tolerance": 0.02, "tolerance": 0.1, "pressure": 100.0,
+            "area": 1.453e-3}
+    meta = {"confinement": conf, "grains": {"d_mean": 1e-3}, "drive": {"wall_speed": 2.5e-3},
+            "phases": [{"name": "compress", "kind": "settle", "step_start": 0, "step_end": 1000},
+                       {"name": "prepare", "kind": "shear", "step_start": 1000, "step_end": 5000}]}
+    return SimpleNamespace(meta=meta, timestep=1e-2)       # 1 d of travel = 40 steps
+
+
+def test_lid_check_gives_the_servo_verdict_and_the_force_and_height_per_shear_phase():
+    run = _lid_run()
+    steps = np.arange(0, 5001, 10)
+    rows = [(int(s), s * 1e-2, 0.1453 * (1 + 0.005 * np.sin(s / 7.0)), 3.7e-3 + 1e-6 * np.cos(s)) for s in steps]
+    out = lid_check(run, rows)["lid"]
+    assert out["servo"]["holds"] and not out["servo"]["failed"]
+    (ph,) = out["phases"]
+    assert ph["phase"] == "prepare" and ph["force_over_target"] == pytest.approx(1.0, abs=0.005)
+    assert ph["z_mean"] == pytest.approx(3.7e-3, rel=1e-3)
+    # a lid 15 % off in the shear phase: failed
+    bad = [(s, t, 0.85 * f, z) for s, t, f, z in rows]
+    assert lid_check(run, bad)["lid"]["servo"]["failed"]
+    assert lid_check(run, []) == {} and lid_check(SimpleNamespace(meta={}, timestep=1.0), rows) == {}
+
+
+def test_the_smoke_run_gives_each_stops_kinetic_energy_from_its_last_frame(smoke_analysis):
+    chk = smoke_analysis.checks
+    assert chk["stops_ke_threshold"] is None                 # the smoke scene has no [stops]: not measured
+    assert [s["phase"] for s in chk["stops"]] == ["stop1", "stop2", "stop3"]
+    for s in chk["stops"]:
+        assert 0 < s["ke_dump"] < 1e-6 and s["ke_end"] is None and s["dump_step"] <= s["step_end"]
+    assert len(chk["ring_strain_prepare"]) == 6 and chk["rings_strained"] == sum(chk["ring_strained"])
