@@ -225,7 +225,7 @@ def _stress_closure(doc: Doc, inputs: ReportInputs):
             closes = c.get("sigma_zz_closes")
             ratio_zz = c.get("sigma_zz_total_over_reference", c.get("sigma_zz_contact_over_reference"))
             zz.append([ra.meta["scene"]["name"], num(c["sigma_zz_contact"]), num(c.get("sigma_zz_wall")),
-                       num(c.get("sigma_zz_reference")), num(ratio_zz, ".3f"),
+                       num(c.get("sigma_zz_reference")), num(c.get("lid_force_per_area")), num(ratio_zz, ".3f"),
                        "wall term missing" if closes is None else ("yes" if closes else "NO"),
                        c.get("sigma_zz_reference_from", "")])
     if rows:
@@ -240,8 +240,8 @@ def _stress_closure(doc: Doc, inputs: ReportInputs):
               "forces of the particle dump) against the virial reference F_plate (z_ref - z_plate) / V (z_ref the "
               "lid's height in a lid run, the grains' centre of mass under gravity). Without the wall-force columns "
               "the plate (and lid) term is missing and the ratio is the contact stress's shortfall.")
-        doc.table(["run", "contact sigma_zz (Pa)", "wall term (Pa)", "reference (Pa)", "ratio", "closes (2 %)",
-                   "reference from"], zz)
+        doc.table(["run", "contact sigma_zz (Pa)", "wall term (Pa)", "reference (Pa)", "lid force / area (Pa)",
+                   "ratio", "closes (2 %)", "reference from"], zz)
 
 
 def _depth_slices(doc: Doc, inputs: ReportInputs):

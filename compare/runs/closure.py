@@ -126,6 +126,7 @@ def zz_closure_check(run, stress: pd.DataFrame, proto, rings: Rings, lid_rows=No
         if lid is not None:
             load = -lid[fr.step][0]                 # the lid's force on the grains; the plate's balances it
             res["reference_load"] = zz_reference(-load, z_plate, z_lid, vtot)
+            res["lid_force_per_area"] = -load / float(rings.area().sum())
         else:
             m, x = parts["mass"], parts["x"]
             res["reference_load"] = zz_reference(float(m.sum()) * g, z_plate, float(np.sum(m * x[:, 2]) / m.sum()),
@@ -150,7 +151,8 @@ def _zz_summary(frames: list[dict], is_lid: bool) -> dict:
                                        "weight x (z_com - z_plate) / V (walls' support not subtracted)")
            if ref is None else ("plate force x (z_lid - z_plate) / V" if is_lid else
                                 "plate force x (z_com - z_plate) / V"),
-           "plate_force": _mean(frames, "plate_force"), "lid_force": _mean(frames, "lid_force")}
+           "plate_force": _mean(frames, "plate_force"), "lid_force": _mean(frames, "lid_force"),
+           "lid_force_per_area": _mean(frames, "lid_force_per_area")}
     reference = out["sigma_zz_reference"]
     if wall is None:
         out["sigma_zz_wall_term"] = (f"missing: the particle dump has no {WALL_FORCE_COLUMNS['plate']}"

@@ -14,6 +14,7 @@ from compare.geometry import COMPONENTS
 from compare.observables.stress import flatness, power_exponent, slice_ring_stress
 from compare.runs.protocol import steady_mask
 from compare.runs.table_cache import cached_table
+from compare.runs.tables import _contact_geometry, _force      # the contact columns, read once there
 
 N_SLICES = 4          # 3.5 d bed: slices of about 0.9 d
 SLICE_COLUMNS = ["step", "time", "slice", "z_lo", "z_hi", "ring", "r_lo", "r_hi", "r_mid", "volume",
@@ -34,7 +35,6 @@ def bed_top(run, proto, lid_rows=None) -> float:
 
 def slices_table(contacts, rings, z_edges, center, dt) -> pd.DataFrame:
     """One row per (frame, slice, ring) of the contact frames."""
-    from compare.runs.tables import _contact_geometry, _force       # the contact columns, read once there
     n_sl, blocks = len(z_edges) - 1, []
     for fr in contacts:
         x1, _, l, _ = _contact_geometry(fr)
