@@ -253,12 +253,14 @@ def _depth_slices(doc: Doc, inputs: ReportInputs):
                          num(s["sigma_zz"]), plus_minus(s["sigma_rt_exponent"], s["sigma_rt_exponent_se"])])
     if not rows:
         return
-    flat = [(ra.meta["scene"]["name"], (ra.checks or {}).get("pressure_depth_flatness")) for ra in _runs(inputs)
+    flat = [(ra.meta["scene"]["name"], (ra.checks or {}).get("pressure_depth_flatness"),
+             (ra.checks or {}).get("pressure_depth_flatness_interior")) for ra in _runs(inputs)
             if (ra.checks or {}).get("depth_slices")]
     doc.p("Pressure and sigma_rtheta in depth slices (steady window; slices from the plate up to the lid, or to "
           "the fill height; contact stress only, so the bottom and top slices miss the plate's and lid's "
           "contacts): P(z) is flat within 10 % when max |P / mean - 1| <= 0.1, here "
-          + "; ".join(f"{n}: {num(v, '.2f')}" for n, v in flat) + ". Torque balance fixes only the depth-integrated "
+          + "; ".join(f"{n}: {num(v, '.2f')} (without the top and bottom slice {num(w, '.2f')})" for n, v, w in flat)
+          + ". Torque balance fixes only the depth-integrated "
           "sigma_rtheta ~ r^-2; k per slice (sigma_rtheta = A r^-k over the rings, ± its standard error) says "
           "whether every depth follows it.")
     doc.table(["run", "slice", "z (mm)", "P (Pa)", "sigma_zz (Pa)", "k ± se"], rows)

@@ -85,8 +85,11 @@ def depth_profile(table: pd.DataFrame, proto) -> dict:
                      "sigma_zz": float(np.sum((mean["sigma_zz"].to_numpy() * w)[ok]) / w[ok].sum()),
                      "sigma_rt_exponent": k, "sigma_rt_exponent_se": k_se})
     p = [r["pressure"] for r in rows]
+    # the slices that touch neither the plate nor the lid: their contacts are all in the contact dump
+    inner = flatness(p[1:-1]) if len(p) > 3 else float("nan")
     return {"depth_slices": rows, "pressure_depth_flatness": flatness(p),
             "pressure_depth_flat": bool(flatness(p) <= 0.1),
+            "pressure_depth_flatness_interior": None if not np.isfinite(inner) else inner,
             "depth_slices_rule": "steady window; P = trace/3 of the contact stress (branches split at ring and slice "
                                  "edges), volume-weighted over the rings; k: log-log least squares of sigma_rtheta "
                                  "over the rings; flat: max |P/mean - 1| <= 0.1 (the plate and lid terms are "

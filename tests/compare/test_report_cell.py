@@ -27,7 +27,7 @@ def test_cell_section_reports_closure_slices_stops_and_says_what_is_missing():
     md = doc.markdown(".")
     assert "| default_1mm_r1 | 1.015 | 1.004 | 0.998 | 1.002 | 0.997 | 1.005 | yes |" in md
     assert "wall term missing" in md and "0.749" in md
-    assert "default_1mm_r1: 0.71" in md and "3.1 ± 0.3" in md
+    assert "default_1mm_r1: 0.71 (without the top and bottom slice –)" in md and "3.1 ± 0.3" in md
     assert "not measured" in md and "4.8e-10" in md
     assert "servo" not in md.split("Kinetic energy")[1]           # no lid: no lid table
 
