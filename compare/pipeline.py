@@ -147,9 +147,9 @@ def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalys
             raise FitError(f"{run.path}: {exc}") from exc
     with timer("model curves", run_name):
         ra = dataclasses.replace(ra, fit=fit_res, curves=analysis.model_curves(fit_res.values, data, proto, data.r))
+    ra = dataclasses.replace(ra, stress_law=stress_law_check(ra))   # first: m tracking drives with the measured law
     with timer("m vs fabric", run_name):
-        ra = dataclasses.replace(ra, m_track=m_tracking(ra))
-    return dataclasses.replace(ra, stress_law=stress_law_check(ra))
+        return dataclasses.replace(ra, m_track=m_tracking(ra))
 
 
 def report_name(name: str) -> str:
@@ -222,6 +222,8 @@ def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options:
     g = dataclasses.replace(g, joint=joint, curves=curves)
     with timer("m vs fabric", g.name):
         g = replicas.skill(g, n_boot=n_boot)
+    with timer("m verdict", g.name):
+        g = replicas.m_verdict(g, n_boot=n_boot)
     if g.skill is not None:
         with timer("sensitivity", g.name):
             g = dataclasses.replace(g, sensitivity=sensitivity_table(list(g.runs)))

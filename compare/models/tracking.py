@@ -17,7 +17,8 @@ import pandas as pd
 from scipy.optimize import minimize_scalar
 
 import stz
-from compare.models import fabric_to_m
+from compare.models import fabric_to_m, kinematic
+from compare.models.strain_drive import strain_drive
 from compare.models.stz_fit import FitData, make_params
 from compare.runs import protocol
 from compare.runs.tables import FABRIC_NAMES
@@ -184,6 +185,15 @@ def m_tracking(ra) -> dict | None:
            "sign_change_dem_d": [sign_change_travel(best.travel_d, best.m_dem[:, j]) for j in range(best.r.size)],
            "sign_change_model_d": [sign_change_travel(best.travel_d, best.m_model[:, j])
                                    for j in range(best.r.size)]}
+    # the strain-driven view (kinematic STZ, relax on any strain, the flip test: compare.study.mverdict); its
+    # signed plastic strain is also the relax null's clock of the skill table (not the |increment| sum)
+    drive = strain_drive(ra, PRIMARY["variant"])
+    out["drive"] = drive
+    if drive is not None and drive.r.shape == best.r.shape and np.allclose(drive.r, best.r):
+        best.strain = kinematic.relax_clock(drive.eps_pl[1:])
+        out["clock"] = "signed plastic strain"
+    else:
+        out["clock"] = "signed total strain"
     out["lam_fabric"] = lambda_from_fabric(best, values, data)
     out["m_model_lam_fabric"] = model_m({**values, "lam": out["lam_fabric"]}, data, best.theta_acc, best.r)
     theta_acc_dense = ra.proto.t_rev + np.linspace(0, best.theta_acc.max() - ra.proto.t_rev, 200)

@@ -363,3 +363,25 @@ def scipy_best(bench_dir, law: str = "1/r", ours: bool = False):
     df = pd.DataFrame(rows).sort_values(["time_s", "error"])
     front = df[df["error"] < df["error"].cummin().shift(fill_value=np.inf)]   # each faster point is also better
     return front.reset_index(drop=True)
+
+
+@dataclass(frozen=True)
+class FlipPoints:
+    """The numbers behind Fig. 8: flip strains per replica and ring (measured, each model's), and the
+    decomposition rows (name, point, lo, hi) of the group's m verdict."""
+
+    r: list                 # per replica, ring radii (m)
+    measured: list          # per replica, plastic strain at the flip of a_rt
+    predicted: dict         # model -> per replica
+    rows: list              # (label, point, lo, hi)
+    lambda_flip: object
+
+
+def flip_points(group: Group) -> FlipPoints | None:
+    """Fig. 8's data from the group's ``mverdict`` (None without one)."""
+    mv = getattr(group, "mverdict", None)
+    if mv is None or mv.flip is None:
+        return None
+    fr = mv.flip
+    rows = [(k, v.point, v.lo, v.hi) for k, v in mv.rows.items()]
+    return FlipPoints(fr.r, fr.measured, fr.predicted, rows, fr.lambda_flip)

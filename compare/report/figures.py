@@ -336,6 +336,51 @@ def fig_models(groups):
     return fig
 
 
+FLIP_STYLE = {"stz": ("-", "tab:red", "STZ along the measured strain"),
+              "stz_fabric": ("--", "tab:orange", "the same, lambda from the fabric (out of sample)"),
+              "stz_model": (":", "tab:purple", "fitted STZ model, its own strain"),
+              "relax": ("-.", "tab:blue", "relax null: eps_c ln 2")}
+
+
+def fig_flip(groups):
+    """Fig. 8: (a) the plastic strain since the reversal at which a_rt changes sign, per ring and replica
+    (points; a*-free), against each model's prediction (lines: replica means); (b) the decomposition of
+    STZ's loss to the relax null (ln MSE ratios, 95 % intervals; > 0: that step makes STZ worse)."""
+    drawn = [(g, fp) for g in as_groups(groups) if (fp := figure_data.flip_points(g)) is not None]
+    if not drawn:
+        return None
+    fig, axes = plt.subplots(len(drawn), 2, figsize=(8.5, 3.2 * len(drawn)), squeeze=False, layout="constrained",
+                             gridspec_kw={"width_ratios": [1.2, 1]})
+    for k, ((a, b), (g, fp)) in enumerate(zip(axes, drawn)):
+        for i, (r, y) in enumerate(zip(fp.r, fp.measured)):
+            a.plot(np.asarray(r) * 1e3, y, "o", ms=3.5, color="k", alpha=0.7,
+                   label="DEM: a_rt flips (per replica)" if i == 0 else None)
+        r_mm = np.asarray(fp.r[0]) * 1e3
+        for key, (ls, c, lab) in FLIP_STYLE.items():
+            ys = fp.predicted.get(key)
+            if ys:
+                a.plot(r_mm, np.nanmean(np.asarray(ys, float), axis=0), ls, color=c, lw=1.2, label=lab)
+        a.axhline(0, color="0.5", lw=0.5)
+        a.set_xlabel("r (mm)")
+        a.set_ylabel("plastic strain at the flip")
+        lt = ""
+        if fp.lambda_flip is not None:
+            lf = fp.lambda_flip
+            lt = f"\nlambda from the flips {lf.value:.3g} [{lf.lo:.3g}, {lf.hi:.3g}]"
+        a.set_title(f"({chr(97 + 2 * k)}) {g.label}, {replicas_text(g.n)}{lt}", loc="left")
+        a.legend(fontsize=6)
+        names = [row[0].replace("_", " ") for row in fp.rows]
+        pts = np.array([row[1] for row in fp.rows])
+        err = np.array([[row[1] - row[2], row[3] - row[1]] for row in fp.rows]).T
+        yy = np.arange(len(names))[::-1]
+        b.errorbar(pts, yy, xerr=np.abs(err), fmt="o", ms=4, color="k", capsize=2)
+        b.axvline(0, color="0.5", lw=0.6)
+        b.set_yticks(yy, names)
+        b.set_xlabel("ln MSE ratio (> 0: STZ side worse)")
+        b.set_title("decomposition of STZ's loss to relax", loc="left")
+    return fig
+
+
 def draw_all(groups, solver_table, dem_points, conv_table=None, bench_dir=None):
     """(key, file name, Figure or None) for every figure of the report; groups as ``as_groups`` reads them;
     ``bench_dir``: where ``make bench`` wrote stz.json (Fig. 5(a) draws scipy's best setting from it)."""
@@ -348,4 +393,5 @@ def draw_all(groups, solver_table, dem_points, conv_table=None, bench_dir=None):
                                                                  figure_data.scipy_best(bench_dir), groups,
                                                                  figure_data.scipy_best(bench_dir, ours=True))),
             ("fig6", "fig6_stress", fig_stress(groups)),
-            ("fig7", "fig7_stz_vs_ngf", fig_models(groups))]
+            ("fig7", "fig7_stz_vs_ngf", fig_models(groups)),
+            ("fig8", "fig8_flip", fig_flip(groups))]

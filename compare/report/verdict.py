@@ -11,12 +11,13 @@ from compare.report.text import (
     interval_text,
     method_text,
     num,
+    png_of,
     profile_drift,
     skill_interval_text,
     stationarity_sentence,
     stationarity_warning,
 )
-from compare.study import replicas
+from compare.study import mflip, mverdict, replicas
 from compare.study.sensitivity import conclusion
 
 HEADER = ["question", "answer", "number [95 % interval]", "rests on"]
@@ -33,6 +34,12 @@ def _m_rows(g) -> list[list[str]]:
     for name, res in sk.results.items():
         rows.append([f"does STZ's m track the fabric better than the {name} null?", ANSWER[beats(res, sk.n_rep)],
                      f"skill {skill_interval_text(res, sk.n_rep)}", frames])
+    mv = g.mverdict
+    if mv is not None:
+        v = mv.rows["total"]
+        answer = "yes" if v.hi < 0 else ("no (the null is better)" if v.lo > 0 else "undecided (as good)")
+        rows.append(["the same against relax, scored on ln MSE_STZ/MSE_relax (out of sample)", answer,
+                     f"{v.point:.2f} [{v.lo:.2f}, {v.hi:.2f}]", "the decomposition table above"])
     return rows
 
 
@@ -125,8 +132,59 @@ def _paragraph(g) -> str:
     return " ".join([s1, s2, s3 + ".", stationarity_sentence(g)])
 
 
+WHY_HEADER = ["why STZ's m loses (or wins) against the relax null", "ln MSE ratio [95 %]", "per replica",
+              "replicas for +-0.1 (wall time)"]
+WHY_ORDER = ("total", "flow", "amplitude", "m_dynamics", "m_dynamics_fabric", "relax_on_stz_strain",
+             "transient_normalised")
+
+
+def _needed_text(nd: dict | None) -> str:
+    if not nd or nd.get("n") is None:
+        return "–"
+    return f"{nd['n']} ({nd['wall_s'] / 3600:.1f} h)"
+
+
+def why_rows(mv) -> list[list[str]]:
+    """The decomposition table's rows (pure): each ln MSE ratio with its interval, the per-replica values and
+    the replica count at which its interval would be within +-0.1."""
+    rows = []
+    for k in WHY_ORDER:
+        v = mv.rows.get(k)
+        if v is None:
+            continue
+        per = mv.per_replica.get(k)
+        rows.append([mverdict.ROW_NAMES.get(k, k), f"{v.point:.2f} [{v.lo:.2f}, {v.hi:.2f}]",
+                     ", ".join(f"{x:.2f}" for x in per) if per else "–", _needed_text(mv.needed.get(k))])
+    return rows
+
+
+def _section_why(doc: Doc, g, figs: dict):
+    """The m verdict that says why (compare.study.mverdict): the sentence, the decomposition table, the flip
+    test, what the numbers rest on and how many replicas would resolve them."""
+    mv = g.mverdict
+    if mv is None:
+        return
+    doc.p(f"{g.label}: {mverdict.why_sentence(mv)}")
+    doc.table(WHY_HEADER, why_rows(mv))
+    doc.p(mflip.flip_sentence(mv.flip))
+    p = mv.params
+    doc.p(f"What this rests on: {mv.n_rep} replicas x {int(np.mean(mv.n_frames))} frames x {mv.n_rings} rings "
+          f"after the reversal; {mv.method}. Out-of-sample parameters per replica: a* "
+          f"{', '.join(num(x) for x in p['a*'])}; eps_c {', '.join(num(x) for x in p['eps_c'])}; lambda fitted to "
+          f"the fabric {', '.join(num(x) for x in p['lambda_fab'])} (kinematic fit: "
+          f"{', '.join(num(x) for x in p['lambda_kin'])}). Rows are ln MSE ratios (0: equal; ln 2 = 0.69: twice "
+          "the error); flow + amplitude + m dynamics = total exactly. The last column: from the scatter of the "
+          "per-replica values, the replica count at which a Student-t interval of their mean would be within "
+          "+-0.1, and its wall time at 3 replicas at once (~700 s each on this 2-core machine).")
+    if png_of(figs.get("fig8")):
+        doc.img(png_of(figs["fig8"]), "Fig. 8: (a) the plastic strain at which a_rt changes sign, per ring and "
+                "replica, against each model's prediction; (b) the decomposition of STZ's loss to relax.")
+
+
 def section_verdict(doc: Doc, inputs: ReportInputs):
     doc.h(2, "Verdict")
+    for g in inputs.groups:
+        _section_why(doc, g, inputs.figs)
     rows = [[f"{g.label}: {r[0]}" if len(inputs.groups) > 1 else r[0], *r[1:]]
             for g in inputs.groups for r in glance_rows(g)]
     doc.table(HEADER, rows)

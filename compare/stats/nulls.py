@@ -5,7 +5,7 @@ reversed positive), with m_DEM = a_rt / a* the fabric's orientation variable and
 
 - frozen:  m stays at its pre-reversal value, m(t, r) = m_pre(r) (no dynamics at all);
 - instant: m jumps to its new steady value at the reversal, m(t, r) = m_post(r) (no memory, no transient);
-- relax:   m relaxes from the old to the new value with the ring's own accumulated local shear strain since
+- relax:   m relaxes from the old to the new value with the ring's own (signed, >= 0) local shear strain since
            the reversal, m = m_post + (m_pre - m_post) exp(-gamma_loc / eps_c), one eps_c fitted to the
            fabric over all rings and replicas: a generic strain memory with a fitted scale but no STZ dynamics
            (no stress dependence, no coupling between rings). It contains frozen (eps_c -> inf) and instant
@@ -74,7 +74,7 @@ def instant(m_post, n_frames: int) -> np.ndarray:
 
 def relax(m_pre, m_post, strain, eps_c: float) -> np.ndarray:
     """Relax null: m = m_post + (m_pre - m_post) exp(-gamma_loc / eps_c), gamma_loc[frame, ring] the ring's
-    accumulated local shear strain since the reversal (>= 0)."""
+    local shear strain since the reversal (>= 0, signed: `local_strain`)."""
     eps_c = float(eps_c)
     if not eps_c > 0 or not math.isfinite(eps_c):
         raise ValueError(f"relax: eps_c must be a finite strain > 0, got {eps_c!r}")
@@ -90,7 +90,10 @@ def local_strain(r, phi) -> np.ndarray:
     r: ring radii (m, increasing); phi[frame, ring]: ring rotation since the reversal (rad, the reversal's sign
     frame). The model's ring rotation is phi(r) = int_r^r_out 2 eps / r' dr' (eq. 17 with the elastic part
     included), so the local strain is eps = -(r / 2) d phi / d r (second-order differences across rings);
-    the clock is |eps| at the first frame plus the accumulated |increments| (it never runs backwards).
+    the clock is the SIGNED strain since the reversal, max(eps, 0): a state function of the strain, so noise
+    around a plateau cancels (the former clock, the sum of |increments|, grew with the gradients' noise at
+    every frame). It includes the elastic strain; ``compare.models.kinematic.relax_clock`` of the plastic
+    strain is the primary clock wherever the stress is measured.
     """
     r = np.asarray(r, float).ravel()
     ph = _frames_rings(phi, "phi")
@@ -101,7 +104,7 @@ def local_strain(r, phi) -> np.ndarray:
     if not np.all(np.isfinite(r)) or np.any(np.diff(r) <= 0):
         raise ValueError("local_strain: ring radii must be finite and strictly increasing")
     eps = -0.5 * r * np.gradient(ph, r, axis=1, edge_order=2)
-    return np.abs(eps[0]) + np.concatenate([np.zeros((1, r.size)), np.cumsum(np.abs(np.diff(eps, axis=0)), 0)])
+    return np.maximum(eps, 0.0)
 
 
 def _relax_sse(log_eps, m_dem, m_pre, m_post, strain):
@@ -178,7 +181,7 @@ class Replica:
 
     m_dem, m_model: [frame, ring]; m_pre: m_DEM per ring in the steady state before the reversal; m_post: the
     new steady value per ring (e.g. the late-time m_DEM, or the model's steady m); strain: [frame, ring]
-    accumulated local shear strain since the reversal (>= 0), needed only for the relax null.
+    local shear strain since the reversal (>= 0: the signed clock of `local_strain`), needed only for the relax null.
     """
 
     m_dem: np.ndarray
@@ -205,7 +208,7 @@ class Replica:
             if self.strain.min() < 0:
                 f, r = np.argwhere(self.strain < 0)[0]
                 raise ValueError(f"{tag}strain is negative at frame {f}, ring {r} ({self.strain[f, r]:g}); give "
-                                 f"the accumulated |local shear strain| since the reversal")
+                                 f"a clock >= 0, e.g. local_strain (max of the signed strain and 0)")
 
     @property
     def n_frames(self) -> int:

@@ -17,6 +17,7 @@ import numpy as np
 from compare.models.stz_fit import PARAMS
 from compare.stats import ensemble, nulls
 from compare.stats.stationarity import set_verdict
+from compare.study import mverdict
 from compare.study.analysis import RunAnalysis
 
 
@@ -54,6 +55,7 @@ class Group:
     preparation: dict | None = None              # the preparation's stationarity over the replicas (summarize)
     skill: object = None                         # nulls.SkillReport, STZ with the kinematic fit
     skill_lam_fabric: object = None              # nulls.SkillReport, STZ with lambda fitted to the fabric
+    mverdict: object = None                      # compare.study.mverdict.MVerdict: why STZ loses (or wins)
     sensitivity: object = None                   # DataFrame (compare.study.sensitivity), when computed
     stress_fits: object = None                   # STZ fits with 1/r, 1/r^2 and the measured power law
     model_runs: tuple = ()                       # compare.models.contest.compare_run per replica (STZ vs NGF)
@@ -215,6 +217,14 @@ def skill(g: Group, n_boot: int = 2000, seed: int = 0) -> Group:
                for i, (name, mt) in enumerate(series)]
     return dataclasses.replace(g, skill=nulls.skill_scores(reps, n_boot=n_boot, seed=seed),
                                skill_lam_fabric=nulls.skill_scores(reps_lf, n_boot=n_boot, seed=seed))
+
+
+def m_verdict(g: Group, n_boot: int = 2000, seed: int = 0) -> Group:
+    """The decomposition and flip test (``mverdict.m_verdict``) over the replicas with a strain drive."""
+    drives = [ra.m_track["drive"] for ra in g.runs if ra.m_track and ra.m_track.get("drive") is not None]
+    if len(drives) != g.n or len({d.r.size for d in drives}) != 1:
+        return g
+    return dataclasses.replace(g, mverdict=mverdict.m_verdict(drives, n_boot=n_boot, seed=seed))
 
 
 def _cost(g: Group) -> float:

@@ -161,11 +161,16 @@ def test_local_strain_inverts_the_ring_rotation():
     c = 0.3
     phi = c * t * r_in ** 2 * (r ** -2 - r_out ** -2)
     np.testing.assert_allclose(nulls.local_strain(r, phi), c * t * (r_in / r) ** 2, rtol=0.02, atol=1e-12)
-    # the clock never runs backwards: a rotation that goes back and forth accumulates
+    # the clock is the signed strain (>= 0): a rotation that goes back returns it to 0, and noise around a
+    # plateau does not advance it (the old |increment| sum grew by the noise at every frame)
     back = np.concatenate([phi, phi[::-1]])
     g = nulls.local_strain(r, back)
-    assert np.all(np.diff(g, axis=0) >= 0)
-    np.testing.assert_allclose(g[-1], 2 * g[len(t) - 1], rtol=1e-12)
+    np.testing.assert_allclose(g[-1], 0.0, atol=1e-12)
+    assert g.min() >= 0
+    rng = np.random.default_rng(0)
+    plateau = np.broadcast_to(phi[-1], (200, r.size)) + 1e-4 * rng.standard_normal((200, r.size))
+    g = nulls.local_strain(r, plateau)
+    assert abs(g[-1].mean() - g[0].mean()) < 5e-3
     with pytest.raises(ValueError, match="strictly increasing"):
         nulls.local_strain(r[::-1], phi)
     with pytest.raises(ValueError, match="12 radii for 5 rings"):

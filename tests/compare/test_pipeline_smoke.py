@@ -112,7 +112,9 @@ def test_report_over_real_replicas_has_the_verdict_first_and_intervals(smoke_rep
     for row in s["sensitivity"]:                      # every row computed, with finite skills and intervals
         assert all(np.isfinite(row[f"skill_{n}{e}"]) for n in ("frozen", "instant") for e in ("", "_lo", "_hi"))
     assert {r["law"].split(" ")[0] for r in s["stress_law_fits"]} >= {"1/r", "1/r2"}
-    assert md.with_suffix(".html").read_text().count("data:image/png;base64,") == 7   # every figure drawn
+    assert md.with_suffix(".html").read_text().count("data:image/png;base64,") == 8   # every figure drawn
+    verdict = text.split("## DEM runs")[0]           # the Verdict opens with the decomposition and the flip test
+    assert verdict.index("ln MSE_STZ/MSE_relax") < verdict.index("| question |") and "Flip test" in verdict
     # the preparation's stationarity over the two real replicas, ring by ring and for the profile
     assert "over 2 replicas against the replica x quarter residual" in text
     assert "| profile | omega_beyond_ring1 |" in text
