@@ -94,7 +94,8 @@ def _fit_key(datas, options: dict, starts) -> str:
             if a is not None:
                 h.update(np.ascontiguousarray(a, float).tobytes())
         h.update(json.dumps({"segments": data.segments, "t_rev": data.t_rev,
-                             "cell": [data.cell.r_in, data.cell.r_out], "m0": data.m0, "law": data.stress_law},
+                             "cell": [data.cell.r_in, data.cell.r_out], "m0": data.m0, "law": data.stress_law,
+                             **({"k": data.k} if data.k is not None else {})},
                             sort_keys=True, default=str).encode())
     h.update(json.dumps({"v": FIT_VERSION, "starts": starts, **options}, sort_keys=True, default=str).encode())
     return h.hexdigest()[:16]
@@ -134,11 +135,15 @@ def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalys
     with timer("tables", run_name):
         tb = load_tables(run, n_rings, proto)
     steady = protocol.steady_profile(tb["rings"], meta, proto)
-    data = analysis.fit_data(meta, tb["disp"], tb["torque"], proto, cell)
     ra = RunAnalysis(name=meta["scene"]["name"], label=_label(meta), run=run, meta=meta, proto=proto, cell=cell,
                      rings=tb["rings"], steady=steady, disp=tb["disp"], torque=tb["torque"], fabric=tb["fabric"],
-                     stress=tb["stress"], checks=checks, data=data,
+                     stress=tb["stress"], checks=checks,
                      obs=analysis.observations(tb["rings"], tb["torque"], meta, proto, steady))
+    # the measured stress law first: the primary fit uses it (the 1/r fit is kept as the paper's row)
+    ra = dataclasses.replace(ra, stress_law=stress_law_check(ra))
+    law, k = primary_law(ra.stress_law)
+    data = dataclasses.replace(analysis.fit_data(meta, tb["disp"], tb["torque"], proto, cell, stress_law=law), k=k)
+    ra = dataclasses.replace(ra, data=data)
     with timer("fit", run_name):
         starts = initial_estimates(data, steady["r_mid"].to_numpy(), steady["omega_norm"].to_numpy())
         try:
@@ -147,9 +152,17 @@ def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalys
             raise FitError(f"{run.path}: {exc}") from exc
     with timer("model curves", run_name):
         ra = dataclasses.replace(ra, fit=fit_res, curves=analysis.model_curves(fit_res.values, data, proto, data.r))
-    ra = dataclasses.replace(ra, stress_law=stress_law_check(ra))   # first: m tracking drives with the measured law
     with timer("m vs fabric", run_name):
         return dataclasses.replace(ra, m_track=m_tracking(ra))
+
+
+def primary_law(stress_law: dict | None) -> tuple[str, float | None]:
+    """The primary fit's stress law: the run's measured power law r^-k (its steady contact stress), eq. 15's
+    1/r when no contact stress was measured or k < 0.5 (stz.Params' range)."""
+    k = (stress_law or {}).get("k")
+    if k is None or not np.isfinite(k) or k < 0.5:
+        return "1/r", None
+    return "power", float(k)
 
 
 def report_name(name: str) -> str:
@@ -172,26 +185,36 @@ def run_pipeline(name: str, runs_root="runs", ranks=None, launcher=None, jobs=No
 
 
 def stress_law_fits(g: replicas.Group, cache_dir: Path, fit_options: dict) -> list[dict] | None:
-    """The STZ fit (joint over the replicas) with eq. 15's 1/r, torque balance's 1/r^2 and the power law r^-k
-    measured in the same runs (mean k over the replicas' contact stress); chi-square at one noise scale (the
-    1/r fit's) and AIC = chi2 + 2 n_parameters, so the laws are compared on the same footing."""
+    """The STZ fit (joint over the replicas) with eq. 15's 1/r (the paper's row), torque balance's 1/r^2, the
+    power law r^-k with the replicas' mean measured k, and the primary fit (each replica's own measured k);
+    chi-square at one noise scale (the 1/r fit's) and AIC = chi2 + 2 n_parameters, so the laws are compared on
+    the same footing."""
     if "stress exponent k" not in g.summary:
         return None
     k = float(g.summary["stress exponent k"].mean)
     if not k >= 0.5:
         return None
     base = g.joint or g.runs[0].fit
-    rows = []
+    fits = []
     for law, kk in (("1/r", None), ("1/r2", None), ("power", k)):
         datas = [dataclasses.replace(ra.data, stress_law=law, k=kk) for ra in g.runs]
         starts = [base.values] + [ra.fit.values for ra in g.runs]
         try:
-            res = cached_fit(datas, starts, cache_dir / "laws", fit_options)
+            fits.append((law, kk, datas, cached_fit(datas, starts, cache_dir / "laws", fit_options)))
         except FitError as exc:
-            rows.append({"law": law, "k": kk, "error": str(exc)})
+            fits.append((law, kk, datas, exc))
+    if g.first.data.stress_law == "power":                  # the primary fit: each replica's own measured k
+        fits.append(("primary", None, [ra.data for ra in g.runs], base))
+    scale = fits[0][3] if not isinstance(fits[0][3], FitError) else base     # the 1/r fit's noise level
+    label = {"1/r": "1/r (eq. 15, the paper's)", "1/r2": "1/r2", "power": f"r^-{k:.2f} (measured, mean k)",
+             "primary": "r^-k per replica (measured; primary fit)"}
+    rows = []
+    for law, kk, datas, res in fits:
+        if isinstance(res, FitError):
+            rows.append({"law": label[law], "k": kk, "error": str(res)})
             continue
-        c2 = chi2(res.values, datas, base.sigma_u, base.sigma_torque, rtol=fit_options.get("rtol", 1e-5))
-        rows.append({"law": law if law != "power" else f"r^-{k:.2f} (measured)", "k": kk, **res.values,
+        c2 = chi2(res.values, datas, scale.sigma_u, scale.sigma_torque, rtol=fit_options.get("rtol", 1e-5))
+        rows.append({"law": label[law], "k": kk, **res.values,
                      "r_f_mm": 1e3 * res.r_f, "chi2": c2, "n_data": res.n_data, "n_params": len(res.free),
                      "aic": contest.aic(c2, res.n_data, len(res.free)),
                      "displacement_rms_d": res.sigma_u / g.runs[0].d_mean})

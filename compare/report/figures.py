@@ -367,8 +367,8 @@ def fig_flip(groups):
         if fp.lambda_flip is not None:
             lf = fp.lambda_flip
             lt = f"\nlambda from the flips {lf.value:.3g} [{lf.lo:.3g}, {lf.hi:.3g}]"
-        a.set_title(f"({chr(97 + 2 * k)}) {g.label}, {replicas_text(g.n)}{lt}", loc="left")
-        a.legend(fontsize=6)
+        a.set_title(f"({chr(97 + 2 * k)}) {g.label}, {g.n} replica(s); lines: replica means{lt}", loc="left")
+        a.legend(fontsize=6, loc="upper right", framealpha=0.6)
         names = [row[0].replace("_", " ") for row in fp.rows]
         pts = np.array([row[1] for row in fp.rows])
         err = np.array([[row[1] - row[2], row[3] - row[1]] for row in fp.rows]).T
@@ -377,7 +377,7 @@ def fig_flip(groups):
         b.axvline(0, color="0.5", lw=0.6)
         b.set_yticks(yy, names)
         b.set_xlabel("ln MSE ratio (> 0: STZ side worse)")
-        b.set_title("decomposition of STZ's loss to relax", loc="left")
+        b.set_title(f"({chr(98 + 2 * k)}) decomposition of STZ's loss to relax", loc="left")
     return fig
 
 

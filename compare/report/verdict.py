@@ -101,10 +101,16 @@ def glance_rows(g) -> list[list[str]]:
     return _m_rows(g) + [_law_row(g), _steady_row(g), _contest_row(g)]
 
 
+def fit_law(g) -> str:
+    return str(g.first.data.stress_law) if g.first.data is not None else "1/r"
+
+
 def _paragraph(g) -> str:
     fit = g.joint or g.runs[0].fit
     kind = f"joint fit over {g.n} replicas" if g.joint else "fit of the single run"
-    s1 = (f"{g.label}: the STZ model fits the ring displacements after the reversal and the torque with "
+    law = ("the stress law measured in each replica, r^-k (eq. 15's 1/r is the paper's row under 'Stress law')"
+           if g.first.data is not None and g.first.data.stress_law == "power" else f"the stress law {fit_law(g)}")
+    s1 = (f"{g.label}: the STZ model, with {law}, fits the ring displacements after the reversal and the torque with "
           f"lambda = {interval_text(g, 'lam')}, gamma = {interval_text(g, 'gamma')}, "
           f"zeta = {interval_text(g, 'zeta')}, "
           f"mu/s_f = {interval_text(g, 'mu_over_sf')} (mean of the per-replica fits [95 % interval]; {kind}: "
@@ -158,6 +164,23 @@ def why_rows(mv) -> list[list[str]]:
     return rows
 
 
+def replicas_line(mv, budget_s: float = 1200.0) -> str:
+    """Enough replicas? The count at which the total's and each part's interval would be within +-0.1, from the
+    measured scatter, its wall time, and whether it fits `make dem`'s 20-minute budget."""
+    need = {k: v for k, v in mv.needed.items() if v.get("n") is not None}
+    if not need:
+        return ""
+    tot = need.get("total")
+    worst = max(need, key=lambda k: need[k]["n"])
+    out = (f"Enough replicas? From the scatter of the {mv.n_rep} per-replica values, the total's interval would be "
+           f"within +-0.1 at {tot['n']} replicas ({tot['wall_s'] / 3600:.1f} h of wall time here), "
+           if tot else "Enough replicas? ")
+    out += (f"every row's at {need[worst]['n']} ({worst.replace('_', ' ')}, {need[worst]['wall_s'] / 3600:.1f} h)")
+    fits = tot is not None and tot["wall_s"] <= budget_s
+    return out + ("; that fits the 20-minute make dem budget." if fits else
+                  f"; beyond the 20-minute make dem budget, so the default stays at {mv.n_rep} replicas.")
+
+
 def _section_why(doc: Doc, g, figs: dict):
     """The m verdict that says why (compare.study.mverdict): the sentence, the decomposition table, the flip
     test, what the numbers rest on and how many replicas would resolve them."""
@@ -176,6 +199,9 @@ def _section_why(doc: Doc, g, figs: dict):
           "the error); flow + amplitude + m dynamics = total exactly. The last column: from the scatter of the "
           "per-replica values, the replica count at which a Student-t interval of their mean would be within "
           "+-0.1, and its wall time at 3 replicas at once (~700 s each on this 2-core machine).")
+    line = replicas_line(mv)
+    if line:
+        doc.p(line)
     if png_of(figs.get("fig8")):
         doc.img(png_of(figs["fig8"]), "Fig. 8: (a) the plastic strain at which a_rt changes sign, per ring and "
                 "replica, against each model's prediction; (b) the decomposition of STZ's loss to relax.")

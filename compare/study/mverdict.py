@@ -216,7 +216,8 @@ def m_verdict(drives, n_boot: int = 2000, level: float = 0.95, seed: int = 0) ->
     flip = mflip.flip_test(drives, params, level=level)
     how = "leave-one-replica-out" if oos else "IN SAMPLE (one replica: no other data to fit on)"
     method = (f"{how} a*, eps_c, lambda_fab; eps_c and lambda_fab refitted in each of {n_boot} draws "
-              f"(log grid, {GRID_PER_EFOLD}/e-fold); circular block bootstrap over frames (blocks {block} frames, "
+              f"(log grid, {GRID_PER_EFOLD}/e-fold); circular block bootstrap over frames (blocks "
+              f"{', '.join(str(math.ceil(b)) for b in block)} frames, "
               f"Politis-White){', replicas resampled' if len(drives) > 1 else ''}; relax clock: signed plastic "
               f"strain; stress law {drives[0].law}")
     mse = {**dec.mse, "kin_f": dec_f.mse["kin"]}

@@ -9,7 +9,8 @@ import pytest
 
 from compare.models import kinematic as K
 from compare.models.strain_drive import StrainDrive
-from compare.report.verdict import why_rows
+from compare.pipeline import primary_law
+from compare.report.verdict import replicas_line, why_rows
 from compare.study import mflip, mverdict
 
 R = np.linspace(0.105, 0.14, 6)
@@ -68,6 +69,14 @@ def test_a_pure_strain_memory_is_charged_to_the_m_dynamics_through_the_wired_pat
     assert tot == pytest.approx(mv.rows["total"].point, abs=1e-9)
     rows = why_rows(mv)
     assert rows[0][0].startswith("total") and len(rows) == 7 and all("[" in r[1] for r in rows)
+    line = replicas_line(mv)
+    assert line.startswith("Enough replicas?") and f"at {mv.needed['total']['n']} replicas" in line
+
+
+def test_the_primary_fit_takes_the_measured_stress_law():
+    assert primary_law({"k": 2.14}) == ("power", 2.14)
+    assert primary_law(None) == ("1/r", None) and primary_law({"k": 0.2}) == ("1/r", None)
+    assert primary_law({"k": float("nan")}) == ("1/r", None)
 
 
 def test_one_replica_says_it_is_in_sample():
