@@ -78,8 +78,10 @@ def stress_shape_measured(r, r_in: float, k: float) -> np.ndarray:
     return (r_in / np.asarray(r, float)) ** float(k)
 
 
-def strain_drive(ra, variant: str = "number") -> StrainDrive | None:
-    """The StrainDrive of one analysed run (None without fabric, torque, displacements or a fit)."""
+def strain_drive(ra, variant: str = "number", tau_scale: float = 1.0) -> StrainDrive | None:
+    """The StrainDrive of one analysed run (None without fabric, torque, displacements or a fit).
+    tau_scale: the model's boundary rotation per wall rotation (1: no slip; a slip-driven fit's f, whose
+    FitData has every rotation scaled by f, see ``compare.study.analysis.slipped``)."""
     if ra.fabric is None or ra.fit is None or ra.torque is None or ra.disp is None or ra.disp.empty:
         return None
     proto, data, values = ra.proto, ra.data, ra.fit.values
@@ -102,9 +104,9 @@ def strain_drive(ra, variant: str = "number") -> StrainDrive | None:
     eps = kinematic.local_strain_signed(r, _rotation_at(ra.disp, proto, steps, list(rings)))
     eps = eps - eps[0]                                  # phi is measured from the reversal: eps(origin) = 0
     p = make_params(values, data)
-    tau_steady = protocol.theta_acc_of_steps(proto, steps_all[steady])
-    tau_after = protocol.theta_acc_of_steps(proto, steps)
-    tau_after[0] = proto.t_rev
+    tau_steady = protocol.theta_acc_of_steps(proto, steps_all[steady]) * tau_scale
+    tau_after = protocol.theta_acc_of_steps(proto, steps) * tau_scale
+    tau_after[0] = proto.t_rev * tau_scale
     tau = np.unique(np.concatenate([tau_steady, tau_after]))
     sol = stz.solve(p, data.cell, m0=data.m0, segments=data.segments, tau=tau, radii=r, rtol=1e-5)
     i_st, i_af = np.searchsorted(tau, tau_steady), np.searchsorted(tau, tau_after)
@@ -117,7 +119,7 @@ def strain_drive(ra, variant: str = "number") -> StrainDrive | None:
     mu = float(values["mu_over_sf"])
     eps_pl = kinematic.plastic_strain(eps, s, mu)
     e_stz = sol.eps[i_af] - sol.eps[i_af[0]]
-    t_after = tau_after[1:]
+    t_after = tau_after[1:] / tau_scale                  # wall travel, whatever the model's boundary does
     return StrainDrive(name=ra.name, r=r, travel_d=(t_after - proto.t_rev) * data.cell.r_in / ra.d_mean,
                        a_rt=a[after], a_ss=np.nanmean(a[steady], axis=0), m_stz=sol.m[i_af[1:]],
                        m_stz_steady=sol.m[i_st].mean(axis=0), eps=eps, s=s, eps_pl=eps_pl, eps_pl_stz=e_stz,

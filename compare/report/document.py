@@ -17,6 +17,7 @@ from compare.report.sections_models import (
     section_error_cost,
     section_m_fabric,
     section_models,
+    section_slip,
     section_stages,
     section_stress_law,
 )
@@ -37,7 +38,7 @@ def write(out_dir: Path, name: str, groups, figs: dict, solver_tab, dem_tab, sta
           "Losert (eqs. 12-20) solved for the cell and fitted to the ring displacements after the reversal and to "
           "the normalised torque. Every number is the mean over independent replicas (seeds only differ) with its "
           "95 % interval across them, unless it says otherwise.")
-    for section in (section_dem_runs, section_fit, section_observations, section_m_fabric,
+    for section in (section_dem_runs, section_fit, section_observations, section_m_fabric, section_slip,
                     section_stress_law, section_models, section_convergence, section_error_cost, section_stages):
         section(doc, inputs)
 

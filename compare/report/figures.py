@@ -359,7 +359,10 @@ def fig_flip(groups):
         for key, (ls, c, lab) in FLIP_STYLE.items():
             ys = fp.predicted.get(key)
             if ys:
-                a.plot(r_mm, np.nanmean(np.asarray(ys, float), axis=0), ls, color=c, lw=1.2, label=lab)
+                y = np.asarray(ys, float)
+                n_ok = np.isfinite(y).sum(axis=0)            # a ring no replica's model flips in: not drawn
+                mean = np.where(n_ok > 0, np.nansum(y, axis=0) / np.maximum(n_ok, 1), np.nan)
+                a.plot(r_mm, mean, ls, color=c, lw=1.2, label=lab)
         a.axhline(0, color="0.5", lw=0.5)
         a.set_xlabel("r (mm)")
         a.set_ylabel("plastic strain at the flip")

@@ -224,3 +224,61 @@ def section_stages(doc: Doc, inputs: ReportInputs):
     stages = inputs.stages
     doc.h(2, "Run time per stage (this invocation; cached stages cost little)")
     doc.table(["stage", "wall time (s)"], [[k, num(v, ".2f")] for k, v in stages.items()])
+
+
+SLIP_ROWS = ("total", "flow", "amplitude", "m_dynamics", "m_dynamics_fabric")
+
+
+def slip_sentence(g) -> str:
+    """One sentence for the Verdict: what driving the model at ring 1's measured rate does (pure)."""
+    sl = getattr(g, "slip", None)
+    if not sl:
+        return ""
+    per = sl["replicas"]
+    f = ", ".join(f"{p['f']:.2f}" for p in per)
+    ok = [p for p in per if "error" not in p]
+    out = f"Slip: with the model's boundary turning at ring 1's measured rate (f = {f} of the wall), "
+    if ok:
+        out += ("lambda " + ", ".join(f"{p['lam_no_slip']:.3g} -> {p['lam']:.3g}" for p in ok) + ", gamma "
+                + ", ".join(f"{p['gamma_no_slip']:.3g} -> {p['gamma']:.3g}" for p in ok) + ", displacement rms "
+                + ", ".join(f"{p['displacement_rms_d_no_slip']:.2g} -> {p['displacement_rms_d']:.2g} d" for p in ok))
+    if len(ok) < len(per):
+        out += ("; " if ok else "") + f"the fit fails for {len(per) - len(ok)} of {len(per)} replicas"
+    if sl.get("rows"):
+        t0, t1 = sl["rows_no_slip"]["total"], sl["rows"]["total"]
+        out += f"; ln MSE_STZ/MSE_relax {t0.point:.2f} -> {t1.point:.2f} [{t1.lo:.2f}, {t1.hi:.2f}]"
+    return out + " (section 'Slip at the inner wall')."
+
+
+def section_slip(doc: Doc, inputs: ReportInputs):
+    """The STZ fit and the m verdict with the model driven at ring 1's measured rotation rate."""
+    groups = [g for g in inputs.groups if getattr(g, "slip", None)]
+    if not groups:
+        return
+    doc.h(2, "Slip at the inner wall")
+    doc.p("The model's boundary turns with the wall, while the first ring of grains turns slower: the slip is then "
+          "charged to plastic strain near the wall, which biases gamma and lambda. Here each replica is refitted with "
+          "the boundary turning at f = ring 1's steady rotation rate over the wall's (before the reversal; one "
+          "constant per replica, not a fitted slip law), and the m verdict is redone with those fits when every "
+          "replica's fit succeeds (kinematic STZ and relax are driven by the measured strain, so the flow and "
+          "amplitude rows move through the fit and the m-dynamics row through lambda).")
+    for g in groups:
+        sl = g.slip
+
+        def arrow(p, k, fmt=".3g"):
+            return f"{num(p[k + '_no_slip'], fmt)} -> {num(p[k], fmt)}" if k in p else f"{num(p[k + '_no_slip'], fmt)}"
+
+        doc.table(["replica", "f", "lambda (no slip -> slip)", "gamma", "zeta", "mu/s_f", "displacement rms (d)",
+                   "slip fit"],
+                  [[p["replica"], f"{p['f']:.3f}", arrow(p, "lam"), arrow(p, "gamma"), arrow(p, "zeta"),
+                    arrow(p, "mu_over_sf"), arrow(p, "displacement_rms_d", ".2g"), p.get("error", "ok")]
+                   for p in sl["replicas"]])
+        if sl.get("rows"):
+            doc.table(["ln MSE ratio", "no slip [95 %]", f"slip [95 %] ({sl['n_boot']} draws)"],
+                      [[k.replace("_", " "), mean_interval_text(sl["rows_no_slip"][k].point,
+                                                                sl["rows_no_slip"][k].lo, sl["rows_no_slip"][k].hi,
+                                                                ".2f"),
+                        mean_interval_text(sl["rows"][k].point, sl["rows"][k].lo, sl["rows"][k].hi, ".2f")]
+                       for k in SLIP_ROWS if k in sl["rows"]])
+        else:
+            doc.p(f"{g.label}: no m verdict with slip (a replica's slip fit failed).")

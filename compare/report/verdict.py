@@ -17,6 +17,7 @@ from compare.report.text import (
     stationarity_sentence,
     stationarity_warning,
 )
+from compare.report.sections_models import slip_sentence
 from compare.study import mflip, mverdict, replicas
 from compare.study.sensitivity import conclusion
 
@@ -199,9 +200,9 @@ def _section_why(doc: Doc, g, figs: dict):
           "the error); flow + amplitude + m dynamics = total exactly. The last column: from the scatter of the "
           "per-replica values, the replica count at which a Student-t interval of their mean would be within "
           "+-0.1, and its wall time at 3 replicas at once (~700 s each on this 2-core machine).")
-    line = replicas_line(mv)
-    if line:
-        doc.p(line)
+    for line in (replicas_line(mv), slip_sentence(g)):
+        if line:
+            doc.p(line)
     if png_of(figs.get("fig8")):
         doc.img(png_of(figs["fig8"]), "Fig. 8: (a) the plastic strain at which a_rt changes sign, per ring and "
                 "replica, against each model's prediction; (b) the decomposition of STZ's loss to relax.")

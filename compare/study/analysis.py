@@ -1,6 +1,7 @@
 """From one run's tables and metadata to what the fit and the report need (no file I/O here)."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,19 @@ def fit_data(meta, disp: pd.DataFrame, torque: pd.DataFrame | None, proto: Proto
         t_norm = proto.paper_frame(tq["torque"].to_numpy()[start]) / t_ss
     return FitData(cell=cell, segments=proto.segments, t_rev=proto.t_rev, theta=theta[after], r=r, u=u,
                    torque_theta_acc=t_theta_acc, torque_norm=t_norm, m0=0.0, stress_law=stress_law)
+
+def slipped(data: FitData, f: float) -> FitData:
+    """The fit's data with the model's boundary turning at f times the wall (a slip layer between the wall
+    and the first ring: f = ring 1's measured steady rotation rate over the wall's). Every rotation the model
+    is driven or sampled at is scaled by f (segments, t_rev, theta, the torque's accumulated rotation); the
+    measured displacements are not."""
+    if not 0 < f <= 1:
+        raise ValueError(f"slipped: the boundary's rotation per wall rotation must be in (0, 1], got {f!r}")
+    seg = [x if isinstance(x, str) else float(x) * f for x in data.segments]
+    tq = None if data.torque_theta_acc is None else np.asarray(data.torque_theta_acc, float) * f
+    return dataclasses.replace(data, segments=seg, t_rev=data.t_rev * f, theta=np.asarray(data.theta) * f,
+                               torque_theta_acc=tq)
+
 
 def observations(rings: pd.DataFrame, torque: pd.DataFrame | None, meta: dict, proto: Protocol,
                  steady: pd.DataFrame, jam_threshold=JAM_THRESHOLD, window_d=1.0, transient_d=0.5) -> dict:

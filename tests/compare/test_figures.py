@@ -145,8 +145,10 @@ def test_every_figure_draws_finite_data_and_says_how_many_replicas(ra):
     groups = [Group([ra, scaled(ra)], label="pair"), [ra]]
     drawn = {key: fig for key, _, fig in figures.draw_all(groups, solver_error_cost(rtols=(1e-3, 1e-5)),
                                                          dem_error_cost(ra))}
-    # fig7 (STZ vs NGF) needs the groups' model comparison (compare.models.contest), which these groups do not carry
-    assert all(fig is not None for key, fig in drawn.items() if key != "fig7") and drawn.pop("fig7") is None
+    # fig7 (STZ vs NGF) needs the groups' model comparison (compare.models.contest) and fig8 (flip test) their m
+    # verdict (compare.study.mverdict), which these groups do not carry
+    assert all(fig is not None for key, fig in drawn.items() if key not in ("fig7", "fig8"))
+    assert drawn.pop("fig7") is None and drawn.pop("fig8") is None
     for key, fig in drawn.items():
         for ax in fig.axes:
             if ax.axison:

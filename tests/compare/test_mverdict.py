@@ -148,3 +148,17 @@ def test_the_smoke_run_is_wired_through_strain_drive_and_the_verdict(smoke_analy
     assert smoke_analysis.m_track["clock"] == "signed plastic strain"
     mv = mverdict.m_verdict([d], n_boot=20)
     assert not mv.out_of_sample and np.isfinite(mv.rows["total"].point)
+
+
+def test_fig8_draws_the_flips_and_the_decomposition(smoke_analysis):
+    import dataclasses
+
+    from compare.report import figures
+    from compare.study.replicas import Group
+    mv = mverdict.m_verdict([drive("stz", np.random.default_rng(k)) for k in range(3)], n_boot=20)
+    fig = figures.fig_flip([dataclasses.replace(Group([smoke_analysis]), mverdict=mv)])
+    a, b = fig.axes
+    assert "lambda from the flips" in a.get_title(loc="left") and len(b.get_yticklabels()) == len(mv.rows)
+    assert sum(np.isfinite(ln.get_ydata()).sum() for ln in a.get_lines()) > 20
+    figures.plt.close(fig)
+    assert figures.fig_flip([Group([smoke_analysis])]) is None       # no m verdict: no figure
