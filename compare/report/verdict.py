@@ -142,7 +142,7 @@ def _paragraph(g) -> str:
 WHY_HEADER = ["why STZ's m loses (or wins) against the relax null", "ln MSE ratio [95 %]", "per replica",
               "replicas for +-0.1 (wall time)"]
 WHY_ORDER = ("total", "flow", "amplitude", "m_dynamics", "m_dynamics_fabric", "relax_on_stz_strain",
-             "transient_normalised")
+             "relax_total_clock", "transient_normalised")
 
 
 def _needed_text(nd: dict | None) -> str:

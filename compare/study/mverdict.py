@@ -42,7 +42,8 @@ ROW_NAMES = {"total": "total: ln MSE_STZ / MSE_relax", "flow": "flow: STZ vs kin
              "amplitude": "amplitude: STZ's steady m -> measured m_pre", "m_dynamics": "m dynamics: kinematic STZ "
              "(lambda of the kinematic fit) vs relax", "m_dynamics_fabric": "m dynamics, lambda fitted to the "
              "fabric (out of sample) vs relax", "relax_on_stz_strain": "relax fed STZ's strain vs relax fed the "
-             "measured strain", "transient_normalised": "normalised transients m/|m_pre|: STZ vs relax"}
+             "measured strain", "transient_normalised": "normalised transients m/|m_pre|: STZ vs relax",
+             "relax_total_clock": "relax on the signed total strain (elastic included) vs on the plastic strain"}
 
 
 def kin_along(d, m0, lam: float) -> np.ndarray:
@@ -61,6 +62,8 @@ class _Rep:
     kin_loss: np.ndarray      # [lambda, frame]: squared error summed over rings
     relax_grid: np.ndarray    # [eps_c, frame, ring]
     relax_loss: np.ndarray
+    total_grid: np.ndarray    # the relax null on the signed TOTAL strain (elastic included), [eps_c, frame, ring]
+    total_loss: np.ndarray
 
 
 def _prepare(d, a_star: float) -> _Rep:
@@ -68,7 +71,10 @@ def _prepare(d, a_star: float) -> _Rep:
     kin = np.stack([kin_along(d, m_pre, lam) for lam in LAM_GRID])
     clock = kinematic.relax_clock(d.eps_pl[1:])
     rel = m_pre[None, None] * (2.0 * np.exp(-clock[None] / EPS_C_GRID[:, None, None]) - 1.0)  # m_post = -m_pre
-    return _Rep(m_dem, m_pre, kin, ((kin - m_dem) ** 2).sum(axis=2), rel, ((rel - m_dem) ** 2).sum(axis=2))
+    tot = m_pre[None, None] * (2.0 * np.exp(-kinematic.relax_clock(d.eps[1:])[None] / EPS_C_GRID[:, None, None])
+                               - 1.0)
+    return _Rep(m_dem, m_pre, kin, ((kin - m_dem) ** 2).sum(axis=2), rel, ((rel - m_dem) ** 2).sum(axis=2), tot,
+                ((tot - m_dem) ** 2).sum(axis=2))
 
 
 def _grid_argmin(losses: list, weights: list) -> int:
@@ -131,10 +137,11 @@ class MVerdict:
 
 
 def _per_replica_rows(preds: dict, reps: list) -> dict:
-    out = {k: [] for k in ("total", "flow", "amplitude", "m_dynamics", "m_dynamics_fabric", "relax_on_stz_strain")}
+    out = {k: [] for k in ("total", "flow", "amplitude", "m_dynamics", "m_dynamics_fabric", "relax_on_stz_strain",
+                           "relax_total_clock")}
     pairs = {"total": ("stz", "relax"), "flow": ("stz", "kin_own"), "amplitude": ("kin_own", "kin"),
              "m_dynamics": ("kin", "relax"), "m_dynamics_fabric": ("kin_f", "relax"),
-             "relax_on_stz_strain": ("relax_stz", "relax")}
+             "relax_on_stz_strain": ("relax_stz", "relax"), "relax_total_clock": ("relax_total", "relax")}
     for i, rp in enumerate(reps):
         sse = {k: float(((np.asarray(v[i]) - rp.m_dem) ** 2).sum()) for k, v in preds.items()}
         for row, (a, b) in pairs.items():
@@ -165,6 +172,11 @@ def _predictions(drives, reps, lam_f, i_ec):
     out["relax_stz"] = [rp.m_pre * (2.0 * np.exp(-kinematic.relax_clock(d.eps_pl_stz[1:]) / EPS_C_GRID[j]) - 1.0)
                         for d, rp, j in zip(drives, reps, i_ec)]
     return out
+
+
+def _law_text(drives) -> str:
+    k = [d.k_law for d in drives]
+    return f"measured r^-k, k = {', '.join(f'{x:.2f}' for x in k)}" if np.all(np.isfinite(k)) else drives[0].law
 
 
 def m_verdict(drives, n_boot: int = 2000, level: float = 0.95, seed: int = 0) -> MVerdict:
@@ -209,17 +221,28 @@ def m_verdict(drives, n_boot: int = 2000, level: float = 0.95, seed: int = 0) ->
     rows["m_dynamics_fabric"] = dec_f.rows["m_dynamics"]
     rows["relax_on_stz_strain"] = D.paired_interval(sq("relax_stz"), sq("relax"), block=block, n_boot=n_boot,
                                                     level=level, seed=seed)
+    # the relax null with the total-strain clock (its own out-of-sample eps_c): does the fabric answer the elastic
+    # strain too? < 0: that null is harder still than the plastic-clock one the table uses
+    i_tot = []
+    for i in range(len(reps)):
+        tr, w = _train(i, len(reps), full_w)
+        i_tot.append(_grid_argmin([reps[j].total_loss for j in tr], w))
+    preds["relax_total"] = [rp.total_grid[j] for rp, j in zip(reps, i_tot)]
+    rows["relax_total_clock"] = D.paired_interval(sq("relax_total"), sq("relax"), block=block, n_boot=n_boot,
+                                                  level=level, seed=seed)
     per = _per_replica_rows(preds, reps)
+    eps_c_total = [float(EPS_C_GRID[j]) for j in i_tot]
     needed = {k: replicas_needed(v, level=level) for k, v in per.items()} if len(drives) >= 2 else {}
     params = {"a*": [float(a) for a in a_st], "eps_c": [float(EPS_C_GRID[j]) for j in i_ec],
-              "lambda_fab": [float(LAM_GRID[j]) for j in i_lam], "lambda_kin": [d.lam_kin for d in drives]}
+              "lambda_fab": [float(LAM_GRID[j]) for j in i_lam], "lambda_kin": [d.lam_kin for d in drives],
+              "eps_c_total_clock": eps_c_total}
     flip = mflip.flip_test(drives, params, level=level)
     how = "leave-one-replica-out" if oos else "IN SAMPLE (one replica: no other data to fit on)"
     method = (f"{how} a*, eps_c, lambda_fab; eps_c and lambda_fab refitted in each of {n_boot} draws "
               f"(log grid, {GRID_PER_EFOLD}/e-fold); circular block bootstrap over frames (blocks "
               f"{', '.join(str(math.ceil(b)) for b in block)} frames, "
               f"Politis-White){', replicas resampled' if len(drives) > 1 else ''}; relax clock: signed plastic "
-              f"strain; stress law {drives[0].law}")
+              f"strain; stress law {_law_text(drives)}")
     mse = {**dec.mse, "kin_f": dec_f.mse["kin"]}
     return MVerdict(rows, dec, dec_f, dec.charged, dec.sentence, params, per, needed, flip, oos, drives[0].law,
                     len(drives), n_frames, n_ring.pop(), int(n_boot), [int(math.ceil(b)) for b in block], mse,

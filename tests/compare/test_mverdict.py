@@ -68,7 +68,7 @@ def test_a_pure_strain_memory_is_charged_to_the_m_dynamics_through_the_wired_pat
     tot = sum(mv.rows[k].point for k in ("flow", "amplitude", "m_dynamics"))
     assert tot == pytest.approx(mv.rows["total"].point, abs=1e-9)
     rows = why_rows(mv)
-    assert rows[0][0].startswith("total") and len(rows) == 7 and all("[" in r[1] for r in rows)
+    assert rows[0][0].startswith("total") and len(rows) == 8 and all("[" in r[1] for r in rows)
     line = replicas_line(mv)
     assert line.startswith("Enough replicas?") and f"at {mv.needed['total']['n']} replicas" in line
 

@@ -37,15 +37,19 @@ def test_report_files(smoke_run, tmp_path):
     html = md.with_suffix(".html")
     text = md.read_text()
     assert "Fitted STZ parameters" in text and "Does m track the contact anisotropy?" in text
-    assert html.read_text().count("data:image/png;base64,") == 7
-    # The Verdict opens with the table at a glance: one row per question, the answer, the number, what it rests on
-    verdict = text.split("## Verdict\n\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    assert html.read_text().count("data:image/png;base64,") == 8
+    # The Verdict opens with why STZ loses or wins against relax (one sentence, the decomposition table), then the
+    # table at a glance: one row per question, the answer, the number, what it rests on
+    blocks = text.split("## Verdict\n\n", 1)[1].split("\n## ", 1)[0].split("\n\n")
+    assert "ln MSE_STZ/MSE_relax" in blocks[0] and blocks[1].startswith("| why STZ's m loses")
+    assert "IN SAMPLE" in text.split("## DEM runs")[0]                # one replica: nothing is out of sample
+    verdict = next(b for b in blocks if b.startswith("| question |")).splitlines()
     assert verdict[0] == "| question | answer | number [95 % interval] | rests on |"
     questions = [row.split(" | ")[0].lstrip("| ") for row in verdict[2:]]
-    assert len(questions) == 6 and [q.split()[0] for q in questions[3:]] == ["which", "is", "STZ"], questions
+    assert len(questions) == 7 and [q.split()[0] for q in questions[4:]] == ["which", "is", "STZ"], questions
     assert all(row.count(" | ") == 3 for row in verdict[2:])
     for name in ("fig1_ring_omega", "fig2_displacement", "fig3_torque", "fig4_m_fabric", "fig5_error_cost",
-                 "fig6_stress", "fig7_stz_vs_ngf"):
+                 "fig6_stress", "fig7_stz_vs_ngf", "fig8_flip"):
         assert (tmp_path / "report" / "figures" / f"{name}.png").stat().st_size > 1000
         assert (tmp_path / "report" / "figures" / f"{name}.pdf").exists()
 
