@@ -65,7 +65,7 @@ def _rotation_at(disp, proto, steps, n_ring_keep):
     return np.column_stack([np.interp(steps, x, phi[c].to_numpy()) for c in phi.columns])
 
 
-def _torque_norm_at(torque, proto, steps) -> np.ndarray:
+def torque_norm_at(torque, proto, steps) -> np.ndarray:
     """T(t)/T_ss in the paper frame (prepared about -1, reversed -> +1) interpolated onto `steps`."""
     tq = torque.sort_values("step")
     t_ss = protocol.steady_torque_of(tq, proto)
@@ -115,7 +115,7 @@ def strain_drive(ra, variant: str = "number", tau_scale: float = 1.0) -> StrainD
     k = float(sl["k"]) if np.isfinite(sl.get("k", np.nan)) and sl.get("k", 0) >= 0.5 else None
     g = (stress_shape_measured(r, data.cell.r_in, k) if k is not None
          else np.asarray(stz.steady.stress_shape(r, p, data.cell)))
-    s = _torque_norm_at(ra.torque, proto, steps)[:, None] * s_in_ss * g[None]
+    s = torque_norm_at(ra.torque, proto, steps)[:, None] * s_in_ss * g[None]
     mu = float(values["mu_over_sf"])
     eps_pl = kinematic.plastic_strain(eps, s, mu)
     e_stz = sol.eps[i_af] - sol.eps[i_af[0]]

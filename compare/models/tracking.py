@@ -18,7 +18,7 @@ from scipy.optimize import minimize_scalar
 
 import stz
 from compare.models import fabric_to_m, kinematic
-from compare.models.strain_drive import strain_drive
+from compare.models.strain_drive import strain_drive, torque_norm_at
 from compare.models.stz_fit import FitData, make_params
 from compare.runs import protocol
 from compare.runs.tables import FABRIC_NAMES
@@ -88,9 +88,13 @@ def _pivot(df: pd.DataFrame, column: str, steps) -> np.ndarray:
     return df.pivot_table(index="step", columns="ring", values=column, dropna=False).reindex(steps).to_numpy()
 
 
-def local_strain_at(disp: pd.DataFrame | None, proto: protocol.Protocol, r, steps, keep=None) -> np.ndarray | None:
-    """Local shear strain since the reversal at `steps`, from the ring rotations phi of the displacement
-    table (measured from the reversal), interpolated in step onto the contact frames; keep: the rings used."""
+def local_strain_at(disp: pd.DataFrame | None, proto: protocol.Protocol, r, steps, keep=None, torque=None,
+                    plastic: tuple | None = None) -> np.ndarray | None:
+    """The relax null's clock at `steps`: the signed local strain since the reversal, from the ring rotations
+    phi of the displacement table (measured from the reversal) interpolated in step onto the contact frames;
+    keep: the rings used. With the torque table and plastic = (values, data, r_f) of the STZ fit, the clock is
+    the signed PLASTIC strain (``kinematic.relax_clock`` of eps - (s - s_ref)/(mu/s_f), s from the measured torque
+    times the fit's stress law, s_in,ss = 1/g(r_f)); else max(eps, 0) (``nulls.local_strain``)."""
     if disp is None or disp.empty:
         return None
     phi = proto.paper_frame(disp.pivot_table(index="step", columns="ring", values="phi"))
@@ -101,12 +105,22 @@ def local_strain_at(disp: pd.DataFrame | None, proto: protocol.Protocol, r, step
     ph = np.column_stack([np.interp(steps, phi.index.to_numpy(), phi[c].to_numpy()) for c in phi.columns])
     if not np.all(np.isfinite(ph)):
         return None
-    return nulls.local_strain(r, ph)
+    if torque is None or plastic is None or len(torque) == 0:
+        return nulls.local_strain(r, ph)
+    values, data, r_f = plastic
+    p = make_params(values, data)
+    g = np.asarray(stz.steady.stress_shape(np.asarray(r, float), p, data.cell))
+    s_in_ss = 1.0 / float(stz.steady.stress_shape(np.array([r_f]), p, data.cell)[0])   # s(r_f) = 1: the yield
+    step_rev = proto.phases[proto.i_rev]["step_start"]
+    tn = torque_norm_at(torque, proto, np.concatenate([[step_rev], np.asarray(steps, float)]))
+    s = tn[:, None] * s_in_ss * g[None]
+    eps = kinematic.local_strain_signed(r, ph)
+    return kinematic.relax_clock(kinematic.plastic_strain(eps, s[1:], float(values["mu_over_sf"]), s_ref=s[0]))
 
 
 def m_series(fabric: pd.DataFrame, values: dict, data: FitData, proto: protocol.Protocol, d: float, r_f: float,
              disp: pd.DataFrame | None = None, variant: str = "number", a_star_rule: str = "steady",
-             rtol: float = 1e-5) -> MSeries | None:
+             rtol: float = 1e-5, torque: pd.DataFrame | None = None) -> MSeries | None:
     """m_DEM = a_rt / a* against the model's m at the fabric's rings and frames (see the module docstring).
 
     a_star_rule "steady": a* scales the steady fabric before the reversal onto the model's m there;
@@ -141,7 +155,7 @@ def m_series(fabric: pd.DataFrame, values: dict, data: FitData, proto: protocol.
     m_ideal = fabric_to_m.m_steady(r, r_f, -1, data.cell, make_params(values, data))
     a_star_ideal = fabric_to_m.a_star_from_steady(a_ss, m_ideal)
     t_after = theta_acc[after[use]]
-    strain = local_strain_at(disp, proto, r, steps_all[after], keep)
+    strain = local_strain_at(disp, proto, r, steps_all[after], keep, torque, (values, data, r_f))
     return MSeries(variant=variant, a_star_rule=a_star_rule, a_star=a_star, a_star_ideal=a_star_ideal, r=r,
                    steps=steps_all[after], theta_acc=t_after, travel_d=(t_after - proto.t_rev) * data.cell.r_in / d,
                    m_dem=fabric_to_m.m_dem(a[after], a_star), m_model=sol.m[after[use]],
@@ -173,7 +187,7 @@ def m_tracking(ra) -> dict | None:
     values, data = ra.fit.values, ra.data
     series = {}
     for v in FABRIC_NAMES:
-        s = m_series(ra.fabric, values, data, ra.proto, d, ra.fit.r_f, ra.disp, variant=v)
+        s = m_series(ra.fabric, values, data, ra.proto, d, ra.fit.r_f, ra.disp, variant=v, torque=ra.torque)
         if s is not None:
             series[v] = s
     best = series.get(PRIMARY["variant"])
@@ -185,15 +199,10 @@ def m_tracking(ra) -> dict | None:
            "sign_change_dem_d": [sign_change_travel(best.travel_d, best.m_dem[:, j]) for j in range(best.r.size)],
            "sign_change_model_d": [sign_change_travel(best.travel_d, best.m_model[:, j])
                                    for j in range(best.r.size)]}
-    # the strain-driven view (kinematic STZ, relax on any strain, the flip test: compare.study.mverdict); its
-    # signed plastic strain is also the relax null's clock of the skill table (not the |increment| sum)
-    drive = strain_drive(ra, PRIMARY["variant"])
-    out["drive"] = drive
-    if drive is not None and drive.r.shape == best.r.shape and np.allclose(drive.r, best.r):
-        best.strain = kinematic.relax_clock(drive.eps_pl[1:])
-        out["clock"] = "signed plastic strain"
-    else:
-        out["clock"] = "signed total strain"
+    # the strain-driven view (kinematic STZ, relax on any strain, the flip test: compare.study.mverdict); the
+    # skill table's relax clock is the signed plastic strain too (local_strain_at with the torque)
+    out["drive"] = strain_drive(ra, PRIMARY["variant"])
+    out["clock"] = "signed plastic strain" if ra.torque is not None and len(ra.torque) else "signed total strain"
     out["lam_fabric"] = lambda_from_fabric(best, values, data)
     out["m_model_lam_fabric"] = model_m({**values, "lam": out["lam_fabric"]}, data, best.theta_acc, best.r)
     theta_acc_dense = ra.proto.t_rev + np.linspace(0, best.theta_acc.max() - ra.proto.t_rev, 200)

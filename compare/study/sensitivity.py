@@ -110,13 +110,14 @@ def series_for(ra, v: Variation, memo: dict | None = None) -> tracking.MSeries |
     fabric, disp = _tables_for(ra, v.n_rings, v.exclude_wall, memo)
     d = ra.d_mean
     s = tracking.m_series(fabric, ra.fit.values, ra.data, ra.proto, d, ra.fit.r_f, disp, variant=v.variant,
-                          a_star_rule=v.a_star_rule)
+                          a_star_rule=v.a_star_rule, torque=ra.torque)
     if s is not None and s.strain is None and disp is not None and not disp.empty:
         # m_series gives no strain when it dropped an empty ring; the relax null's clock still exists on
         # the rings kept (their ring rotations, radial derivative over the remaining radii)
         sub = disp[np.isclose(disp["r_mid"].to_numpy()[:, None], s.r[None]).any(axis=1)]
         if sub["ring"].nunique() == s.r.size >= 3:
-            s.strain = tracking.local_strain_at(sub, ra.proto, s.r, s.steps)
+            s.strain = tracking.local_strain_at(sub, ra.proto, s.r, s.steps, torque=ra.torque,
+                                                plastic=(ra.fit.values, ra.data, ra.fit.r_f))
     return s
 
 
