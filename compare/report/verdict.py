@@ -188,8 +188,8 @@ def _section_why(doc: Doc, g, figs: dict):
     mv = g.mverdict
     if mv is None:
         return
+    doc.table(WHY_HEADER, why_rows(mv))                      # first on the page: the decomposition at a glance
     doc.p(f"{g.label}: {mverdict.why_sentence(mv)}")
-    doc.table(WHY_HEADER, why_rows(mv))
     doc.p(mflip.flip_sentence(mv.flip))
     p = mv.params
     doc.p(f"What this rests on: {mv.n_rep} replicas x {int(np.mean(mv.n_frames))} frames x {mv.n_rings} rings "

@@ -41,7 +41,7 @@ def test_report_files(smoke_run, tmp_path):
     # The Verdict opens with why STZ loses or wins against relax (one sentence, the decomposition table), then the
     # table at a glance: one row per question, the answer, the number, what it rests on
     blocks = text.split("## Verdict\n\n", 1)[1].split("\n## ", 1)[0].split("\n\n")
-    assert "ln MSE_STZ/MSE_relax" in blocks[0] and blocks[1].startswith("| why STZ's m loses")
+    assert blocks[0].startswith("| why STZ's m loses") and "ln MSE_STZ/MSE_relax" in blocks[1]
     assert "IN SAMPLE" in text.split("## DEM runs")[0]                # one replica: nothing is out of sample
     verdict = next(b for b in blocks if b.startswith("| question |")).splitlines()
     assert verdict[0] == "| question | answer | number [95 % interval] | rests on |"

@@ -60,7 +60,7 @@ def test_the_html_report_loads_every_image_without_errors_and_opens_with_the_ver
     print(f"browser: console messages {console or 'none'}; page errors {errors or 'none'}")
     print(f"browser: after <h1>{facts['h1']}</h1> comes <{facts['next_tag']}> {facts['next_text']!r}; the Verdict "
           f"section opens with <{facts['verdict_first_tag']}> {facts['verdict_first_text']!r}")
-    assert len(imgs) == 7, f"expected the report's 7 figures, the page has {len(imgs)} images"
+    assert len(imgs) == 8, f"expected the report's 8 figures, the page has {len(imgs)} images"
     assert all(i["complete"] and i["width"] > 0 for i in imgs), f"images that did not load: {imgs}"
     assert not [m for m in console if m.startswith("error")], f"console errors: {console}"
     assert not errors, f"page errors: {errors}"
