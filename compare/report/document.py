@@ -17,6 +17,7 @@ from compare.report.sections_models import (
     section_error_cost,
     section_m_fabric,
     section_models,
+    section_slip,
     section_stages,
     section_stress_law,
 )
@@ -39,7 +40,7 @@ def write(out_dir: Path, name: str, groups, figs: dict, solver_tab, dem_tab, sta
           "95 % interval across them, unless it says otherwise.")
     section_dem_runs(doc, inputs)
     section_cell(doc, inputs, out_dir)        # the cell's own checks: stresses that close, P(z), stops, lid
-    for section in (section_fit, section_observations, section_m_fabric,
+    for section in (section_fit, section_observations, section_m_fabric, section_slip,
                     section_stress_law, section_models, section_convergence, section_error_cost, section_stages):
         section(doc, inputs)
 
