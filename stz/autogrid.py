@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 import warnings
 
+import numpy as np
+
 from . import solver as _s
 from . import steady
 
@@ -17,21 +19,30 @@ LOOSE = 30.0          # the grid comparisons run at this many times the nominal 
 LOOSE_CAP = 5e-5      # ... but not looser than this
 BETA = 0.9            # global time error ~ itol^beta: 0.88-0.91 on four cases for 1e-6 <= rtol <= 1e-4 (1.07 at
 BETA_MIN = 0.7        # gamma = 1e6); a solve measures it and uses the smaller of the two, not below BETA_MIN
-Q_MAX = 8             # most Gauss-Lobatto nodes per panel
+Q_LADDER = 7          # Gauss-Lobatto nodes per panel of the refined rungs
+LADDER_ITOL = 1e-3    # the ladder's common step sequence: the coarsest rung at this local tolerance
+RHO_MIN, RHO_MAX = 0.1, 0.8   # the rung-to-rung error ratio assumed is within these
+CORR_NOISE = 0.05     # the rung difference's own error, as a share of it (measured 0.1-0.5 % at itol 1e-3)
+PROBE_RADII = 7       # the time probe reports at most this many output radii
+N_TIME_MAX = 4        # probe solves at itol_l, itol_l / TIME_RATIO, ... (at most)
+TIME_RATIO = 10.0
+ITOL_CAP = 3.0        # the final local tolerance: at most this many times the nominal (= itol_l / 10) ...
+TRANSFER = 3.0        # ... and above the nominal only with this margin on the probe's time error
 
 
 N_BASE = 8             # the rungs refine the panels of the Simpson grid of this many intervals
 
 
 def ladder():
-    """The candidate grids (refine, order), coarse to fine: the base grid's panels with 3 (Simpson) to
-    Q_MAX Gauss-Lobatto nodes, then twice, four times ... its panels with 6 to Q_MAX nodes (fewer would
-    not be finer than the rung before).  Every rung refines every piece between cuts, and the error falls
-    about geometrically along it."""
+    """The candidate grids (refine, order), coarse to fine: the base grid's panels with 3 (Simpson), 4, 5
+    and 7 Gauss-Lobatto nodes, then twice, four times ... its panels with 7 nodes.  Every rung refines
+    every piece between cuts and cuts the error by 2-25 (docs/solver.md).  Orders 6 and 8 are left out:
+    with the knee of C at r_f they often gain almost nothing over 5 and 7 (1/r, 7 radii: 5.6e-6 -> 4.6e-6,
+    3.9e-7 -> 3.4e-7), and a weak rung makes the next difference, and so the error estimate, too small."""
+    yield from ((1, 3), (1, 4), (1, 5))
     refine = 1
     while True:
-        for q in range(3 if refine == 1 else 6, Q_MAX + 1):
-            yield refine, q
+        yield refine, Q_LADDER
         refine *= 2
 
 
@@ -59,74 +70,101 @@ class _Rungs:
 
 
 def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, warn):
-    """The automatic grid: the returned solution is one solve on the grid and at the time tolerance chosen
-    by two measurements.
+    """The automatic grid: one solve on a grid and at a time tolerance chosen by two measurements, plus the
+    spatial correction measured by the first.
 
-    1. Space: the rungs of ``ladder`` (Gauss-Lobatto panels between the output radii, the steady yield
-       radius r_f and the edge of the sub-yield transition r_f (1 + 4 / (k sqrt(zeta))), k the local
-       exponent of the stress law) are solved in turn at a loose time tolerance.  The step sequence hardly
-       depends on the grid (measured: the same number of steps, and grid differences equal to 3 digits for
-       rtol from 1e-4 to 1e-9), so the difference d of two rungs is their spatial difference, not a time
-       error.  With the rung-to-rung ratio rho of the errors (observed from two differences; 1/2 before)
-       the coarser rung's error is d / (1 - rho) (rho within [0.02, 0.8]); the first rung within
-       SPACE_SHARE rtol is taken (never one predicted but not compared: the ratio is erratic at times,
-       e.g. 0.03 then 0.66 on the paper case with a reversal).
-    2. Time: the coarsest grid again at 1/5 and 1/25 of the loose tolerance; the global time error grows
-       as itol^beta (``_time_tolerance``), which gives the tolerance whose time error fills the rest of
-       (SPACE_SHARE + TIME_SHARE) rtol, but at most the nominal 0.5 rtol.
-    3. One solve on that grid at that tolerance; info["err_space"], info["err_time"] are the estimates.
+    1. Space (``_ladder``): the rungs of ``ladder`` (Gauss-Lobatto panels between the output radii, the
+       steady yield radius r_f and the edge of the sub-yield transition) on ONE step sequence, so that
+       the difference of two rungs is their spatial difference alone.  It stops at the first rung J whose
+       estimated error is within SPACE_SHARE rtol, less the correction's own error.
+    2. Time: ``_time_tolerance`` on a small probe grid (at most PROBE_RADII of the output radii).
+    3. One solve on rung i at that tolerance, corrected by the difference of the finest rung J and rung i
+       on the common step sequence (a two-grid defect correction: the spatial error left is rung J's, plus
+       the difference's own time error, a fraction of a per cent of it).  info["err_space"],
+       info["err_time"] are the estimates; sol.grid is rung J (the grid to hold for the same spatial error).
     """
     itol_n = _s._ITOL * rtol
-    itol_l = max(itol_n, min(LOOSE * itol_n, LOOSE_CAP))
     r_f, width = _zones(p, cell)
     rad = tuple(radii.tolist())
     law = _s._law_only(p)
-    target = SPACE_SHARE * rtol
 
     def spec(rung, err=math.nan):
         return _s.GridSpec(N_BASE, r_f, width, err_space=err, order=rung[1], refine=rung[0])
 
-    def size(rung):
-        return _s._layout(law, cell, rad, spec(rung))[0].n
+    def on(rung, itol, **kw):
+        return _s._solve_on(p, cell, m0, seg, tau, radii, spec(rung), itol, max_steps, **kw)
 
-    def loose(rung):
-        return _s._solve_on(p, cell, m0, seg, tau, radii, spec(rung), itol_l, max_steps)
-
-    rungs = _Rungs(max_intervals, size)
-    levels = [(0, loose(rungs[0]))]            # (index in rungs, loose solution)
-    chosen, e_star, met, rho, e_coarse = None, math.nan, True, 0.5, math.nan
-    d_prev = None
-    j = 1
-    while rungs.has(j):
-        s = loose(rungs[j])
-        d = _s.difference(levels[-1][1], s)
-        levels.append((j, s))
-        if d == 0.0:                               # no spatial error at all (e.g. no plastic flow)
-            chosen, e_star = rungs[j - 1], 0.0
-            break
-        if d_prev is not None:
-            rho = min(0.8, max(0.02, d / d_prev))
-        e_coarse = d / (1.0 - rho)
-        if e_coarse <= target:
-            chosen, e_star = rungs[j - 1], e_coarse
-            break
-        d_prev = d
-        j += 1   # (skipping rungs on the observed ratio was tried: the ratio is too erratic, it cost more)
-    if chosen is None:
-        chosen, met = rungs[levels[-1][0]], False
-        e_star = rho * e_coarse if len(levels) > 1 else math.nan
-    err_time, itol = _time_tolerance(p, cell, m0, seg, tau, radii, spec(rungs[0]), levels[0][1], itol_l, rtol,
+    rungs = _Rungs(max_intervals, lambda rung: _s._layout(law, cell, rad, spec(rung))[0].n)
+    levels, i, e_star, met = _ladder(on, rungs, max(itol_n, LADDER_ITOL), SPACE_SHARE * rtol, max_steps)
+    err_time, itol = _time_tolerance(p, cell, m0, seg, tau, radii, (r_f, width), rtol,
                                      e_star if math.isfinite(e_star) else 0.0, max_steps)
-    sol = _s._solve_on(p, cell, m0, seg, tau, radii, spec(chosen), itol, max_steps)
+    sol = on(rungs[i], itol)
+    fine = i + 1 < len(levels)
+    if fine:
+        _correct(sol, levels[-1], levels[i])
     met = met and e_star + err_time <= rtol
-    sol.grid = spec(chosen, e_star)
+    held = rungs[len(levels) - 1]
+    sol.grid = spec(held, e_star)
     sol.info = {"rtol": rtol, "n_intervals": sol.n_grid - 1, "grid": "auto", "err_space": e_star,
-                "err_time": err_time, "rtol_met": met, "method": "rodas4", "order": chosen[1]}
+                "err_time": err_time, "rtol_met": met, "method": "rodas4", "order": rungs[i][1],
+                "corrected_by": held if fine else None}
     if not met and warn:
         warnings.warn(f"stz.solve could not meet rtol={rtol:g}: estimated spatial error {e_star:.2g} on "
-                      f"{sol.n_grid - 1} intervals of order {chosen[1]} (max_intervals={max_intervals}), time error "
-                      f"{err_time:.2g}", _s.SpaceToleranceWarning, stacklevel=4)
+                      f"{sol.n_grid - 1} intervals of order {rungs[i][1]} (max_intervals={max_intervals}), time "
+                      f"error {err_time:.2g}", _s.SpaceToleranceWarning, stacklevel=4)
     return sol
+
+
+def _ladder(on, rungs, itol_ladder, target, max_steps):
+    """(solutions of the rungs on the common step sequence, index i of the rung to solve, estimated spatial
+    error after the correction by the finest rung solved, met).
+
+    The coarsest rung is solved at the loose tolerance itol_ladder and its step sequence replayed on the
+    others (``stz.rodas_jit._segment``): on a common sequence the time error is (nearly) the same on every
+    rung, so the difference d of two rungs is their spatial difference, to 0.5 % at itol 1e-3 (docs/solver.md).
+    With the rung-to-rung ratio rho of the differences (the larger of the last two, 1/2 before there are
+    two; within [RHO_MIN, RHO_MAX]) the finest rung J's error is e_J = rho d / (1 - rho).  The ladder stops
+    once e_J + CORR_NOISE d <= target; then i is the coarsest rung with e_J + CORR_NOISE d(i, J) <= target
+    (CORR_NOISE d for the difference's own error).
+    """
+    first = on(rungs[0], itol_ladder, record=max_steps)
+    steps = first.steps
+    levels = [first]
+    ratios, d_prev, e_fine, split = [0.5], None, math.nan, False
+    j = 1
+    while rungs.has(j):
+        s = on(rungs[j], itol_ladder, replay=steps, record=max_steps)
+        if s.steps.shape[1] != steps.shape[1]:
+            # the finer rung had to split steps (a node's fast mode): the rungs on its sequence
+            steps, split = s.steps, True
+            levels = [on(rungs[k], itol_ladder, replay=steps) for k in range(j)]
+        d = _s.difference(levels[-1], s)
+        levels.append(s)
+        if d == 0.0:                               # no spatial error at all (e.g. no plastic flow)
+            return levels, j - 1, 0.0, True
+        if d_prev is not None:
+            ratios.append(d / d_prev)
+        rho = min(RHO_MAX, max(RHO_MIN, max(ratios[-2:])))
+        e_fine = d * rho / (1.0 - rho)
+        if split and d / (1.0 - rho) <= target:
+            # steps split: the rung differences carry more of the loose time error (1/r, gamma = 1e6: 60 %
+            # of the difference) -- no correction; rung j - 1 within target on its own
+            return levels[:j], j - 1, d / (1.0 - rho), True
+        if not split and e_fine + CORR_NOISE * d <= target:
+            i = j - 1
+            while i > 0 and e_fine + CORR_NOISE * _s.difference(levels[i - 1], s) <= target:
+                i -= 1
+            return levels, i, e_fine + CORR_NOISE * _s.difference(levels[i], s), True
+        d_prev = d
+        j += 1
+    return levels, max(0, len(levels) - 2), e_fine, False
+
+
+def _correct(sol, fine, coarse):
+    """sol + (fine - coarse) in every output field (m kept within [-1, 1], where the exact flow keeps it)."""
+    for name in ("s_in", "eps", "m", "s", "phi", "u"):
+        setattr(sol, name, getattr(sol, name) + (getattr(fine, name) - getattr(coarse, name)))
+    np.clip(sol.m, -1.0, 1.0, out=sol.m)
 
 
 def _zones(p, cell):
@@ -142,19 +180,46 @@ def _zones(p, cell):
     return r_f, max(width / max(k, 0.5), 0.005)
 
 
-def _time_tolerance(p, cell, m0, seg, tau, radii, spec0, loose0, itol_l, rtol, e_space, max_steps):
-    """(estimated time error, local tolerance) of the final solve, from the coarsest grid at itol_l,
-    itol_l / 5 and itol_l / 25 (the time error hardly depends on the grid).  With e_t(itol) = c itol^beta,
-    e_t(itol) - e_t(itol / 5) = c itol^beta (1 - 5^-beta): each of the two differences gives c; the larger
-    is used, with beta = min(BETA, the measured one): a measured beta above BETA (the two differences are
-    small and noisy) once let a table-law solve miss rtol by 20 %."""
-    mid = _s._solve_on(p, cell, m0, seg, tau, radii, spec0, itol_l / 5.0, max_steps)
-    tight = _s._solve_on(p, cell, m0, seg, tau, radii, spec0, itol_l / 25.0, max_steps)
-    d1, d2 = _s.difference(loose0, mid), _s.difference(mid, tight)
-    beta = BETA if not (d1 > 0 and d2 > 0) else min(BETA, max(BETA_MIN, math.log(d1 / d2) / math.log(5.0)))
-    c = max(d1 / itol_l ** beta, d2 / (itol_l / 5.0) ** beta) / (1.0 - 5.0 ** -beta)
+def probe_radii(radii):
+    """The time probe's output radii: at most PROBE_RADII of them, evenly spread, the ends included."""
+    r = np.unique(radii)
+    if r.size <= PROBE_RADII:
+        return r
+    return r[np.unique(np.round(np.linspace(0, r.size - 1, PROBE_RADII)).astype(int))]
+
+
+def _time_tolerance(p, cell, m0, seg, tau, radii, zones, rtol, e_space, max_steps):
+    """(estimated time error, local tolerance) of the final solve, from the probe grid (the Simpson base
+    grid on ``probe_radii``; the time error hardly depends on the grid) at itol_l and itol_l / TIME_RATIO,
+    and again at TIME_RATIO times tighter while the tolerance found is far below the tightest measured
+    (stiff cases such as gamma = 1e6: no long extrapolation).  With e_t(itol) = c itol^beta,
+    e_t(itol) - e_t(itol / q) = c itol^beta (1 - q^-beta): the last two differences give c; the larger is
+    used, with beta = min(BETA, the measured one) when two are measured (a measured beta above BETA, from
+    two small and noisy differences, once let a table-law solve miss rtol by 20 %)."""
+    itol_n = _s._ITOL * rtol
+    itol_l = max(itol_n, min(LOOSE * itol_n, LOOSE_CAP))
+    pr = probe_radii(radii)
+    spec0 = _s.GridSpec(N_BASE, *zones, order=3, refine=1)
+    q = TIME_RATIO
+    tols = [itol_l, itol_l / q]
+    sols = [_s._solve_on(p, cell, m0, seg, tau, pr, spec0, t, max_steps) for t in tols]
     t_target = max(TIME_SHARE * rtol, (SPACE_SHARE + TIME_SHARE) * rtol - e_space)
-    # at most the nominal tolerance: the time error transfers from the coarsest grid to a finer one only
-    # within a factor ~3 (lambda = 1e-4: 3e-7 on 13 nodes, 1e-6 on 17 at the loose tolerance)
-    itol = _s._ITOL * rtol if c == 0.0 else min(_s._ITOL * rtol, max((t_target / c) ** (1.0 / beta), 1e-15))
-    return c * itol ** beta, itol
+    while True:
+        last = sols[-3:]
+        d = [_s.difference(a, b) for a, b in zip(last[:-1], last[1:])]
+        beta = BETA
+        if len(d) > 1 and d[0] > 0 and d[1] > 0:
+            beta = min(BETA, max(BETA_MIN, math.log(d[0] / d[1]) / math.log(q)))
+        c = max(dk / t ** beta for dk, t in zip(d, tols[-3:])) / (1.0 - q ** -beta)
+        if c == 0.0:
+            return 0.0, itol_n
+        # the time error transfers from the probe to a finer grid only within a factor ~3 (lambda = 1e-4:
+        # 3e-7 on 13 nodes, 1e-6 on 17 at the loose tolerance; k = 3, zeta = 1: 1.0e-6 on 13, 1.6e-6 on 289
+        # at 3e-6): above the nominal tolerance only with that margin, and within the probe's measured range
+        itol_fill = max((t_target / c) ** (1.0 / beta), 1e-15)
+        itol_safe = min((t_target / (TRANSFER * c)) ** (1.0 / beta), ITOL_CAP * itol_n)
+        itol = min(itol_fill, max(itol_n, itol_safe))
+        if itol >= tols[-1] / q or len(tols) >= N_TIME_MAX:
+            return c * itol ** beta, itol
+        tols.append(tols[-1] / q)
+        sols.append(_s._solve_on(p, cell, m0, seg, tau, pr, spec0, tols[-1], max_steps))

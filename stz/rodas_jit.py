@@ -76,6 +76,9 @@ MAX_STEPS = 1          # more than max_steps steps (at the start of a step)
 NONFINITE_RHS = 2      # non-finite right-hand side at an accepted state
 STEP_TOO_SMALL = 3     # step size below 1e-13 of the segment length after a rejection
 MAX_STEPS_REJECT = 4   # max_steps reached while rejecting
+# a replayed step (another grid's step sequence, stz.autogrid's ladder) is kept up to this error: the step
+# sequence is then the same on every rung, so that rung differences carry no step-control noise
+REPLAY_ACCEPT = 9.0   # (below the 10 by which _m_rule rejects)
 
 # rate constants, packed in a float64 array (kept in this order by rate_constants())
 _RC_INF, _RC_ZETA, _RC_A1, _RC_C1, _RC_LCA, _RC_CSL, _RC_KAPPA = range(7)
@@ -508,11 +511,15 @@ def _fail(info, status, n_steps, n_rej, t, err, h):
 @njit(cache=True, error_model="numpy")
 def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
              n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, info,
-             coef, flag, n_unit, tcheb):
+             coef, flag, n_unit, tcheb, t_rep, rec):
     """Integrate one drive segment of sign d over tau in [0, length] from state y (updated in place).
 
     Dense output at t_out (sorted, in [0, length]) into out[j_out + j].
     info <- [status, n_steps, n_rejected, tau at failure, error at failure, step at failure].
+    t_rep (sorted step ends in (0, length], size 0: none): replay that step sequence -- each step lands on
+    the next t_rep, accepted up to REPLAY_ACCEPT x the tolerance; a step the rules reject is split by the
+    step control until it lands.  rec: the accepted step ends are written to it (as many as fit).
+    Returns the number of step ends recorded.
     """
     nn = 2 * n + 1
     n_t = t_out.size
@@ -529,7 +536,7 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
             for c in range(nn):
                 out[j_out + jo, c] = y[c]
             jo += 1
-        return
+        return 0
     Kst = work[0:6]
     f0 = work[6]
     f = work[7]
@@ -559,10 +566,15 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
     erracc = 1.0
     reject = False
     m_lim = 1.0 + m_slack
+    replay = t_rep.size > 0
+    accept = REPLAY_ACCEPT if replay else 1.0
+    kr = 0            # next replayed step end
+    split = False     # the replayed step is being split
+    n_rec = 0
     while True:
         if n_steps >= max_steps:
             _fail(info, MAX_STEPS, n_steps, n_rej, t, 0.0, h)
-            return
+            return n_rec
         Jss = _rhs_jac(y, d, n, g, wr2K, K, gl, gamma_, rc, f0, Jes, Jem, Jms, Jmm, Jsm, dm,
                        coef, flag, n_unit, tcheb)
         fs = 0.0
@@ -570,13 +582,22 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
             fs += f0[c]
         if not math.isfinite(fs):
             _fail(info, NONFINITE_RHS, n_steps, n_rej, t, 0.0, h)
-            return
+            return n_rec
+        stop = length
+        if replay:
+            stop = t_rep[kr] if kr < t_rep.size else length
+            h = min(h, stop - t) if split else stop - t
         h_unst, watch = _unstable_mode_limit(n, dm, Jmm)
         h = min(h, h_unst)
         last = False
+        land = False
         if t + h >= length * (1.0 - 1e-13):
             h = length - t
             last = True
+            land = True
+        elif replay and t + h >= stop - 1e-13 * length:
+            h = stop - t
+            land = True
         while True:
             err = np.inf
             m_over = False
@@ -590,20 +611,21 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
             n_steps += 1
             fac_h = _step_factor(err)
             hnew = h / fac_h
-            if err <= 1.0:
+            if err <= accept:
                 break
             if h_force >= 0.0:
                 hnew = min(hnew, h_force)
             n_rej += 1
             reject = True
             last = False
+            land = False
             h = hnew
             if h < hmin:
                 _fail(info, STEP_TOO_SMALL, n_steps, n_rej, t, err, h)
-                return
+                return n_rec
             if n_steps >= max_steps:
                 _fail(info, MAX_STEPS_REJECT, n_steps, n_rej, t, err, h)
-                return
+                return n_rec
         hnew = h / _gustafsson(fac_h, h, err, hacc, erracc)
         hacc = h
         erracc = max(1e-2, err)
@@ -612,11 +634,18 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
             for i in range(n):
                 v = ynew[1 + n + i]
                 ynew[1 + n + i] = min(max(v, -1.0), 1.0)
-        t_new = length if last else t + h
+        t_new = length if last else (stop if land else t + h)
         jo = _dense_output(t, h, t_new, last, y, ynew, Kst, D, c23, t_out, jo, out, j_out, nn)
         for c in range(nn):
             y[c] = ynew[c]
         t = t_new
+        if n_rec < rec.size:
+            rec[n_rec] = t_new
+            n_rec += 1
+        if replay:
+            split = not land
+            if land:
+                kr += 1
         if last:
             break
         if reject:
@@ -625,6 +654,7 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
         h = hnew
     info[1] = n_steps
     info[2] = n_rej
+    return n_rec
 
 
 # scal layout of solve_kernel (kept in this order by stz.solver)
@@ -632,7 +662,7 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
 
 
 @njit(cache=True, error_model="numpy")
-def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr, A, Cc, D):
+def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr, A, Cc, D, rep, n_rec):
     """One whole solve in one call (the dispatcher's per-argument cost is ~1 us: few, packed arguments).
 
     y0: initial state; seg: signed segment rotations (0 for a stop); tau: output points (sorted);
@@ -641,7 +671,10 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
     break index of each output radius; tail: the grid's Simpson tails; outr (2, n_r): elastic phi per unit
     s_in, and the output radii; A, Cc, D: RODAS4's coefficients (coefficients(); arguments, not globals,
     so that numba's cache never holds stale constants).
-    Returns (res, info): res (n_tau, 3 + 5 n_r) = [segment, theta, s_in, eps, m, s, phi, u blocks];
+    rep (2, K): a step sequence to replay (``_segment``), [segment index, step end within it] (K = 0: the
+    step control's own); n_rec: how many accepted step ends to record, in the same layout.
+    Returns (res, info, rec): rec (2, <= n_rec) the recorded step ends;
+    res (n_tau, 3 + 5 n_r) = [segment, theta, s_in, eps, m, s, phi, u blocks];
     info = [status, n_steps, n_rejected, failing segment, tau at failure, error at failure, 1 if every state
     is finite, step size at failure].
     """
@@ -699,6 +732,9 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
     y = y0.copy()
     n_steps = 0
     n_rej = 0
+    rec = np.empty((2, n_rec))
+    n_done = 0
+    k_rep = 0
     for i in range(n_seg):
         lo = tau_edges[i]
         hi = tau_edges[i + 1]
@@ -720,9 +756,18 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
         t_rel = np.empty(j1 - j0)
         for j in range(j0, j1):
             t_rel[j - j0] = tau[j] - lo
-        _segment(y, drive[i], L, t_rel, states, j0, itol, atol, max_steps, m_slack,
-                 n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, sinfo,
-                 coef, flag, n_unit, tcheb)
+        while k_rep < rep.shape[1] and rep[0, k_rep] < i:
+            k_rep += 1
+        k_end = k_rep
+        while k_end < rep.shape[1] and rep[0, k_end] == i:
+            k_end += 1
+        got = _segment(y, drive[i], L, t_rel, states, j0, itol, atol, max_steps, m_slack,
+                       n, g, lng, wr2K, gnl, K, gl, gamma_, inv_lam, lam, rc, A, Cc, D, work, sinfo,
+                       coef, flag, n_unit, tcheb, rep[1, k_rep:k_end], rec[1, n_done:])
+        for k in range(n_done, n_done + got):
+            rec[0, k] = i
+        n_done += got
+        k_rep = k_end
         n_steps += int(sinfo[1])
         n_rej += int(sinfo[2])
         if sinfo[0] != OK:
@@ -743,7 +788,7 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
     n_r = outsel.shape[1]
     res = np.zeros((n_tau, 3 + 5 * n_r))
     if info[0] != OK:
-        return res, info
+        return res, info, rec[:, :n_done]
     finite = True
     er = np.empty(n)
     # phi at cut b = 2 sum over the Simpson pieces p >= b of int_piece eps/r (+ elastic part): the piece
@@ -783,7 +828,7 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
             res[j, 3 + 3 * n_r + k] = ph                   # phi
             res[j, 3 + 4 * n_r + k] = ph * outr[1, k]      # u
     info[6] = 1.0 if finite else 0.0
-    return res, info
+    return res, info, rec[:, :n_done]
 
 
 def coefficients():

@@ -55,6 +55,7 @@ class Solution:
     n_rejected: int = 0
     grid: "GridSpec | None" = None
     info: dict = field(default_factory=dict)
+    steps: "np.ndarray | None" = None   # (2, K) accepted step ends [segment, tau within it], if recorded
 
 
 @dataclass(frozen=True)
@@ -356,9 +357,14 @@ def _law_params(law, k, table_r, table_g) -> Params:
     return Params(stress_law=law, k=k, table_r=table_r, table_g=table_g)
 
 
+_NO_STEPS = np.zeros((2, 0))
+
+
 def _solve_on(p: Params, cell: CouetteCell, m0, seg, tau, radii, spec: GridSpec, itol: float,
-              max_steps: int) -> Solution:
-    """One solve on a fixed grid with the local time tolerance itol."""
+              max_steps: int, replay: np.ndarray = _NO_STEPS, record: int = 0) -> Solution:
+    """One solve on a fixed grid with the local time tolerance itol.  ``replay``: a step sequence to
+    follow (another solve's ``steps``); ``record`` > 0: keep up to that many accepted step ends in
+    ``sol.steps`` (``stz.rodas_jit.solve_kernel``)."""
     tcheb, rk = _constants()
     grid, nodes, outsel, el1, rad, k_per_mu = _layout(_law_only(p), cell, tuple(radii.tolist()), spec)
     n = grid.n
@@ -374,8 +380,8 @@ def _solve_on(p: Params, cell: CouetteCell, m0, seg, tau, radii, spec: GridSpec,
     outr = np.empty((2, rad.size))
     outr[0] = el1 / p.mu_over_sf
     outr[1] = rad
-    res, kinfo = _rj.solve_kernel(y0, seg, tau, nodes, scal, _rate_constants(rt), coef, flag,
-                                  tcheb, outsel, grid.tail, outr, *rk)
+    res, kinfo, steps = _rj.solve_kernel(y0, seg, tau, nodes, scal, _rate_constants(rt), coef, flag,
+                                         tcheb, outsel, grid.tail, outr, *rk, replay, int(record))
     status = int(kinfo[0])
     if status != _rj.OK:
         i = int(kinfo[3])
@@ -395,9 +401,12 @@ def _solve_on(p: Params, cell: CouetteCell, m0, seg, tau, radii, spec: GridSpec,
         raise SolverError("non-finite state in the output")
     nr = rad.size
     b = [res[:, 3 + k * nr: 3 + (k + 1) * nr] for k in range(5)]
-    return Solution(tau=tau, theta=res[:, 1], radii=radii, s_in=res[:, 2], eps=b[0], m=b[1], s=b[2], phi=b[3],
-                    u=b[4], segment=res[:, 0].astype(int), n_grid=n, n_steps=int(kinfo[1]),
-                    n_rejected=int(kinfo[2]), grid=spec)
+    sol = Solution(tau=tau, theta=res[:, 1], radii=radii, s_in=res[:, 2], eps=b[0], m=b[1], s=b[2], phi=b[3],
+                   u=b[4], segment=res[:, 0].astype(int), n_grid=n, n_steps=int(kinfo[1]),
+                   n_rejected=int(kinfo[2]), grid=spec)
+    if record:
+        sol.steps = np.ascontiguousarray(steps)
+    return sol
 
 
 @lru_cache(maxsize=64)
