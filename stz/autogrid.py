@@ -26,7 +26,7 @@ CORR_NOISE = 0.05     # the rung difference's own error, as a share of it (measu
 PROBE_RADII = 7       # the time probe reports at most this many output radii
 N_TIME_MAX = 4        # probe solves at itol_l, itol_l / TIME_RATIO, ... (at most)
 TIME_RATIO = 10.0
-ITOL_CAP = 3.0        # the final local tolerance: at most this many times the nominal (= itol_l / 10) ...
+ITOL_CAP = 30.0       # the final local tolerance: at most this many times the nominal (= itol_l) ...
 TRANSFER = 3.0        # ... and above the nominal only with this margin on the probe's time error
 
 

@@ -68,7 +68,10 @@ def test_default_solve_meets_rtol_against_converged_reference(reference, rtol):
     # the automatic grid aims at 0.35 rtol in space and fills the rest of 0.7 rtol in time
     assert sol.info["err_space"] <= 0.35 * rtol and sol.info["err_space"] + sol.info["err_time"] <= 0.71 * rtol
     assert max(es, eu, em) <= 3 * (sol.info["err_space"] + sol.info["err_time"])
-    assert sol.info["n_intervals"] == sol.n_grid - 1 and sol.grid.order == sol.info["order"]
+    assert sol.info["n_intervals"] == sol.n_grid - 1
+    # the grid to hold is the rung whose spatial error the (corrected) answer has
+    held = sol.info["corrected_by"]
+    assert held is None or (sol.grid.refine, sol.grid.order) == held
 
 
 def test_fixed_grid_at_fit_grade():
