@@ -40,13 +40,14 @@ def reference(p, m0, segments, n_auto=None):
                      grid=GridSpec(autogrid.N_BASE, r_f, width, order=8, refine=8))
 
 
-# The 5 of 48 cases where the default call is more than 10x more accurate than asked (0.05-0.08 rtol), and
-# why (docs/solver.md): zeta = 1e4: the knee of C is sharp, the ladder's error ratio is erratic and its spatial
-# estimate conservative (0.12-0.32 rtol estimated); lambda = 1e-4: the time error of the coarsest grid does
-# not carry over to finer ones (3x off), so the final time tolerance is capped at the nominal 0.5 rtol, far
-# tighter than this case needs.
-OVER_ACCURATE = {("1/r", "zeta=10000"), ("1/r", "lam=0.0001"), ("1/r2", "lam=0.0001"), ("k=3", "zeta=10000"),
-                 ("table r^-6", "zeta=10000")}
+# The 7 of 48 cases where the default call is more than 10x more accurate than asked (0.05-0.09 rtol), and
+# why (docs/solver.md): the refined rungs of the ladder gain 10-60x each (there is no rung between), so the
+# corrected spatial error can land far below its 0.35 rtol share; and these cases' time error is small
+# (~0.01 per unit of local tolerance at zeta = 1e4 and on the r^-6 table), so even the loosest final time
+# tolerance allowed (the probe's itol_l, 30x the nominal) does not fill the time share.
+OVER_ACCURATE = {("1/r", "zeta 1e4, gamma 1e5, lambda 0.01"), ("1/r2", "zeta 1e4, gamma 1e5, lambda 0.01"),
+                 ("k=3", "zeta 1e4, gamma 1e5, lambda 0.01"), ("k=3", "zeta=10000"), ("table r^-6", "zeta=10000"),
+                 ("table r^-6", "paper, one segment"), ("table r^-6", "paper, m0 = +1, negative drive, stop, reversal")}
 
 
 @pytest.mark.parametrize("law,name,kw,m0,segments", CASES, ids=[f"{c[0]}: {c[1]}" for c in CASES])
@@ -60,7 +61,7 @@ def test_default_settings_meet_rtol(law, name, kw, m0, segments):
     # exceptions within [0.03, 1])
     assert err >= (0.03e-6 if (law, name) in OVER_ACCURATE else 0.1e-6), (err, sol.info)
     # the estimate is of the right size: the true error is not far above it (5x: the time estimate comes
-    # from the coarsest grid, whose time error is up to 4x below the chosen grid's on the r^-6 table)
+    # from a coarse probe grid, whose time error is up to 3x below the chosen grid's)
     assert err <= 5.0 * (sol.info["err_space"] + sol.info["err_time"]) + 1e-9
     assert np.all(np.abs(sol.m) <= 1.0)
 

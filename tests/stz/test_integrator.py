@@ -158,3 +158,38 @@ def test_cached_kernels_work_in_a_fresh_process():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert r.returncode == 0, r.stderr
     np.testing.assert_array_equal(np.array(json.loads(r.stdout)), ref)
+
+
+def _lobatto_spec(p, order, refine=1):
+    from stz import autogrid
+    r_f, width = autogrid._zones(p, CELL)
+    return solver_mod.GridSpec(autogrid.N_BASE, r_f, width, order=order, refine=refine)
+
+
+def test_recorded_step_sequence_replays_exactly():
+    # the automatic grid's ladder replays one solve's accepted steps on other grids (stz.autogrid._ladder);
+    # on the same grid the replay must be the same integration
+    p = stz.Params(**BASE)
+    seg, tau = np.array([0.5, 0.0, -0.5]), np.linspace(0.0, 1.0, 11)
+    spec = _lobatto_spec(p, 5)
+    rec = solver_mod._solve_on(p, CELL, -1.0, seg, tau, RADII, spec, 1e-4, 10000, record=10000)
+    assert rec.steps.shape == (2, rec.n_steps - rec.n_rejected)
+    assert set(np.unique(rec.steps[0])) == {0.0, 2.0}           # the stop has no steps
+    np.testing.assert_allclose(rec.steps[1][rec.steps[0] == 0][-1], 0.5, rtol=1e-13)
+    rep = solver_mod._solve_on(p, CELL, -1.0, seg, tau, RADII, spec, 1e-4, 10000, replay=rec.steps)
+    assert rep.n_steps == rec.steps.shape[1] and rep.n_rejected == 0
+    for name in ("s_in", "eps", "m", "u"):
+        np.testing.assert_allclose(getattr(rep, name), getattr(rec, name), rtol=1e-12, atol=1e-15)
+
+
+def test_difference_on_a_common_step_sequence_is_the_spatial_difference():
+    # two grids on one replayed step sequence at a loose tolerance differ by what they differ at a tight one
+    # (docs/solver.md: to 0.5 % at itol 1e-3), while two separate loose solves differ by step-control noise
+    p = stz.Params(**BASE)
+    seg, tau = np.array([1.0]), np.geomspace(0.005, 1.0, 8)
+    a, b = _lobatto_spec(p, 5), _lobatto_spec(p, 7)
+    tight = solver_mod.difference(*(solver_mod._solve_on(p, CELL, -1.0, seg, tau, RADII, s, 1e-10, 10 ** 6)
+                                    for s in (a, b)))
+    rec = solver_mod._solve_on(p, CELL, -1.0, seg, tau, RADII, a, 1e-3, 10000, record=10000)
+    rep = solver_mod._solve_on(p, CELL, -1.0, seg, tau, RADII, b, 1e-3, 10000, replay=rec.steps)
+    assert solver_mod.difference(rec, rep) == pytest.approx(tight, rel=0.02)
