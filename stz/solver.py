@@ -36,8 +36,9 @@ class Solution:
     info: "rtol", "n_intervals", "grid" ("auto", "uniform", "adaptive" or "fixed"), "err_space" (estimated
     spatial error of this solution in the error norm below, NaN if not estimated), "err_time" (estimated
     time-integration error, NaN if not estimated), "rtol_met" (False when the largest grid could not reach
-    rtol; solve() then also warns).  Error norm: max of (max |d s_in| / max |s_in|, |d u| / max_r |u| per
-    tau, max |d m|).
+    rtol; solve() then also warns); with grid="auto" also "order" (of the grid solved) and "corrected_by"
+    (the rung (refine, order) whose difference corrects it, or None).  Error norm: max of
+    (max |d s_in| / max |s_in|, |d u| / max_r |u| per tau, max |d m|).
     """
 
     tau: np.ndarray
@@ -253,9 +254,10 @@ def solve(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None, radi
     rtol: the accuracy asked for, in the norm of ``Solution.info`` (relative in s_in and u, absolute in m).
     grid: "auto" (the default unless n_intervals is given): the grid and the time tolerance are chosen by
         measurement (``stz.autogrid``, docs/solver.md): Gauss-Lobatto panels of rising order and number are
-        compared at a loose time tolerance until one is within 0.35 rtol in space, and the time tolerance
-        is set from the time error measured on the coarsest of them to fill 0.7 rtol in all; the solution
-        reports both estimates (info["err_space"], info["err_time"]).  The grid then changes with the
+        compared on one replayed step sequence at a loose tolerance until one is within 0.35 rtol in space;
+        the time tolerance is set from the time error measured on a coarse probe grid to fill 0.7 rtol in
+        all; the answer is a solve on a coarser rung plus the rungs' difference (a two-grid correction).
+        The solution reports both estimates (info["err_space"], info["err_time"]).  The grid then changes with the
         parameters: a fit holds one instead (``choose_grid``).  "uniform" (equal Simpson intervals between
         the output radii) or "adaptive": fixed Simpson grids of ``n_intervals`` (default from rtol) with no
         spatial error control.  A GridSpec: that grid, held fixed (info["err_space"] is the estimate made
