@@ -122,8 +122,8 @@ def _ladder(on, rungs, itol_ladder, target, max_steps):
     The coarsest rung is solved at the loose tolerance itol_ladder and its step sequence replayed on the
     others (``stz.rodas_jit._segment``): on a common sequence the time error is (nearly) the same on every
     rung, so the difference d of two rungs is their spatial difference, to 0.5 % at itol 1e-3 (docs/solver.md).
-    With the rung-to-rung ratio rho of the differences (the larger of the last two, 1/2 before there are
-    two; within [RHO_MIN, RHO_MAX]) the finest rung J's error is e_J = rho d / (1 - rho).  The ladder stops
+    With the rung-to-rung ratio rho of the differences (the last one, 1/2 before there are two; within
+    [RHO_MIN, RHO_MAX]) the finest rung J's error is e_J = rho d / (1 - rho).  The ladder stops
     once e_J + CORR_NOISE d <= target; then i is the coarsest rung with e_J + CORR_NOISE d(i, J) <= target
     (CORR_NOISE d for the difference's own error).
     """
@@ -144,7 +144,9 @@ def _ladder(on, rungs, itol_ladder, target, max_steps):
             return levels, j - 1, 0.0, True
         if d_prev is not None:
             ratios.append(d / d_prev)
-        rho = min(RHO_MAX, max(RHO_MIN, max(ratios[-2:])))
+        # the last ratio (the larger of the last two once steps were split: the ratios then grew along
+        # the ladder, 1/r at gamma = 1e6: 0.18, 0.26, 0.40)
+        rho = min(RHO_MAX, max(RHO_MIN, max(ratios[-2:]) if split else ratios[-1]))
         e_fine = d * rho / (1.0 - rho)
         if split and d / (1.0 - rho) <= target:
             # steps split: the rung differences carry more of the loose time error (1/r, gamma = 1e6: 60 %
