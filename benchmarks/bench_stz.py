@@ -10,7 +10,8 @@ table (r^-6 sampled at 13 radii).  Error = max of (relative error in s_in, error
 each tau, absolute error in m) -- the solver's own norm -- and the m error alone, against a converged
 reference (stz.solve at rtol 1e-11 on Gauss-Lobatto panels of 8 nodes, 8x the automatic grid's base panels,
 scipy's P at every node instead of the engine's P table; its own error, against 4x the panels, is printed).
-Solvers, all timed in the same run (CPU time, best of repeats): stz.solve at default settings (rtol 1e-6,
+Solvers, all timed in the same run (CPU time, best of repeats; the default call's repeats before and after
+scipy's scan): stz.solve at default settings (rtol 1e-6,
 automatic grid) and scipy's LSODA, BDF and Radau (dense analytic Jacobian) with a numpy right-hand side, each
 at ITS OWN best grid: every (method, grid, rtol) of a scan over composite-Simpson grids (uniform, and zoned
 with a node at the steady yield radius) and the automatic grid's Gauss-Lobatto rungs, rtol 1e-4 ... 1e-10
@@ -296,6 +297,9 @@ def bench_case(law, p, radii_label, quick):
     print(f"  stz default: {t_def * 1e3:.2f} ms, error {e_def['max']:.2e} (m {e_def['m']:.2e}) = "
           f"{e_def['max'] / 1e-6:.2f} rtol, {sol.n_grid} nodes", flush=True)
     points, failures = scan_scipy(p, radii, ref, e_def["max"], quick)
+    # the load of a shared machine changes within a case: time the default call again after the scan
+    # (the minimum over both sets of repeats, as scipy's times are minima over repeats within the scan)
+    t_def = default["time"] = min(t_def, timed(run, min_time=1.0, max_rep=30)[1])
     best = {k: best_at(points, e_def[k], k) for k in ("max", "m")}
     speedup = {k: (b["time"] / t_def if b else None) for k, b in best.items()}
     # the kernel alone: stz on scipy's best grid at its rtol, same run
