@@ -279,4 +279,8 @@ def why_sentence(mv: MVerdict) -> str:
         v = mv.rows["m_dynamics_fabric"]
         word = "still loses" if v.lo > 0 else ("wins" if v.hi < 0 else "ties")
         body += f"; with lambda fitted to the fabric (out of sample) kinematic STZ {word} against relax ({_iv(v)})"
+    if "relax_total_clock" in mv.rows and mv.rows["relax_total_clock"].hi < 0:
+        # the plastic clock is the null; a relax on the total strain is a stronger one: say so
+        body += ("; relax on the total strain (elastic included) is a stronger null still "
+                 f"({_iv(mv.rows['relax_total_clock'])} against the plastic clock)")
     return f"{head}: {body}."
