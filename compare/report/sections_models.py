@@ -247,6 +247,10 @@ def slip_sentence(g) -> str:
     if sl.get("rows"):
         t0, t1 = sl["rows_no_slip"]["total"], sl["rows"]["total"]
         out += f"; ln MSE_STZ/MSE_relax {t0.point:.2f} -> {t1.point:.2f} [{t1.lo:.2f}, {t1.hi:.2f}]"
+    worse = [p for p in ok if p["displacement_rms_d"] > 2 * p["displacement_rms_d_no_slip"]]
+    if worse:      # a slip fit that describes the displacements far worse is no basis for a verdict
+        out += (f"; but in {len(worse)} of {len(ok)} replicas the slip fit's displacement rms is more than twice the "
+                "fit's without slip: a constant slip does not describe the reversal, and these numbers are no verdict")
     return out + " (section 'Slip at the inner wall')."
 
 

@@ -44,4 +44,8 @@ def test_the_slip_sentence_says_what_moved_and_which_fits_failed():
     g.slip["replicas"] = [ok]
     g.slip["rows"] = {"total": Interval(1.0, 0.5, 1.4)}
     assert "ln MSE_STZ/MSE_relax 1.50 -> 1.00 [0.50, 1.40]" in slip_sentence(g)
+    # a slip fit 8x worse on the displacements is flagged as no verdict; one as good is not
+    assert "in 1 of 1 replicas the slip fit's displacement rms is more than twice" in slip_sentence(g)
+    g.slip["replicas"] = [{**ok, "displacement_rms_d": 0.05}]
+    assert "no verdict" not in slip_sentence(g)
     assert slip_sentence(SimpleNamespace(slip=None)) == ""
