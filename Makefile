@@ -27,10 +27,11 @@ setup-test:
 dem: setup
 	$(PY) -m compare pipeline $(SCENE) $(RUN_OPTS)
 
-# On every core (pytest-xdist); TEST_JOBS=0 runs the suite in this one process.
+# On every core (pytest-xdist; loadgroup keeps the tests that share a session report on one worker);
+# TEST_JOBS=0 runs the suite in this one process.
 TEST_JOBS ?= auto
 test: setup-test
-	$(PY) -m pytest -q -n $(TEST_JOBS)
+	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadgroup
 
 bench: setup
 	@bash scripts/setup.sh "$(PYTHON)" "$(VENV)" test,bench

@@ -44,3 +44,14 @@ def smoke_analysis(smoke_run):
     from compare.pipeline import Timer, analyse_run
     from compare.runs.run import open_run
     return analyse_run(open_run(smoke_run), 6, Timer(), {})
+
+
+@pytest.fixture(scope="session")
+def smoke_report(smoke_run, tmp_path_factory) -> Path:
+    """report.md of the smoke run (``compare.pipeline.build_report``, no bench results), built once per test
+    process: the tests that only read it share it (they carry ``xdist_group("smoke_report")`` so that
+    ``make test``'s workers build it once, not once each)."""
+    from compare.pipeline import build_report
+    tmp = tmp_path_factory.mktemp("smoke_report")
+    return build_report([smoke_run], "smoke", tmp / "report", bench_dir=tmp / "no-bench")
+

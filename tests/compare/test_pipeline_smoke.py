@@ -32,8 +32,9 @@ def test_fit_on_smoke_gives_finite_parameters_and_errors(smoke_analysis):
     assert np.isfinite(smoke_analysis.m_track["agreement"]["pearson_r"])
 
 
-def test_report_files(smoke_run, tmp_path):
-    md = build_report([smoke_run], "smoke", tmp_path / "report", bench_dir=tmp_path / "no-bench")
+@pytest.mark.xdist_group("smoke_report")
+def test_report_files(smoke_report):
+    md = smoke_report
     html = md.with_suffix(".html")
     text = md.read_text()
     assert "Fitted STZ parameters" in text and "Does m track the contact anisotropy?" in text
@@ -50,8 +51,8 @@ def test_report_files(smoke_run, tmp_path):
     assert all(row.count(" | ") == 3 for row in verdict[2:])
     for name in ("fig1_ring_omega", "fig2_displacement", "fig3_torque", "fig4_m_fabric", "fig5_error_cost",
                  "fig6_stress", "fig7_stz_vs_ngf", "fig8_flip"):
-        assert (tmp_path / "report" / "figures" / f"{name}.png").stat().st_size > 1000
-        assert (tmp_path / "report" / "figures" / f"{name}.pdf").exists()
+        assert (md.parent / "figures" / f"{name}.png").stat().st_size > 1000
+        assert (md.parent / "figures" / f"{name}.pdf").exists()
 
 
 def test_wall_travel_is_one_definition_for_the_command_line_and_fig3(smoke_analysis, smoke_run, tmp_path):

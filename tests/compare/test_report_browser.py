@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from compare.pipeline import build_report
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
@@ -28,14 +27,13 @@ PAGE_FACTS = """() => {
 
 
 @pytest.fixture(scope="module")
-def report_html(smoke_run, tmp_path_factory) -> Path:
-    """report.html of the smoke run, built as test_pipeline_smoke.test_report_files builds it."""
-    tmp = tmp_path_factory.mktemp("browser")
-    md = build_report([smoke_run], "smoke", tmp / "report", bench_dir=tmp / "no-bench")
-    return md.with_suffix(".html")
+def report_html(smoke_report) -> Path:
+    """report.html of the smoke run (the session's smoke_report, which test_pipeline_smoke also reads)."""
+    return smoke_report.with_suffix(".html")
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("smoke_report")
 def test_the_html_report_loads_every_image_without_errors_and_opens_with_the_verdict_table(report_html):
     try:
         from playwright import sync_api
