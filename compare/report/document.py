@@ -2,6 +2,7 @@
 (compare.report.text); the sections live in sections_runs and sections_models; summary.json beside."""
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -76,7 +77,36 @@ def summary(groups, conv_tab=None) -> dict:
             "stress_law_fits": g.stress_fits,
             "stz_vs_ngf": None if g.models is None else g.models.to_dict(orient="records"),
             "ngf_fits": None if g.models is None else g.models.attrs.get("ngf_fits"),
+            "m_verdict": _m_verdict(g.mverdict),
+            "slip": None if g.slip is None else _plain(g.slip),
         }
     if conv_tab is not None and len(conv_tab):
         out["convergence"] = conv_tab.to_dict(orient="records")
     return out
+
+
+def _plain(o):
+    """Dataclasses (intervals, flip results) as dicts, recursively: json's default= sees only the leaves."""
+    if dataclasses.is_dataclass(o) and not isinstance(o, type):
+        return {f.name: _plain(getattr(o, f.name)) for f in dataclasses.fields(o)}
+    if isinstance(o, dict):
+        return {str(k): _plain(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_plain(v) for v in o]
+    return o
+
+
+def _m_verdict(mv) -> dict | None:
+    """The Verdict's decomposition (ln MSE ratios with intervals), per-replica rows, the replica count each row
+    needs, the out-of-sample parameters and the flip test (the bulky decomposition internals are left out)."""
+    if mv is None:
+        return None
+    flip = mv.flip
+    return {"rows": _plain(mv.rows), "per_replica": _plain(mv.per_replica), "replicas_needed": _plain(mv.needed),
+            "out_of_sample": mv.out_of_sample, "parameters": _plain(mv.params), "charged_to": mv.charged,
+            "n_replicas": mv.n_rep, "n_rings": mv.n_rings, "n_boot": mv.n_boot, "method": mv.method,
+            "flip": None if flip is None else {
+                "misfit": _plain(flip.misfit), "lambda_flip": _plain(flip.lambda_flip),
+                "trend_measured": _plain(flip.trend_measured), "trend_stz": _plain(flip.trend_stz),
+                "resolution": flip.resolution, "measured": _plain(flip.measured)}}
+

@@ -44,6 +44,14 @@ def test_report_files(smoke_report):
     blocks = text.split("## Verdict\n\n", 1)[1].split("\n## ", 1)[0].split("\n\n")
     assert blocks[0].startswith("| why STZ's m loses") and "ln MSE_STZ/MSE_relax" in blocks[1]
     assert "IN SAMPLE" in text.split("## DEM runs")[0]                # one replica: nothing is out of sample
+    # summary.json carries the decomposition: the parts add up to the total, every row has a finite interval
+    import json
+    mv = json.loads((md.parent / "summary.json").read_text())["smoke"]["m_verdict"]
+    rows = mv["rows"]
+    assert mv["out_of_sample"] is False and mv["n_replicas"] == 1
+    assert rows["flow"]["point"] + rows["amplitude"]["point"] + rows["m_dynamics"]["point"] == \
+        pytest.approx(rows["total"]["point"], abs=1e-9)
+    assert all(np.isfinite([r["point"], r["lo"], r["hi"]]).all() and r["lo"] <= r["hi"] for r in rows.values())
     verdict = next(b for b in blocks if b.startswith("| question |")).splitlines()
     assert verdict[0] == "| question | answer | number [95 % interval] | rests on |"
     questions = [row.split(" | ")[0].lstrip("| ") for row in verdict[2:]]
