@@ -6,19 +6,14 @@ continuous across the restart (no second descent), gravity off, the servo check 
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from kill_run import kill_between
 
 from dem_inputs import ensure_run, load_scene, plan, render
 from dem_inputs.lid import read_lid
-from dem_inputs.log import read_log
 from dem_inputs.resume import ResumeError, lid_engaged, lid_z_at, resume_deck
 
 REPO = Path(__file__).resolve().parents[2]
@@ -83,42 +78,10 @@ def test_lid_height_at_a_restart(tmp_path):
 
 # --- real LIGGGHTS -----------------------------------------------------------------------------------------
 
-def _cwd(d: Path) -> str | None:
-    try:
-        return os.path.realpath(d / "cwd")
-    except OSError:
-        return None
-
-
 def _kill_between(root: Path, lo: int, hi: int) -> int:
     """Start the runner on smoke_lid, SIGKILL it and everything in its run directory once its log is past
     step lo (and before hi)."""
-    proc = subprocess.Popen([sys.executable, "-c", RUNNER.format(repo=str(REPO)), str(root)],
-                            start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    last = None
-    try:
-        while proc.poll() is None:
-            time.sleep(0.02)
-            screens = list(root.glob("smoke_lid/*/screen.txt"))
-            if screens and (last := read_log(screens[0]).last_step) is not None and last >= lo:
-                break
-        assert proc.poll() is None, f"the run ended before step {lo}: {proc.stderr.read()[-2000:]}"
-        run_dir = screens[0].parent
-        victims = [int(d.name) for d in Path("/proc").glob("[0-9]*") if _cwd(d) == str(run_dir.resolve())]
-        os.killpg(proc.pid, signal.SIGKILL)
-        for pid in victims:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-    finally:
-        proc.wait()
-    for _ in range(100):
-        if not any(_cwd(d) == str(run_dir.resolve()) for d in Path("/proc").glob("[0-9]*")):
-            break
-        time.sleep(0.1)
-    assert last < hi, f"killed at step {last}, past step {hi}: the machine was too fast for the poll"
-    return last
+    return kill_between(RUNNER.format(repo=str(REPO)), root, "smoke_lid", lo, hi)
 
 
 @pytest.fixture(scope="module")

@@ -12,21 +12,16 @@ resumed one (dem_inputs.resume docstring).
 from __future__ import annotations
 
 import json
-import os
-import signal
 import struct
-import subprocess
-import sys
-import time
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from kill_run import kill_between
 
 from dem_inputs import resume
 from dem_inputs.deck import plan, render
-from dem_inputs.log import read_log
 from dem_inputs.scene import load_scene, scene_path, validate
 
 REPO = Path(__file__).resolve().parents[2]
@@ -160,37 +155,7 @@ print(ensure_run(validate(raw, "smoke_restart", "test"), sys.argv[1], ranks=1, p
 
 def _kill_mid_phase(root: Path, lo: int, hi: int, every: float = RESTART_EVERY_D) -> int:
     """Start the runner, SIGKILL it and its LIGGGHTS once the log is between steps lo and hi."""
-    code = RUNNER.format(repo=str(REPO), every=every)
-    proc = subprocess.Popen([sys.executable, "-c", code, str(root)], start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    last = None
-    try:
-        while proc.poll() is None:
-            time.sleep(0.02)
-            screens = list(root.glob("smoke_restart/*/screen.txt"))
-            if screens:
-                last = read_log(screens[0]).last_step
-                if last is not None and last >= lo:
-                    break
-        assert proc.poll() is None, f"the run ended before step {lo}: {proc.stderr.read()[-2000:]}"
-        run_dir = screens[0].parent
-        # A node failure: everything in the run directory dies at once (mpirun puts LIGGGHTS in its own group).
-        victims = [int(d.name) for d in Path("/proc").glob("[0-9]*")
-                   if _cwd(d) == str(run_dir.resolve())]
-        os.killpg(proc.pid, signal.SIGKILL)
-        for pid in victims:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-    finally:
-        proc.wait()
-    for _ in range(100):
-        if not any(_cwd(d) == str(run_dir.resolve()) for d in Path("/proc").glob("[0-9]*")):
-            break
-        time.sleep(0.1)
-    assert last < hi, f"killed at step {last}, after the phase ({hi}): the machine was too fast for the poll"
-    return last
+    return kill_between(RUNNER.format(repo=str(REPO), every=every), root, "smoke_restart", lo, hi)
 
 
 def _canonical_pairs(a: np.ndarray) -> np.ndarray:
@@ -205,13 +170,6 @@ def _canonical_pairs(a: np.ndarray) -> np.ndarray:
 
 def _sorted_rows(a: np.ndarray) -> np.ndarray:
     return a[np.lexsort(a.T[::-1])]
-
-
-def _cwd(d: Path) -> str | None:
-    try:
-        return os.path.realpath(d / "cwd")
-    except OSError:
-        return None
 
 
 @pytest.fixture(scope="module")
