@@ -153,12 +153,12 @@ def glued_layers(scene: dict, p: dict) -> list[str]:
 
 
 def walls(scene: dict, p: dict) -> list[str]:
-    g = p["geometry"]
+    r_wall_in, r_wall_out, wall_type = lid.side_walls(p)
     w = "wall/gran model hertz tangential history primitive"
     return banner("Smooth walls behind the glued layers and the bottom plate (static with the outer cylinder)") + [
         "# Only mobile grains feel them, so the torque on the inner layer is the grains' torque alone.",
-        f"fix             wall_in mobile {w} type 1 zcylinder {f(g['r_in'])} 0 0",
-        f"fix             wall_out mobile {w} type 1 zcylinder {f(g['r_out'])} 0 0",
+        f"fix             wall_in mobile {w} type {wall_type} zcylinder {f(r_wall_in)} 0 0",
+        f"fix             wall_out mobile {w} type {wall_type} zcylinder {f(r_wall_out)} 0 0",
         f"fix             wall_bot mobile {w} type {TYPE_BOTTOM} zplane 0" + store_force(p, "plate"),
     ]
 

@@ -120,6 +120,23 @@ def lid_plan(scene: dict, geometry: dict, every: int) -> dict | None:
             "restarts": scene["run"].get("restarts_with_lid", False)}
 
 
+def side_walls(p: dict) -> tuple[float, float, int]:
+    """(inner radius, outer radius, material type) of the smooth cylinders behind the glued layers.
+
+    Without a lid they stand at r_in and r_out (grains that slip through a hole of a glued layer are held by
+    gravity). With the lid they stand through the glued grains' centres, r_in + d/2 and r_out - d/2, and are
+    frictionless (the lid's type): between the lid's edge (r_mobile_lo, r_mobile_hi = r_in + d, r_out - d) and
+    the cylinder there is then d/2, less than the smallest grain, so no grain can climb behind a glued layer
+    past the lid (measured: with the cylinders at r_in and r_out one grain of default_1mm_lid replica 2 did,
+    and left the box with gravity off). Frictionless, because a grain in a hole of the inner glued layer that
+    touches the static cylinder would otherwise be braked by it."""
+    g = p["geometry"]
+    if not p.get("lid"):
+        return g["r_in"], g["r_out"], 1
+    d = p["d_mean"]
+    return g["r_in"] + d / 2, g["r_out"] - d / 2, TYPE_LID
+
+
 def engage_lines(p: dict) -> list[str]:
     """Deck lines at the start of the lid phase: gravity off, the lid above the highest grain, its output."""
     lid, g = p["lid"], p["geometry"]
@@ -169,10 +186,15 @@ def resume_lines(p: dict, z: float) -> list[str]:
 
 
 def runaway_lines(p: dict, phase_name: str) -> list[str]:
-    """After a phase with the lid: stop with an ERROR if the lid has left the cell (the servo ran away)."""
+    """After a phase with the lid: stop with an ERROR if the lid has left the cell (the servo ran away) or a
+    mobile grain centre is above it (a grain got past its edge; side_walls_radii closes that path)."""
     g = p["geometry"]
     return [f"if              \"${{lid_z}} > {f(g['z_top'])} || ${{lid_z}} < 0\" then &",
-            f"                \"print 'ERROR: servo lid ran away in phase {phase_name} (z = ${{lid_z}} m)'\" \"quit\""]
+            f"                \"print 'ERROR: servo lid ran away in phase {phase_name} (z = ${{lid_z}} m)'\" \"quit\"",
+            "variable        zmob equal bound(mobile,zmax)",
+            "if              \"${zmob} > ${lid_z}\" then &",
+            f"                \"print 'ERROR: a grain got out above the lid in phase {phase_name} (grain centre z = "
+            f"${{zmob}} m, lid z = ${{lid_z}} m)'\" \"quit\""]
 
 
 def servo_check(rows: list[tuple[int, float, float, float]], phases: list[dict], lid: dict,

@@ -32,8 +32,9 @@ FROZEN_NOW = {
     "bottom_2mm": ("7d7dc7596e1d5edd", "83a1480b95996908"),
     "default_1mm": ("48177841b384d964", "1208e24b2940e2fc"),
     "default_1mm_dt2": ("86402215daab0b73", "f4197ea4b65065df"),
-    # the kappa-390 rung of the stiffness ladder, running for hours across sessions: its hash names its run
-    "default_1mm_lid": ("9a35e100d427297c", "342244e4b15b555b"),
+    # the kappa-390 rung of the stiffness ladder; changed on purpose: side walls through the glued centres (a
+    # grain had got past the lid), the escape check, restarts with the lid on and the wall forces
+    "default_1mm_lid": ("bc4205916c9e2689", "155ad6a872079b27"),
     "default_1mm_stiff": ("e4dd3f2ccebc8f6f", "fdb2c7ddaafa8be9"),
     "default_2mm": ("e06851604fa40a8f", "be2c9accc1dcd069"),
     "large_1mm": ("a39707b4219b1106", "13a9cbfed32c42e6"),
@@ -41,7 +42,7 @@ FROZEN_NOW = {
     "smoke": ("5e910fd6178767c0", "2e415ba1f5f53c0e"),
 }
 FROZEN_REPLICA_2_OF_3 = {"smoke": "0bd5ecf6b45073ec", "default_1mm": "993b6773fc7d34c6",
-                         "default_1mm_lid": "efe8a0f408a5f748"}
+                         "default_1mm_lid": "9cddf8cb39476f16"}
 
 
 def _sha(text: str) -> str:

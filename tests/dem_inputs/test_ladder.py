@@ -32,7 +32,7 @@ def test_ladder_scene_is_the_lid_cell_at_another_stiffness(name):
         {k: v for k, v in b["numerics"].items() if k != "timestep_rayleigh_fraction"}
     assert {k: v for k, v in a["confinement"].items() if k != "kp"} == \
         {k: v for k, v in b["confinement"].items() if k != "kp"}
-    assert {**b["outputs"], "wall_forces": False} == {**a["outputs"], "wall_forces": False}
+    assert b["outputs"] == a["outputs"]
     assert b["outputs"]["wall_forces"] and b["run"]["restarts_with_lid"]
     assert b["scene"]["convergence_of"] == ("lid_k1e3" if dt2 else "default_1mm_lid")
     # the servo gain of the rule (to the 3 digits the scene file gives)

@@ -122,8 +122,7 @@ def test_smoke_lid_deck_has_the_lid_only_from_its_phase_on():
 
 
 def test_no_restart_file_is_written_with_the_lid_on():
-    """Without run.restarts_with_lid (the lid decks of before, default_1mm_lid's among them, kept byte for byte)
-    restarts stop where the lid goes on; test_lid_resume.py has the scenes that ask for them."""
+    """Without run.restarts_with_lid (the lid decks of before, kept byte for byte) restarts stop where the lid goes on; test_lid_resume.py has the scenes that ask for them."""
     raw = _raw()
     raw["run"] = {"restart_every_d": 0.5}
     sc = validate(raw, "x", "x.toml")
@@ -133,8 +132,10 @@ def test_no_restart_file_is_written_with_the_lid_on():
 
 def test_default_lid_scene_is_the_default_cell_with_a_lid():
     a, b = load_scene("default_1mm"), load_scene("default_1mm_lid")
-    for sec in ("geometry", "grains", "walls", "seeds", "outputs"):
+    for sec in ("geometry", "grains", "walls", "seeds"):
         assert a[sec] == b[sec], sec
+    # the lid cell adds the wall forces (its stress closure) to the default's outputs, and restarts with the lid
+    assert {**a["outputs"], "wall_forces": True} == b["outputs"] and b["run"]["restarts_with_lid"]
     assert b["confinement"]["mode"] == "lid" and "confinement" not in a
 
 
@@ -170,3 +171,24 @@ def test_a_lid_that_never_reaches_the_bed_marks_the_run_failed(tmp_path):
     assert float(str(e.value).split("% off")[0].split()[-1]) > 10
     run = next(tmp_path.glob("smoke_lid_short/smoke_lid_short-*"))
     assert not (run / "DONE").exists() and json.loads((run / "meta.json").read_text())["status"] == "failed"
+
+
+def test_lid_cell_side_walls_leave_no_path_past_the_lid():
+    """With the lid the smooth cylinders stand through the glued centres and are frictionless: the gap between
+    the lid's edge and a cylinder (d/2) is smaller than the smallest grain, so none can climb behind a glued
+    layer past the lid (default_1mm_lid replica 2 lost a grain that way with the cylinders at r_in, r_out). The
+    cell without a lid keeps its cylinders. After every lid phase the deck stops if a grain is above the lid."""
+    from dem_inputs.lid import TYPE_LID, side_walls
+    for name in ("smoke_lid", "default_1mm_lid"):
+        p = plan(load_scene(name))
+        g, d = p["geometry"], p["d_mean"]
+        r_wall_in, r_wall_out, wall_type = side_walls(p)
+        assert wall_type == TYPE_LID
+        assert p["lid"]["r_in"] - r_wall_in < min(p["sizes"]) and r_wall_out - p["lid"]["r_out"] < min(p["sizes"])
+        assert r_wall_in == pytest.approx(g["r_in"] + d / 2) and r_wall_out == pytest.approx(g["r_out"] - d / 2)
+        deck = render(load_scene(name))
+        assert f"type {TYPE_LID} zcylinder" in deck
+        n_lid_phases = len(p["phases"]) - [ph["name"] for ph in p["phases"]].index(p["lid"]["phase"])
+        assert deck.count("ERROR: a grain got out above the lid") == n_lid_phases
+    p = plan(load_scene("smoke"))
+    assert side_walls(p) == (p["geometry"]["r_in"], p["geometry"]["r_out"], 1)
