@@ -8,7 +8,8 @@ Layers, bottom to top; a module imports only from its own layer and the ones abo
     compare.stats        statistics on arrays: ensemble intervals, block bootstrap, null models, stationarity
     compare.runs         one run directory: run + metadata, tidy tables (cached), protocol and windows, checks
     compare.models       STZ fit, section-IV estimates, NGF fit, STZ vs NGF, stress law, fabric-to-m, m tracking
-    compare.study        one run's analysis, groups of replicas, sensitivity, error against run time
+    compare.study        one run's analysis, the cached STZ fits (fits), groups of replicas, the m verdict, the
+                         slip variant, sensitivity, error against run time
     compare.report       figure_data (the numbers behind each figure), figures (drawing), the Markdown/HTML report
     compare.pipeline     the one place that orchestrates stages and caches
     compare.commands     the command line, one module per subcommand

@@ -9,39 +9,37 @@ sensitivity, stress-law fits, STZ against NGF (compare.models.contest). Then err
 module only sequences the stages, caches and times them.
 
 Each stage's result is cached by its inputs: DEM runs by scene hash (dem_inputs), tables by dump files and
-options (compare.runs.tables), the fit by a hash of its data and options (here). Figures and the report are
-cheap and always redrawn. Stage wall times go into the report.
+options (compare.runs.tables), the fits by a hash of their data and options (compare.study.fits). Figures and
+the report are cheap and always redrawn. Stage wall times go into the report.
 """
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import time
 from contextlib import contextmanager
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from compare.models import contest
-from compare.models.strain_drive import strain_drive
 from compare.models.stress_law import stress_law_check
-from compare.models.stz_fit import FitError, FitResult, chi2, fit, initial_estimates
+from compare.models.stz_fit import FitError, initial_estimates
 from compare.models.tracking import m_tracking
 from compare.report import document
 from compare.report import figures
 from compare.runs import protocol
 from compare.runs.checks import run_checks
-from compare.study import analysis, mverdict, replicas
+from compare.study import analysis, replicas
 from compare.study.analysis import RunAnalysis
+from compare.study.fits import cached_fit, primary_law, stress_law_fits
+from compare.study.slip import slip_variant
 from compare.study.error_cost import dem_error_cost, solver_error_cost
 from compare.study.sensitivity import sensitivity_table
 from dem_inputs.meta import atomic_write_text
 
 CHECKS_VERSION = 8   # bump when compare.runs.checks / compare.stats.stationarity change what they compute
 # (7: torque_steady_last_quarter; the steady profile and pressures from the tables)
-FIT_VERSION = 2   # 2: lmfit, grid held fixed, joint fits
 
 
 class Timer:
@@ -88,31 +86,6 @@ def load_tables(run, n_rings: int, proto: protocol.Protocol) -> dict:
     return out
 
 
-def _fit_key(datas, options: dict, starts) -> str:
-    h = hashlib.sha256()
-    for data in datas:
-        for a in (data.theta, data.r, data.u, data.torque_theta_acc, data.torque_norm):
-            if a is not None:
-                h.update(np.ascontiguousarray(a, float).tobytes())
-        h.update(json.dumps({"segments": data.segments, "t_rev": data.t_rev,
-                             "cell": [data.cell.r_in, data.cell.r_out], "m0": data.m0, "law": data.stress_law,
-                             **({"k": data.k} if data.k is not None else {})},
-                            sort_keys=True, default=str).encode())
-    h.update(json.dumps({"v": FIT_VERSION, "starts": starts, **options}, sort_keys=True, default=str).encode())
-    return h.hexdigest()[:16]
-
-
-def cached_fit(datas, starts: list[dict], cache_dir: Path, options: dict) -> FitResult:
-    """`compare.models.stz_fit.fit` of one run's data (or a joint fit of several), cached by its inputs."""
-    key = _fit_key(datas, options, starts)
-    path = cache_dir / f"fit-{key}.json"
-    if path.exists():
-        return FitResult.from_dict(json.loads(path.read_text()))
-    res = fit(list(datas), starts, fixed=options.get("fixed"), rtol=options.get("rtol", 1e-5))
-    atomic_write_text(path, json.dumps(res.as_dict(), indent=1))   # an interrupted fit leaves no half file
-    return res
-
-
 def cached_checks(run, proto: protocol.Protocol | None = None) -> dict:
     """compare.runs.checks on a finished run, written to analysis/checks.json and keyed by the run's DONE hash."""
     path = Path(run.path) / "analysis" / "checks.json"
@@ -157,15 +130,6 @@ def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalys
         return dataclasses.replace(ra, m_track=m_tracking(ra))
 
 
-def primary_law(stress_law: dict | None) -> tuple[str, float | None]:
-    """The primary fit's stress law: the run's measured power law r^-k (its steady contact stress), eq. 15's
-    1/r when no contact stress was measured or k < 0.5 (stz.Params' range)."""
-    k = (stress_law or {}).get("k")
-    if k is None or not np.isfinite(k) or k < 0.5:
-        return "1/r", None
-    return "power", float(k)
-
-
 def report_name(name: str) -> str:
     """The report folder's name for `name`: a set's or a scene's name; a scene file's path gives its stem."""
     return Path(name).stem if name.endswith(".toml") else name
@@ -183,91 +147,6 @@ def run_pipeline(name: str, runs_root="runs", ranks=None, launcher=None, jobs=No
     out_dir = Path(out) if out else Path(runs_root) / "report" / report_name(name)
     return build_report(run_dirs, name, out_dir, n_rings=n_rings, fit_options=fit_options, timer=timer,
                         bench_dir=Path(runs_root) / "bench")
-
-
-def stress_law_fits(g: replicas.Group, cache_dir: Path, fit_options: dict) -> list[dict] | None:
-    """The STZ fit (joint over the replicas) with eq. 15's 1/r (the paper's row), torque balance's 1/r^2, the
-    power law r^-k with the replicas' mean measured k, and the primary fit (each replica's own measured k);
-    chi-square at one noise scale (the 1/r fit's) and AIC = chi2 + 2 n_parameters, so the laws are compared on
-    the same footing."""
-    if "stress exponent k" not in g.summary:
-        return None
-    k = float(g.summary["stress exponent k"].mean)
-    if not k >= 0.5:
-        return None
-    base = g.joint or g.runs[0].fit
-    fits = []
-    for law, kk in (("1/r", None), ("1/r2", None), ("power", k)):
-        datas = [dataclasses.replace(ra.data, stress_law=law, k=kk) for ra in g.runs]
-        starts = [base.values] + [ra.fit.values for ra in g.runs]
-        try:
-            fits.append((law, kk, datas, cached_fit(datas, starts, cache_dir / "laws", fit_options)))
-        except FitError as exc:
-            fits.append((law, kk, datas, exc))
-    if g.first.data.stress_law == "power":                  # the primary fit: each replica's own measured k
-        fits.append(("primary", None, [ra.data for ra in g.runs], base))
-    scale = fits[0][3] if not isinstance(fits[0][3], FitError) else base     # the 1/r fit's noise level
-    label = {"1/r": "1/r (eq. 15, the paper's)", "1/r2": "1/r2", "power": f"r^-{k:.2f} (measured, mean k)",
-             "primary": "r^-k per replica (measured; primary fit)"}
-    rows = []
-    for law, kk, datas, res in fits:
-        if isinstance(res, FitError):
-            rows.append({"law": label[law], "k": kk, "error": str(res)})
-            continue
-        c2 = chi2(res.values, datas, scale.sigma_u, scale.sigma_torque, rtol=fit_options.get("rtol", 1e-5))
-        rows.append({"law": label[law], "k": kk, **res.values,
-                     "r_f_mm": 1e3 * res.r_f, "chi2": c2, "n_data": res.n_data, "n_params": len(res.free),
-                     "aic": contest.aic(c2, res.n_data, len(res.free)),
-                     "displacement_rms_d": res.sigma_u / g.runs[0].d_mean})
-    ok = [r for r in rows if "aic" in r]
-    if ok:
-        best = min(r["aic"] for r in ok)
-        for r in ok:
-            r["delta_aic"] = r["aic"] - best
-    return rows
-
-
-def _slip_fit(ra, data, f: float, cache_dir: Path, fit_options: dict):
-    """The slip-driven fit of one replica, or the errors of every start. gamma is STZ activation per radian of
-    the boundary: a boundary turning f times slower wants gamma/f; one start at a time (from the unslipped
-    optimum the fit can end on a singular Jacobian)."""
-    errors = []
-    for st in ({**ra.fit.values, "gamma": ra.fit.values["gamma"] / f}, ra.fit.values):
-        try:
-            return cached_fit([data], [st], cache_dir / "slip", fit_options), ""
-        except FitError as exc:
-            errors.append(str(exc))
-    return None, "; ".join(errors)
-
-
-def slip_variant(g: replicas.Group, cache_dir: Path, fit_options: dict, n_boot: int = 500) -> dict | None:
-    """Slip: each replica refitted with the model's boundary turning at ring 1's measured steady rotation rate
-    (f = omega_ring1 / omega_wall before the reversal; ``analysis.slipped``) instead of the wall's, and the m
-    verdict redone with those fits when every replica's fit succeeds. Per replica: the parameters with and
-    without slip (or why the slip fit failed); None without an m verdict."""
-    if g.mverdict is None:
-        return None
-    per, drives = [], []
-    keys = ("lam", "gamma", "zeta", "mu_over_sf")
-    for ra in g.runs:
-        f = float(ra.steady["omega_norm"].iloc[0])
-        row = {"replica": ra.name, "f": f, **{f"{k}_no_slip": ra.fit.values[k] for k in keys},
-               "displacement_rms_d_no_slip": ra.fit.sigma_u / ra.d_mean}
-        per.append(row)
-        if not 0 < f <= 1:
-            row["error"] = f"ring 1 turns at {f:.3g} of the wall"
-            continue
-        data = analysis.slipped(ra.data, f)
-        fit_s, err = _slip_fit(ra, data, f, cache_dir, fit_options)
-        if fit_s is None:
-            row["error"] = err
-            continue
-        row.update({k: fit_s.values[k] for k in keys}, displacement_rms_d=fit_s.sigma_u / ra.d_mean)
-        d = strain_drive(dataclasses.replace(ra, data=data, fit=fit_s), tau_scale=f)
-        if d is not None:
-            drives.append(d)
-    rows = mverdict.m_verdict(drives, n_boot=n_boot).rows if len(drives) == g.n else None
-    return {"replicas": per, "rows": rows, "rows_no_slip": g.mverdict.rows, "n_boot": n_boot}
 
 
 def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options: dict,

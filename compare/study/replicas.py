@@ -56,7 +56,7 @@ class Group:
     skill: object = None                         # nulls.SkillReport, STZ with the kinematic fit
     skill_lam_fabric: object = None              # nulls.SkillReport, STZ with lambda fitted to the fabric
     mverdict: object = None                      # compare.study.mverdict.MVerdict: why STZ loses (or wins)
-    slip: dict | None = None                     # compare.pipeline.slip_variant: the model driven at ring 1's rate
+    slip: dict | None = None                     # compare.study.slip.slip_variant: the model driven at ring 1's rate
     sensitivity: object = None                   # DataFrame (compare.study.sensitivity), when computed
     stress_fits: object = None                   # STZ fits with 1/r, 1/r^2 and the measured power law
     model_runs: tuple = ()                       # compare.models.contest.compare_run per replica (STZ vs NGF)

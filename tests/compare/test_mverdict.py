@@ -9,7 +9,7 @@ import pytest
 
 from compare.models import kinematic as K
 from compare.models.strain_drive import StrainDrive
-from compare.pipeline import primary_law
+from compare.study.fits import primary_law
 from compare.report.verdict import replicas_line, why_rows
 from compare.study import mflip, mverdict
 

@@ -135,15 +135,21 @@ def test_report_over_real_replicas_has_the_verdict_first_and_intervals(smoke_rep
 
 
 def test_identical_replicas_give_no_scatter(smoke_run, tmp_path):
-    import json
-    md = build_report(_as_replicas(smoke_run, tmp_path), "smoke", tmp_path / "report", bench_dir=tmp_path / "nb")
-    assert "joint fit over 2 replicas" in md.read_text()
-    s = json.loads((tmp_path / "report" / "summary.json").read_text())["smoke"]
-    lam = s["numbers"]["lam"]
-    assert lam["n"] == 2 and lam["lo"] <= lam["mean"] <= lam["hi"]
-    # identical replicas: the joint fit is the single fit, and there is no scatter
-    assert s["joint_fit"]["lam"] == pytest.approx(s["replica_fits"][0]["lam"], rel=1e-3)
-    assert lam["method"].startswith("no scatter")
+    """Two copies of one run through the group stages that make the numbers, the joint fit and the skill (the
+    report around them is the test above's): no scatter, and the joint fit is the single fit."""
+    from compare.pipeline import Timer, analyse_run
+    from compare.runs.run import open_run
+    from compare.study import replicas
+    from compare.study.fits import cached_fit
+    analysed = [analyse_run(open_run(p), 6, Timer(), {}) for p in _as_replicas(smoke_run, tmp_path)]
+    (g,) = replicas.group_runs(analysed)
+    g = replicas.summarize(g)
+    joint = cached_fit([ra.data for ra in g.runs], [ra.fit.values for ra in g.runs], tmp_path / "fits", {})
+    lam = g.summary["lam"]
+    assert g.n == 2 and lam.n == 2 and lam.lo <= lam.mean <= lam.hi
+    assert joint.values["lam"] == pytest.approx(g.runs[0].fit.values["lam"], rel=1e-3)
+    assert lam.method.startswith("no scatter")
+    sk = replicas.skill(g, n_boot=200).skill
     for null in ("frozen", "instant", "relax"):
-        pooled = s["skill"]["results"][null]["pooled"]
-        assert all(np.isfinite(pooled[k]) for k in ("mean", "lo", "hi")) and pooled["lo"] <= pooled["hi"]
+        pooled = sk.results[null].pooled
+        assert all(np.isfinite(x) for x in (pooled.mean, pooled.lo, pooled.hi)) and pooled.lo <= pooled.hi

@@ -122,7 +122,8 @@ def test_smoke_lid_deck_has_the_lid_only_from_its_phase_on():
 
 
 def test_no_restart_file_is_written_with_the_lid_on():
-    """Without run.restarts_with_lid (the lid decks of before, kept byte for byte) restarts stop where the lid goes on; test_lid_resume.py has the scenes that ask for them."""
+    """Without run.restarts_with_lid (the lid decks of before, kept byte for byte) restarts stop where the lid
+    goes on; test_lid_resume.py has the scenes that ask for them."""
     raw = _raw()
     raw["run"] = {"restart_every_d": 0.5}
     sc = validate(raw, "x", "x.toml")
