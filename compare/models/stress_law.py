@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from compare.observables.stress import torque_balance_sigma_rt
+from compare.observables.stress import power_exponent, torque_balance_sigma_rt
 from compare.runs import protocol
 
 
@@ -31,13 +31,9 @@ def power_law_fit(r, sig) -> dict:
     r, sig = r[ok], sig[ok]
     A1 = float(np.sum(sig / r) / np.sum(1 / r ** 2))
     A2 = float(np.sum(sig / r ** 2) / np.sum(1 / r ** 4))
-    X = np.vstack([np.ones(r.size), np.log(r)]).T
-    coef, *_ = np.linalg.lstsq(X, np.log(sig), rcond=None)
-    resid = np.log(sig) - X @ coef
-    cov = np.linalg.inv(X.T @ X) * (resid @ resid) / max(r.size - 2, 1)
+    k, k_se = power_exponent(r, sig)             # the one log-log fit (the depth slices use it too)
     return {"A1": A1, "A2": A2, "rms_1_over_r": float(np.sqrt(np.mean((sig - A1 / r) ** 2))),
-            "rms_1_over_r2": float(np.sqrt(np.mean((sig - A2 / r ** 2) ** 2))),
-            "k": float(-coef[1]), "k_se": float(np.sqrt(cov[1, 1]))}
+            "rms_1_over_r2": float(np.sqrt(np.mean((sig - A2 / r ** 2) ** 2))), "k": k, "k_se": k_se}
 
 
 def stress_law_check(ra) -> dict | None:

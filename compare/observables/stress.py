@@ -131,7 +131,7 @@ def slice_ring_stress(f, l, x1, rings: Rings, z_edges, center=(0.0, 0.0), height
 
 def power_exponent(r, sigma) -> tuple[float, float]:
     """k and its standard error of sigma = A r^-k, least squares in log-log over the values > 0 (the same
-    fit as ``compare.models.stress_law.power_law_fit``); NaN with fewer than 3 such values."""
+    fit ``compare.models.stress_law.power_law_fit`` reports); NaN with fewer than 3 such values."""
     r, sigma = np.asarray(r, float), np.asarray(sigma, float)
     ok = np.isfinite(sigma) & (sigma > 0)
     if ok.sum() < 3:
