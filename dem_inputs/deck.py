@@ -22,7 +22,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import deck_sections as sections
-from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS, WALL_FORCE_COLUMNS
+from .formats import (
+    PARTICLE_COLUMNS,
+    TORQUE_COLUMNS,
+    WALL_FORCE_COLUMNS,
+    contact_keywords,
+    pair_gran_local_columns,
+)
 from . import stops
 from .lid import LID_COLUMNS, LID_FILE, lid_plan
 from .stops import stops_plan
@@ -210,9 +216,10 @@ def _dump_plan(out: dict, every, base: int) -> dict:
                               "files": [f"dump/particles.{ext}"], "every": every(out["particles_every_d"]),
                               "columns": list(PARTICLE_COLUMNS)}
     if out["contacts"]:
+        kws = contact_keywords(out.get("contacts_pos", True))   # opt-in: absent = with pos (deck unchanged)
         dumps["contacts"] = {"format": "local", "files": ["dump/contacts.txt"],
                              "every": every(out["contacts_every_d"]),
-                             "keywords": list(CONTACT_KEYWORDS), "columns": list(CONTACT_COLUMNS)}
+                             "keywords": kws, "columns": pair_gran_local_columns(kws)}
     if out["torque"]:
         dumps["torque"] = {"format": "fix_print", "files": ["torque.txt"], "every": base,
                            "columns": list(TORQUE_COLUMNS)}

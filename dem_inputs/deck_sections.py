@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 from . import lid
-from .formats import CONTACT_COLUMNS, CONTACT_KEYWORDS, PARTICLE_COLUMNS, TORQUE_COLUMNS, wall_force_dump_column
+from .formats import PARTICLE_COLUMNS, TORQUE_COLUMNS, wall_force_dump_column
 from .meta import TYPE_INNER_WALL as TYPE_INNER
 from .meta import TYPE_MOBILE
 from .meta import TYPE_OUTER_WALL as TYPE_OUTER
@@ -201,9 +201,10 @@ def observables(scene: dict, p: dict) -> list[str]:
         "variable        theta equal 0   # signed cumulative inner-wall rotation (rad); redefined per phase",
     ]
     if "contacts" in dumps:
-        L += [f"compute         contacts all pair/gran/local {' '.join(CONTACT_KEYWORDS)}   # defined before the "
+        dc = dumps["contacts"]      # keywords with or without pos (scene outputs.contacts_pos)
+        L += [f"compute         contacts all pair/gran/local {' '.join(dc['keywords'])}   # defined before the "
               "first run",
-              f"compute         overlap_max all reduce max c_contacts[{CONTACT_COLUMNS.index('delta') + 1}]"]
+              f"compute         overlap_max all reduce max c_contacts[{dc['columns'].index('delta') + 1}]"]
     else:
         L += ["compute         contact_delta all pair/gran/local delta   # only for the overlap check (thermo)",
               "compute         overlap_max all reduce max c_contact_delta[1]"]
@@ -237,7 +238,7 @@ def dump_definitions(p: dict) -> list[str]:
         L.append(f"dump            particles all custom {dp['every']} {dp['files'][0]} {' '.join(cols)}")
     if "contacts" in dumps:
         dc = dumps["contacts"]
-        cols = " ".join(f"c_contacts[{i}]" for i in range(1, len(CONTACT_COLUMNS) + 1))
+        cols = " ".join(f"c_contacts[{i}]" for i in range(1, len(dc["columns"]) + 1))
         L.append(f"dump            contacts all local {dc['every']} {dc['files'][0]} {cols}")
     if "vtk" in dumps:
         dv = dumps["vtk"]

@@ -82,3 +82,12 @@ def pair_gran_local_columns(keywords=None, n_history: int | None = None, n_colum
 # apart, delta gives the overlap check.
 CONTACT_KEYWORDS = ["pos", "id", "force", "delta"]
 CONTACT_COLUMNS = pair_gran_local_columns(CONTACT_KEYWORDS)
+# Scene ``[outputs] contacts_pos = false``: the same without pos. The analysis takes both atoms' positions from
+# the particle dump at the same step by id (compare.io.contacts_join): 6 of the 13 columns, the widest ones, gone.
+CONTACT_KEYWORDS_NO_POS = [k for k in CONTACT_KEYWORDS if k != "pos"]
+POS_COLUMNS = list(_KEYWORD_COLUMNS["pos"])
+
+
+def contact_keywords(with_pos: bool = True) -> list[str]:
+    """The compute pair/gran/local keywords of the decks' contact dump (scene outputs.contacts_pos)."""
+    return list(CONTACT_KEYWORDS if with_pos else CONTACT_KEYWORDS_NO_POS)

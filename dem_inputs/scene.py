@@ -13,6 +13,7 @@ import json
 import tomllib
 from pathlib import Path
 
+from .contacts_pos import check_contacts_pos
 from .scene_options import OPTIONAL_CHECKS, OPTIONAL_KEYS, OPTIONAL_SCHEMA
 
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"
@@ -281,6 +282,8 @@ def validate(raw: dict, name: str, src: str = "<scene>") -> dict:
     for i, p in enumerate(phases[1:], 1):
         if p["kind"] == "fill":
             raise SceneError(f"{src}: phases[{i}].kind = 'fill' only allowed as the first phase")
+    if (why := check_contacts_pos(scene)):
+        raise SceneError(f"{src}: {why}")
     return scene
 
 

@@ -67,6 +67,9 @@ OPTIONAL_KEYS: dict[str, dict[str, tuple]] = {
         # The z force of the bottom plate and of the lid on each grain as particle-dump columns
         # (formats.WALL_FORCE_COLUMNS; store_force on their fix wall/gran): the stress closure's wall terms.
         "wall_forces": ((bool,), False, None, ""),
+        # false: the contact dump without pos, the analysis takes the positions from the particle dump by id
+        # (dem_inputs.contacts_pos: its interval must then be on the particle dump's grid).
+        "contacts_pos": ((bool,), True, None, ""),
     },
     "run": {
         # Restart files also once the servo lid is on (resumed with the lid re-declared, dem_inputs.resume).
