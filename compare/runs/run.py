@@ -14,6 +14,7 @@ import numpy as np
 
 from compare.geometry import Cell
 from compare.io.fix_print import read_fix_print
+from compare.io.contacts_join import ContactsWithPositions, needs_positions
 from compare.io.series import FrameSeries, open_dump
 from dem_inputs.meta import DumpSpec, Phase, RunError, read_meta
 
@@ -74,8 +75,20 @@ class Run:
     def particles(self) -> FrameSeries:
         return self._series("particles")
 
-    def contacts(self) -> FrameSeries:
-        return self._series("contacts")
+    @property
+    def contacts_joined(self) -> bool:
+        """The contact dump has no pos (scene outputs.contacts_pos = false): its frames take the atom positions
+        from the particle dump at the same step (compare.io.contacts_join)."""
+        return needs_positions(self.dump("contacts").columns) and "particles" in self.dumps
+
+    def contacts(self) -> FrameSeries | ContactsWithPositions:
+        series = self._series("contacts")
+        return ContactsWithPositions(series, self.particles()) if self.contacts_joined else series
+
+    def contact_inputs(self) -> list[Path]:
+        """The files the contact tables depend on (for their cache keys): the contact dump, and the particle dump
+        when the positions come from it."""
+        return self.input_files("contacts") + (self.input_files("particles") if self.contacts_joined else [])
 
     def torque_series(self):
         d = self.dump("torque")

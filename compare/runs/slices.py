@@ -61,7 +61,7 @@ def stress_slices(run, proto, n_rings: int = 6, n_slices: int = N_SLICES, lid_ro
     z0 = run.cell.z_bottom or 0.0
     z_edges = np.linspace(z0, bed_top(run, proto, lid_rows), n_slices + 1)
     opts = {"n_rings": n_rings, "z_edges": [float(z) for z in z_edges]}
-    return cached_table(run, "stress_slices", opts, run.input_files("contacts"),
+    return cached_table(run, "stress_slices", opts, run.contact_inputs(),
                         lambda: slices_table(run.contacts(), rg, z_edges, run.cell.center, run.timestep))
 
 

@@ -212,7 +212,8 @@ def torque_table(series: pd.DataFrame, dt: float | None = None) -> pd.DataFrame:
 
 
 def _contact_geometry(fr):
-    _need(fr, ["x1", "y1", "z1", "x2", "y2", "z2"], "contact analysis (keyword pos)")
+    _need(fr, ["x1", "y1", "z1", "x2", "y2", "z2"], "contact analysis (keyword pos, or a contact dump without pos "
+          "joined to the particle dump: compare.io.contacts_join)")
     x1, x2 = fr.vectors("x1", "y1", "z1"), fr.vectors("x2", "y2", "z2")
     periodic = tuple(b.startswith("p") for b in fr.boundary) if fr.boundary else (False,) * 3
     l = branch_vectors(x1, x2, fr.box[:, :2], periodic)
@@ -413,5 +414,5 @@ def stress(run, n_rings: int = 6) -> pd.DataFrame:
         raise ValueError(f"{run.path}/meta.json: geometry.fill_height is missing, needed for the ring volume")
     # "binning" in the key: tables cached before the branch split (contact-point bins) are not reused
     return cached_table(run, "stress", {"n_rings": n_rings, "height": h, "binning": "branch"},
-                        run.input_files("contacts"),
+                        run.contact_inputs(),
                    lambda: stress_table(run.contacts(), run.cell, rg, h, run.timestep))
