@@ -45,9 +45,13 @@ def check_contacts_pos(scene: dict) -> str | None:
         p_key = f"phases[{i}].particles_every_d" if p["particles_every_d"] else "outputs.particles_every_d"
         c_d = p["contacts_every_d"] or out["contacts_every_d"]
         p_d = p["particles_every_d"] or out["particles_every_d"]
+        fix = p_d * max(1, round(c_d / p_d))
+        # a whole multiple in d can still miss in steps (each interval is rounded to whole torque intervals)
+        hint = (f"e.g. {fix:g}" if abs(fix - c_d) > 1e-9 * c_d else
+                "in steps: both are rounded to whole torque intervals, so make the particle interval a whole "
+                "multiple of outputs.torque_every_d too")
         return (f"outputs.contacts_pos = false: in phase {p['name']!r} the contact dump ({c_key} = {c_d:g}, every "
                 f"{iv['contacts']} steps) is not on the particle dump's grid ({p_key} = {p_d:g}, every "
                 f"{iv['particles']} steps), so some contact frames would have no particle frame to take the "
-                f"positions from; make {c_key} a whole multiple of {p_key} (e.g. {p_d * max(1, round(c_d / p_d)):g})"
-                f" or set outputs.contacts_pos = true")
+                f"positions from; make {c_key} a whole multiple of {p_key} ({hint}) or set outputs.contacts_pos = true")
     return None
