@@ -256,9 +256,13 @@ def _depth_slices(doc: Doc, inputs: ReportInputs):
     flat = [(ra.meta["scene"]["name"], (ra.checks or {}).get("pressure_depth_flatness"),
              (ra.checks or {}).get("pressure_depth_flatness_interior")) for ra in _runs(inputs)
             if (ra.checks or {}).get("depth_slices")]
+    walls = {tuple((ra.checks or {}).get("depth_slices_walls") or ()) for ra in _runs(inputs)}
+    with_walls = walls == {("bottom", "top")} or walls == {("bottom",)}
     doc.p("Pressure and sigma_rtheta in depth slices (steady window; slices from the plate up to the lid, or to "
-          "the fill height; contact stress only, so the bottom and top slices miss the plate's and lid's "
-          "contacts): P(z) is flat within 10 % when max |P / mean - 1| <= 0.1, here "
+          "the fill height; " + ("the contact stress plus, in the bottom and top slice, the plate's and the lid's "
+                                 "Love terms from the dumped wall forces" if with_walls else
+                                 "contact stress only, so the bottom and top slices miss the plate's and lid's "
+                                 "contacts") + "): P(z) is flat within 10 % when max |P / mean - 1| <= 0.1, here "
           + "; ".join(f"{n}: {num(v, '.2f')} (without the top and bottom slice {num(w, '.2f')})" for n, v, w in flat)
           + ". Torque balance fixes only the depth-integrated "
           "sigma_rtheta ~ r^-2; k per slice (sigma_rtheta = A r^-k over the rings, ± its standard error) says "

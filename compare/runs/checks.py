@@ -22,7 +22,7 @@ from compare.observables.rings import ring_shear_strain
 from compare.observables.torque import recovery_window_mean, wall_travel_d
 from compare.runs import tables
 from compare.runs.closure import torque_closure_check, zz_closure_check
-from compare.runs.slices import depth_profile, stress_slices
+from compare.runs.slices import depth_profile, stress_slices, wall_terms
 from compare.runs.stops_lid import lid_check, stops_check
 from compare.runs.protocol import (
     JAM_THRESHOLD,
@@ -152,7 +152,8 @@ def stress_closure_checks(run: Run, rings: Rings, proto, stress: pd.DataFrame) -
         out.update(torque_closure_check(stress, tables.torque(run), proto, rings, run.cell.fill_height))
     lid_rows = read_lid(run.path / run.meta["dumps"]["lid"]["files"][0]) if "lid" in run.dumps else None
     out.update(zz_closure_check(run, stress, proto, rings, lid_rows))
-    out.update(depth_profile(stress_slices(run, proto, rings.n, lid_rows=lid_rows), proto))
+    slices = stress_slices(run, proto, rings.n, lid_rows=lid_rows)
+    out.update(depth_profile(slices, proto, wall_terms(out, slices)))
     out.update(lid_check(run, lid_rows))
     return out
 

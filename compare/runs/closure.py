@@ -62,7 +62,8 @@ def zz_closure_frame(contact_zz, particles: dict, rings: Rings, height: float, c
     arrays x (n, 3), mass (n,) and, when dumped, the WALL_FORCE_COLUMNS names (n,). Pure.
 
     Returns contact (the contact stress' mean sigma_zz), wall (the plate + lid Love terms, None when missing),
-    total, reference (zz_reference), plate_force, lid_force (N)."""
+    total, reference (zz_reference), plate_force, lid_force (N), and the plate's and the lid's Love terms per
+    ring (wall_plate_rings, wall_lid_rings; on the volume ring area x height) when the columns are there."""
     vol = rings.area() * height
     vtot = float(vol.sum())
     contact = float(np.nansum(np.asarray(contact_zz, float) * vol) / vtot)
@@ -74,9 +75,10 @@ def zz_closure_frame(contact_zz, particles: dict, rings: Rings, height: float, c
            "lid_force": None if f_lid is None else float(np.sum(f_lid))}
     if f_plate is None or (z_lid is not None and f_lid is None):
         return out
-    wall = wall_sigma_zz(f_plate, x, z_plate, rings, height, center)
+    wall = out["wall_plate_rings"] = wall_sigma_zz(f_plate, x, z_plate, rings, height, center)
     if z_lid is not None:
-        wall = wall + wall_sigma_zz(f_lid, x, z_lid, rings, height, center)
+        out["wall_lid_rings"] = wall_sigma_zz(f_lid, x, z_lid, rings, height, center)
+        wall = wall + out["wall_lid_rings"]
     out["wall"] = float(np.sum(wall * vol) / vtot)
     out["total"] = contact + out["wall"]
     if z_lid is not None:
@@ -134,7 +136,7 @@ def zz_closure_check(run, stress: pd.DataFrame, proto, rings: Rings, lid_rows=No
         frames.append(res)
     if not frames:
         return {"sigma_zz_why_none": "no steady contact frame with a particle frame (and lid row) at its step"}
-    return _zz_summary(frames, lid is not None)
+    return _zz_summary(frames, lid is not None, height)
 
 
 def _mean(frames, key):
@@ -142,7 +144,7 @@ def _mean(frames, key):
     return float(np.mean(vals)) if vals else None
 
 
-def _zz_summary(frames: list[dict], is_lid: bool) -> dict:
+def _zz_summary(frames: list[dict], is_lid: bool, height: float) -> dict:
     contact, wall, total = _mean(frames, "contact"), _mean(frames, "wall"), _mean(frames, "total")
     ref, ref_load = _mean(frames, "reference"), _mean(frames, "reference_load")
     out = {"sigma_zz_frames": len(frames), "sigma_zz_contact": contact, "sigma_zz_wall": wall,
@@ -152,7 +154,12 @@ def _zz_summary(frames: list[dict], is_lid: bool) -> dict:
            if ref is None else ("plate force x (z_lid - z_plate) / V" if is_lid else
                                 "plate force x (z_com - z_plate) / V"),
            "plate_force": _mean(frames, "plate_force"), "lid_force": _mean(frames, "lid_force"),
-           "lid_force_per_area": _mean(frames, "lid_force_per_area")}
+           "lid_force_per_area": _mean(frames, "lid_force_per_area"),
+           "sigma_zz_height": height}
+    for side in ("plate", "lid"):                  # per ring, for the depth slices that hold the wall contacts
+        rings_zz = [f[f"wall_{side}_rings"] for f in frames if f.get(f"wall_{side}_rings") is not None]
+        if rings_zz:
+            out[f"sigma_zz_wall_{side}_by_ring"] = np.mean(rings_zz, axis=0).tolist()
     reference = out["sigma_zz_reference"]
     if wall is None:
         out["sigma_zz_wall_term"] = (f"missing: the particle dump has no {WALL_FORCE_COLUMNS['plate']}"

@@ -65,18 +65,41 @@ def stress_slices(run, proto, n_rings: int = 6, n_slices: int = N_SLICES, lid_ro
                         lambda: slices_table(run.contacts(), rg, z_edges, run.cell.center, run.timestep))
 
 
-def depth_profile(table: pd.DataFrame, proto) -> dict:
+def wall_terms(zz_checks: dict, table: pd.DataFrame) -> dict:
+    """The plate's and the lid's Love terms of sigma_zz per ring (zz_closure_check's sigma_zz_wall_*_by_ring,
+    on the volume ring area x sigma_zz_height) rescaled to the bottom and the top slice's volume: every grain
+    touching the plate (the lid) has its centre and its whole branch to the wall inside the bottom (top)
+    slice, as long as no grain radius exceeds the slice height. {} without the wall force columns."""
+    out = {}
+    dz = float(table["z_hi"].iloc[0] - table["z_lo"].iloc[0]) if len(table) else float("nan")
+    for wall, where in (("plate", "bottom"), ("lid", "top")):
+        by_ring = zz_checks.get(f"sigma_zz_wall_{wall}_by_ring")
+        if by_ring is not None and dz > 0:
+            out[where] = np.asarray(by_ring, float) * zz_checks["sigma_zz_height"] / dz
+    return out
+
+
+def depth_profile(table: pd.DataFrame, proto, walls: dict | None = None) -> dict:
     """checks keys of the steady window: per slice (z_mid, the volume-weighted pressure and sigma_zz over the
     rings, the exponent k of sigma_rtheta = A r^-k over the rings with its standard error), and the pressure's
     flatness (largest |P_slice / mean - 1|; "flat within 10 %" is <= 0.1). sigma_rtheta is made positive for
-    the drive before the fit. Pure."""
+    the drive before the fit. walls (``wall_terms``): the plate's and the lid's sigma_zz per ring in the bottom
+    and the top slice, added to sigma_zz and, a third of it, to P (a flat wall's force on a grain is along z,
+    so it adds to sigma_zz only). Pure."""
     st = table[steady_mask(table["step"], proto)]
     if st.empty:
         return {"depth_slices_why_none": "no contact frame in the steady window"}
     drive = proto.phase_before["drive"]
+    walls = walls or {}
+    last = int(st["slice"].max())
     rows = []
     for sl, g in st.groupby("slice"):
         mean = g.groupby("ring")[["r_mid", "volume", "pressure", "sigma_zz", "sigma_rt"]].mean()
+        wall = walls.get("bottom") if sl == 0 else walls.get("top") if sl == last else None
+        if wall is not None:
+            add = wall[mean.index.to_numpy()]
+            mean["sigma_zz"] += add
+            mean["pressure"] += add / 3.0
         w = mean["volume"].to_numpy()
         ok = np.isfinite(mean["pressure"].to_numpy())
         k, k_se = power_exponent(mean["r_mid"].to_numpy(), drive * mean["sigma_rt"].to_numpy())
@@ -90,7 +113,10 @@ def depth_profile(table: pd.DataFrame, proto) -> dict:
     return {"depth_slices": rows, "pressure_depth_flatness": flatness(p),
             "pressure_depth_flat": bool(flatness(p) <= 0.1),
             "pressure_depth_flatness_interior": None if not np.isfinite(inner) else inner,
+            "depth_slices_walls": sorted(walls),
             "depth_slices_rule": "steady window; P = trace/3 of the contact stress (branches split at ring and slice "
                                  "edges), volume-weighted over the rings; k: log-log least squares of sigma_rtheta "
-                                 "over the rings; flat: max |P/mean - 1| <= 0.1 (the plate and lid terms are "
-                                 "not in the contact stress: the bottom and top slices are short of them)"}
+                                 "over the rings; flat: max |P/mean - 1| <= 0.1; " + (
+                                     f"the {' and '.join(sorted(walls))} slice hold the walls' Love terms"
+                                     if walls else "the plate and lid terms are not in the contact stress (no "
+                                     "wall force columns): the bottom and top slices are short of them")}

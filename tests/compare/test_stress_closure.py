@@ -178,3 +178,37 @@ def test_power_exponent_is_the_stress_laws_fit():
     fit = power_law_fit(r, sig)
     assert k == pytest.approx(fit["k"], rel=1e-12) and k_se == pytest.approx(fit["k_se"], rel=1e-12)
     assert power_exponent(r, 1 / r ** 2)[0] == pytest.approx(2.0) and np.isnan(power_exponent(r[:2], r[:2])[0])
+
+
+def test_the_walls_love_terms_fill_the_bottom_and_top_slices():
+    """A lid-loaded column from the plate (z = 0) to the lid: the contacts alone leave the bottom and top slices
+    short by the plate's and the lid's branch (a radius each); with the wall terms of the closure, rescaled to
+    a slice (slices.wall_terms), every slice carries F / A and P(z) is flat."""
+    from compare.runs.closure import _zz_summary
+    from compare.runs.slices import depth_profile, wall_terms
+
+    x, x1, l, f, plate, lidf, m = _column(n=8, lid=True)
+    z_lid = x[-1, 2] + 0.0005
+    z_edges = np.linspace(0.0, z_lid, 5)                 # slices of 2 mm: every grain radius (0.5 mm) fits
+    sig, p, vol, cnt = slice_ring_stress(f, l, x1, RG, z_edges, C)
+    sl, rg = np.meshgrid(np.arange(4), np.arange(RG.n), indexing="ij")
+    table = pd.DataFrame({"step": 60, "slice": sl.ravel(), "z_lo": z_edges[sl.ravel()],
+                          "z_hi": z_edges[sl.ravel() + 1], "ring": rg.ravel(), "r_mid": RG.r_mid[rg.ravel()],
+                          "volume": vol.ravel(), "pressure": p.ravel(), "sigma_zz": sig["zz"].ravel(),
+                          "sigma_rt": sig["rt"].ravel()})
+
+    class Proto:
+        phase_before = {"kind": "shear", "drive": 1, "step_start": 0, "step_end": 100}
+        phases = [phase_before, {"kind": "shear", "drive": -1, "step_start": 100, "step_end": 200}]
+        i_rev = 1
+
+    parts = {"x": x, "mass": np.full(len(x), m), WALL_FORCE_COLUMNS["plate"]: plate, WALL_FORCE_COLUMNS["lid"]: lidf}
+    frame = zz_closure_frame(np.zeros(RG.n), parts, RG, H, C, 0.0, z_lid, None)
+    zz = _zz_summary([frame], True, H)
+    ring = RG.assign(np.array([0.028]))[0]
+    bare = depth_profile(table, Proto)
+    assert bare["depth_slices"][0]["sigma_zz"] < 0.8 * 0.3 / RG.area()[ring] and not bare["depth_slices_walls"]
+    full = depth_profile(table, Proto, wall_terms(zz, table))
+    np.testing.assert_allclose([s["sigma_zz"] for s in full["depth_slices"]], 0.3 / RG.area()[ring], rtol=1e-12)
+    assert full["pressure_depth_flatness"] < 1e-12 and full["depth_slices_walls"] == ["bottom", "top"]
+    assert wall_terms({}, table) == {}                   # no wall force columns: nothing added
