@@ -21,6 +21,7 @@ from compare.report.sections_models import (
     section_slip,
     section_stages,
     section_stress_law,
+    set_status,
 )
 from compare.report.sections_runs import section_cell, section_dem_runs, section_fit, section_observations
 from compare.report.verdict import section_verdict
@@ -31,7 +32,8 @@ def write(out_dir: Path, name: str, groups, figs: dict, solver_tab, dem_tab, sta
     out_dir.mkdir(parents=True, exist_ok=True)
     doc = Doc()
     doc.h(1, f"STZ theory against DEM: shear reversal in a Taylor-Couette cell ({name})")
-    inputs = ReportInputs(groups, figs, solver_tab, dem_tab, stages, Path(bench_dir), conv_tab)
+    inputs = ReportInputs(groups, figs, solver_tab, dem_tab, stages, Path(bench_dir), conv_tab,
+                          set_status(name, groups, conv_tab))
     section_verdict(doc, inputs)          # first on the page: the table at a glance, then its paragraph
     doc.h(2, "What was run")
     doc.p("DEM: LIGGGHTS runs of the scenes below through the protocol: shear negative to steady state, stop, "
@@ -81,7 +83,10 @@ def summary(groups, conv_tab=None) -> dict:
             "slip": None if g.slip is None else _plain(g.slip),
         }
     if conv_tab is not None and len(conv_tab):
-        out["convergence"] = conv_tab.to_dict(orient="records")
+        # the twin's Verdict sentence once per twin, not on each of its rows
+        out["convergence"] = conv_tab.drop(columns=["twin_verdict"], errors="ignore").to_dict(orient="records")
+        if "twin_verdict" in conv_tab:
+            out["convergence_verdicts"] = dict(zip(conv_tab["twin"], conv_tab["twin_verdict"]))
     return out
 
 

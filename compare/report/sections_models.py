@@ -179,19 +179,80 @@ def _models_conclusion(tab) -> str:
     return " ".join(out) or "No comparison numbers."
 
 
+CHANGED = {True: "changed", False: "within scatter", None: "no scatter to judge (1 replica)"}
+
+
+def convergence_rows(tab) -> list[list[str]]:
+    """The convergence table's rows (pure): every number of the report and of the Verdict, twin against base."""
+    def reps(r):
+        nb, nt = getattr(r, "n_base", None), getattr(r, "n_twin", None)
+        return f"{nb} / {nt}" if nb is not None else "–"
+    return [[r.base, r.twin, r.change, r.quantity, reps(r), num(r.base_mean, ".4g"), num(r.twin_mean, ".4g"),
+             f"{num(r.diff, '.3g')} [{num(r.lo, '.3g')}, {num(r.hi, '.3g')}]", CHANGED[r.changed]]
+            for r in tab.itertuples()]
+
+
+def twin_verdicts(tab) -> list[str]:
+    """Each twin's own Verdict sentence, once per twin, in the table's order."""
+    if "twin_verdict" not in tab:
+        return []
+    seen = dict.fromkeys(zip(tab["twin"], tab["twin_verdict"]))
+    return [v for _, v in seen if isinstance(v, str) and v]
+
+
+def set_status(name: str, groups, conv_tab) -> list[str]:
+    """What of scene set `name` this report lacks (a study reported part-way, `pipeline --finished-only`): the
+    scenes with no replica here ("not run yet") and those with fewer replicas than the set asks. [] for a
+    scene, an unknown name or a complete set."""
+    from dem_inputs import SceneError, load_scene, resolve
+    from dem_inputs.scene import set_replicas
+
+    try:
+        set_name, scenes = resolve(name)
+        want = set_replicas(name) or 1
+    except (SceneError, OSError):
+        return []
+    if set_name is None:
+        return []
+    have = {g.name: g.n for g in groups}
+    if conv_tab is not None and len(conv_tab) and "replicas_twin" in conv_tab:
+        have |= dict(zip(conv_tab["twin"], conv_tab["replicas_twin"])) | dict(zip(conv_tab["base"],
+                                                                                  conv_tab["replicas_base"]))
+    missing = [s for s in scenes if s not in have]
+    fewer = [f"{s} ({have[s]} of {want})" for s in scenes if s in have and have[s] < want]
+    out = []
+    if missing:
+        why = {s: load_scene(s)["scene"].get("convergence_of") for s in missing}
+        out.append(f"Set {set_name} is reported part-way. Not run yet (no finished replica): " + ", ".join(
+            s + (f" (or its base {why[s]} has none)" if why[s] in missing else "") for s in missing) + ".")
+    if fewer:
+        out.append(f"Fewer replicas than the set's {want} (used with their count): " + ", ".join(fewer) + ".")
+    return out
+
+
 def section_convergence(doc: Doc, inputs: ReportInputs):
     tab = inputs.conv_tab
-    if tab is None or not len(tab):
+    status = getattr(inputs, "set_status", None) or []
+    if (tab is None or not len(tab)) and not status:
         return
     doc.h(2, "Numerical convergence on ensemble means")
+    for line in status:                       # a partial set (a ladder still running): what is not here yet
+        doc.p(line)
+    if tab is None or not len(tab):
+        return
     doc.p("Each twin set (same scene, one numerical setting changed) against its base, quantity by quantity: the "
           "difference of the ensemble means with its 95 % interval (Welch). 'changed' only where the interval "
-          "excludes 0: a change within the replica scatter is not a change.")
-    doc.table(["base", "twin", "change", "quantity", "base mean", "twin mean", "difference [95 %]", "changed"],
-              [[r.base, r.twin, r.change, r.quantity, num(r.base_mean, ".4g"), num(r.twin_mean, ".4g"),
-                f"{num(r.diff, '.3g')} [{num(r.lo, '.3g')}, {num(r.hi, '.3g')}]",
-                {True: "changed", False: "within scatter", None: "no scatter to judge (1 replica)"}[r.changed]]
-               for r in tab.itertuples()])
+          "excludes 0: a change within the replica scatter is not a change. The quantities are every number of "
+          "the report per replica, and the Verdict's: the skill of STZ's m against each null, the m verdict's "
+          "decomposition rows (ln MSE ratios), its out-of-sample parameters and the flip test's measured / "
+          "predicted flip strain. 'replicas' is the count on each side (base / twin) that has the number.")
+    doc.table(["base", "twin", "change", "quantity", "replicas", "base mean", "twin mean", "difference [95 %]",
+               "changed"], convergence_rows(tab))
+    verdicts = twin_verdicts(tab)
+    if verdicts:
+        doc.p("The twins' own Verdicts (as the base's at the top of the report):")
+        for v in verdicts:
+            doc.p(v)
 
 
 def section_error_cost(doc: Doc, inputs: ReportInputs):

@@ -4,7 +4,7 @@ from __future__ import annotations
 import base64
 import html
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -108,6 +108,7 @@ class ReportInputs:
     stages: dict
     bench_dir: Path
     conv_tab: object = None
+    set_status: list = field(default_factory=list)   # what of the set is not in the report (sections_models)
 
 
 def png_of(paths):

@@ -17,7 +17,7 @@ import numpy as np
 from compare.models.stz_fit import PARAMS
 from compare.stats import ensemble, nulls
 from compare.stats.stationarity import set_verdict
-from compare.study import mverdict
+from compare.study import mflip, mverdict
 from compare.study.analysis import RunAnalysis
 
 
@@ -234,20 +234,94 @@ def _cost(g: Group) -> float:
                      ra.meta.get("performance", {}).get("wall_time_s") or 0.0 for ra in g.runs))
 
 
+def _flip_ratio(measured, predicted) -> float:
+    """One replica's geometric mean over its flipped rings of measured / predicted flip strain (NaN: none)."""
+    y, p = np.asarray(measured, float), np.asarray(predicted, float)
+    ok = np.isfinite(y) & np.isfinite(p) & (y > 0) & (p > 0)
+    return float(np.exp(np.mean(np.log(y[ok] / p[ok])))) if ok.any() else float("nan")
+
+
+def verdict_numbers(g: Group) -> dict[str, list[float]]:
+    """The Verdict's numbers that are computed across the replicas (so not in ``g.numbers``), per replica:
+    each replica's skill against each null (kinematic fit and lambda fitted to the fabric), the m verdict's
+    decomposition rows (ln MSE ratios: total, flow, amplitude, m dynamics, ...), its out-of-sample parameters
+    (a*, eps_c, lambda_fab), and the flip test's measured / predicted flip strain per model (geometric mean
+    over the replica's flipped rings). Only lists with one value per replica."""
+    out: dict[str, list[float]] = {}
+    for tag, rep in (("", g.skill), (", lambda from the fabric", g.skill_lam_fabric)):
+        for null, res in (rep.results.items() if rep is not None else ()):
+            out[f"skill vs {null}{tag}"] = [float(v) for v in res.per_replica]
+    mv = g.mverdict
+    if mv is not None:
+        for k, v in mv.per_replica.items():
+            out[f"m verdict: {mverdict.ROW_NAMES.get(k, k)}"] = [float(x) for x in v]
+        for k, v in mv.params.items():
+            out[f"m verdict parameter {k} (out of sample)"] = [float(x) for x in v]
+        fr = mv.flip
+        for model, pred in ((fr.predicted.items()) if fr is not None else ()):
+            out[f"flip strain measured / {model}"] = [_flip_ratio(m, p) for m, p in zip(fr.measured, pred)]
+    return {k: v for k, v in out.items() if len(v) == g.n}
+
+
+def all_numbers(g: Group) -> dict[str, list[float]]:
+    """Every per-replica number of the report: ``g.numbers`` (fit, steady profile, observations, checks) and
+    ``verdict_numbers`` (skills, m verdict, flip test)."""
+    return {**g.numbers, **verdict_numbers(g)}
+
+
+def _what_changed(base: Group, twin: Group) -> str:
+    mb, mt = base.runs[0].meta, twin.runs[0].meta
+    return (f"dt {mb['timestep']:.3g} -> {mt['timestep']:.3g} s, E {mb['grains']['youngs_modulus']:.3g} -> "
+            f"{mt['grains']['youngs_modulus']:.3g} Pa")
+
+
 def convergence(base: Group, twin: Group, level: float = 0.95) -> list[dict]:
-    """Twin against base, quantity by quantity, on ensemble means against the replica scatter."""
+    """Twin against base, quantity by quantity (``all_numbers``: the Verdict's skills, decomposition and flip
+    ratios included), on ensemble means against the replica scatter. A replica whose value is not finite (a
+    null it cannot be scored against, a ring that does not flip) is left out of that quantity, and the counts
+    say so. Each row carries the twin's own Verdict sentence (``twin_verdict``)."""
     rows = []
-    what = (f"dt {base.runs[0].meta['timestep']:.3g} -> {twin.runs[0].meta['timestep']:.3g} s, "
-            f"E {base.runs[0].meta['grains']['youngs_modulus']:.3g} -> "
-            f"{twin.runs[0].meta['grains']['youngs_modulus']:.3g} Pa")
-    for k in base.numbers:
-        if k not in twin.numbers:
+    what = _what_changed(base, twin)
+    nb, nt = all_numbers(base), all_numbers(twin)
+    verdict = twin_verdict(twin)
+    for k in nb:
+        if k not in nt:
             continue
-        ch = ensemble.changed_beyond_scatter(base.numbers[k], twin.numbers[k], level=level, name=k)
+        a, b = np.asarray(nb[k], float), np.asarray(nt[k], float)
+        a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+        if not (a.size and b.size):
+            continue
+        ch = ensemble.changed_beyond_scatter(a, b, level=level, name=k)
         rows.append({"base": base.name, "twin": twin.name, "run": base.label, "change": what, "quantity": k,
-                     "rel_change": ch.diff / abs(np.mean(base.numbers[k])) if np.mean(base.numbers[k]) else np.nan,
+                     "rel_change": ch.diff / abs(np.mean(a)) if np.mean(a) else np.nan,
                      "cost_base_s": _cost(base), "cost_twin_s": _cost(twin),
-                     "base_mean": float(np.mean(base.numbers[k])), "twin_mean": float(np.mean(twin.numbers[k])),
+                     "base_mean": float(np.mean(a)), "twin_mean": float(np.mean(b)),
                      "diff": ch.diff, "lo": ch.lo, "hi": ch.hi, "changed": ch.changed, "method": ch.method,
-                     "n_base": ch.n_base, "n_twin": ch.n_twin})
+                     "n_base": ch.n_base, "n_twin": ch.n_twin, "replicas_base": base.n, "replicas_twin": twin.n,
+                     "twin_verdict": verdict})
     return rows
+
+
+def _skill_text(rep) -> str:
+    """'frozen 0.31 [0.12, 0.50], ...': the skill per null with the interval the Verdict quotes (across
+    replicas from 3, else the pooled bootstrap)."""
+    def iv(res):
+        q = res.across_replicas if rep.n_rep >= 3 else res.pooled
+        return f"{q.mean:.2f} [{q.lo:.2f}, {q.hi:.2f}]" if np.isfinite(q.lo) else f"{q.mean:.2f}"
+    return ", ".join(f"{null} {iv(res)}" for null, res in rep.results.items())
+
+
+def twin_verdict(g: Group) -> str:
+    """The twin's own Verdict in sentences (pure): the skills of STZ's m against each null, the m verdict's
+    why-sentence and the flip test, as the base's Verdict gives them."""
+    out = []
+    if g.skill is not None:
+        out.append(f"Skill 1 - MSE_STZ/MSE_null against the nulls: {_skill_text(g.skill)}"
+                   + (f"; with lambda fitted to the fabric: {_skill_text(g.skill_lam_fabric)}"
+                      if g.skill_lam_fabric is not None else "") + ".")
+    if g.mverdict is not None:
+        out.append(mverdict.why_sentence(g.mverdict))
+        out.append(mflip.flip_sentence(g.mverdict.flip))
+    if not out:
+        return f"{g.name}: no Verdict on m (no contact dumps after the reversal, or too few frames)."
+    return f"{g.name} ({g.n} replica{'s' if g.n != 1 else ''}): " + " ".join(out)
