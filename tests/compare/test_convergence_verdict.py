@@ -129,3 +129,16 @@ def test_finished_runs_of_a_set_are_found_without_running_dem(tmp_path):
     assert notes[-1] == "finished under an older deck (another hash), not used: lid_k3e3_r1-000000000000"
     # the rank count joins the hash: runs made at 1 rank are not taken for 2
     assert finished_runs("stiffness", tmp_path, ranks=2, version="3.8.0")[0] == []
+    # a twin whose base has no finished replica has nothing to be compared with: left out, and said so
+    other = tmp_path / "other"
+    _finish(expected_run_dir(next(sc for sc in scenes if sc["name"] == "lid_k1e3_r1"), other, 1, "3.8.0"))
+    dirs, notes = finished_runs("stiffness", other, ranks=1, version="3.8.0")
+    assert dirs == [] and "lid_k1e3: 1 finished replica(s) left out: its base default_1mm_lid has none yet" in notes
+
+
+def test_the_finished_smoke_run_is_the_one_ensure_run_made(smoke_run):
+    """The hash finished_runs computes is the runner's (real LIGGGHTS version, deck and rank count)."""
+    from compare.commands.finished import finished_runs
+    from tests.conftest import TEST_RUNS
+
+    assert finished_runs("smoke", TEST_RUNS, ranks=1) == ([smoke_run], [])
