@@ -60,11 +60,7 @@ def test_default_cell_has_the_paper_shape_and_a_torque_free_bottom():
     assert [float(v) for v in fr[12:16]] == [0, 0, 0, 0] and float(fr[0]) == sc["grains"]["friction"]
 
 
-def test_sizes_set_is_the_same_cell_in_metres():
-    a, b = (load_scene(n) for n in load_sets()["sizes"])
-    for k in ("r_in", "gap"):
-        assert a["geometry"][k] == b["geometry"][k]
-    assert b["grains"]["d_mean"] == pytest.approx(2 * a["grains"]["d_mean"])
+# The set `sizes` (the lid cells at equal kappa and inertial number): tests/dem_inputs/test_size_study.py.
 
 
 def test_large_scenes_have_paper_geometry():
