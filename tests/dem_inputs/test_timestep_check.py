@@ -53,3 +53,12 @@ def test_a_too_large_timestep_warns_and_fails_the_run(tmp_path):
     """0.3 of the Rayleigh time (above the accepted 0.2): measured 18 warnings in this short protocol."""
     with pytest.raises(RunError, match=r"timestep warnings .*30.0+ % of rayleigh time"):
         ensure_run(_smoke(0.3), tmp_path, ranks=1, **QUIET)
+
+
+def test_the_hertz_limit_fires_on_a_real_run(tmp_path):
+    """The Hertz column fires too: the smoke fill's fall reaches 0.074 of the Hertz time (measured, thermo
+    f_ts_check[2]); a limit of 0.05 must warn and fail the run."""
+    sc = _smoke(check={"hertz_max": 0.05})
+    assert _limits(sc)[1] == pytest.approx(0.05)
+    with pytest.raises(RunError, match=r"timestep warnings .*% of hertz time"):
+        ensure_run(sc, tmp_path, ranks=1, **QUIET)
