@@ -142,3 +142,24 @@ def test_the_finished_smoke_run_is_the_one_ensure_run_made(smoke_run):
     from tests.conftest import TEST_RUNS
 
     assert finished_runs("smoke", TEST_RUNS, ranks=1) == ([smoke_run], [])
+
+
+def test_the_verdict_numbers_of_real_replicas_are_compared(smoke_replicas):
+    """On the two smoke replicas (real LIGGGHTS, the real skill and m verdict objects): the skills, the m
+    verdict's rows and parameters and the flip ratios are in the table; a twin equal to its base changes
+    nothing."""
+    import dataclasses
+
+    from compare.pipeline import Timer, analyse_run
+    from compare.runs.run import open_run
+
+    (g,) = replicas.group_runs([analyse_run(open_run(p), 6, Timer(), {}) for p in smoke_replicas])
+    g = replicas.m_verdict(replicas.skill(replicas.summarize(g), n_boot=50), n_boot=50)
+    assert g.skill is not None and g.mverdict is not None
+    twin = dataclasses.replace(g, name="smoke_twin", convergence_of="smoke")
+    rows = {r["quantity"]: r for r in replicas.convergence(g, twin)}
+    for q in ("skill vs frozen", "skill vs relax, lambda from the fabric", "m verdict: total: ln MSE_STZ / MSE_relax",
+              "m verdict parameter a* (out of sample)", "lam", "steady omega / wall, ring 1"):
+        assert q in rows and rows[q]["n_base"] == 2, q
+    assert not any(r["changed"] for r in rows.values())
+    assert rows["lam"]["twin_verdict"].startswith("smoke_twin (2 replicas): ")
