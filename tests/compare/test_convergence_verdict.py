@@ -163,3 +163,21 @@ def test_the_verdict_numbers_of_real_replicas_are_compared(smoke_replicas):
         assert q in rows and rows[q]["n_base"] == 2, q
     assert not any(r["changed"] for r in rows.values())
     assert rows["lam"]["twin_verdict"].startswith("smoke_twin (2 replicas): ")
+
+
+def test_the_convergence_section_shows_status_table_and_twin_verdicts(tmp_path):
+    from compare.report.sections_models import section_convergence
+    from compare.report.text import Doc, ReportInputs
+
+    rng = np.random.default_rng(3)
+    base, twin = _group("x", rng, 0.3, 0.5, 1.0), _group("x_stiff", rng, 0.6, 1.0, 2.0, conv="x")
+    tab = pd.DataFrame(replicas.convergence(base, twin))
+    doc = Doc()
+    section_convergence(doc, ReportInputs([base], {}, None, None, {}, tmp_path, tab, ["Set s is reported part-way."]))
+    md = doc.markdown(tmp_path)
+    assert md.index("Set s is reported part-way.") < md.index("| base | twin |") < md.index("x_stiff (5 replicas):")
+    assert "| x | x_stiff |" in md and "skill vs frozen" in md
+    # nothing to compare yet, but a set reported part-way: the section says what is missing
+    doc = Doc()
+    section_convergence(doc, ReportInputs([base], {}, None, None, {}, tmp_path, pd.DataFrame(), ["not run yet"]))
+    assert "not run yet" in doc.markdown(tmp_path)
