@@ -19,6 +19,7 @@ from compare.stats import ensemble, nulls
 from compare.stats.stationarity import set_verdict
 from compare.study import mflip, mverdict
 from compare.study.analysis import RunAnalysis
+from compare.study.sensitivity import quoted_interval
 
 
 def scene_of(ra: RunAnalysis) -> str:
@@ -303,10 +304,10 @@ def convergence(base: Group, twin: Group, level: float = 0.95) -> list[dict]:
 
 
 def _skill_text(rep) -> str:
-    """'frozen 0.31 [0.12, 0.50], ...': the skill per null with the interval the Verdict quotes (across
-    replicas from 3, else the pooled bootstrap)."""
+    """'frozen 0.31 [0.12, 0.50], ...': the skill per null with the interval the Verdict quotes
+    (``sensitivity.quoted_interval``: across replicas from 3, else the pooled bootstrap)."""
     def iv(res):
-        q = res.across_replicas if rep.n_rep >= 3 else res.pooled
+        q = quoted_interval(res, rep.n_rep)
         return f"{q.mean:.2f} [{q.lo:.2f}, {q.hi:.2f}]" if np.isfinite(q.lo) else f"{q.mean:.2f}"
     return ", ".join(f"{null} {iv(res)}" for null, res in rep.results.items())
 
