@@ -1,12 +1,17 @@
 """STZ against nonlocal granular fluidity (NGF) on the same DEM data (no I/O).
 
-Per replica: NGF (mu_s and A fitted, b fixed at Henann & Kamrin's glass-bead value: in quasi-static flow mu_s
-and b enter only as (mu - mu_s)/b) is fitted to the steady ring profile, with the inner-wall stress from the
-measured torque and the pressure from the measured ring stress; both models then predict the reversal with
-their steady parameters. NGF gets the same elastic stiffness as the fitted STZ model (G = mu/s_f x s_f, with
-s_f from the measured wall stress), so the two differ in their plastic laws only. `compare.models.ngf_fit` does the
-fit; this module scores the two models (`compare_models`, with the information criteria `aic` and `bic`, the
-one definition of each); across replicas each number becomes a mean with its interval.
+Two tables. The contest (`compare_group`'s rows with training "held-out", built by
+`compare.models.contest_heldout`): leave one replica out, both models fitted to the same training data (the
+other replicas' steady ring profile and first d of reversal torque), scored on the held-out replica's steady
+profile, ring displacements after the reversal and restart-after-stop torque, with the paired
+ln(MSE_STZ/MSE_NGF) and its interval across replicas. The report shows that one.
+
+The description (`compare_run` per replica, rows with training "own fit"): NGF (mu_s and A fitted, b fixed at
+Henann & Kamrin's glass-bead value: in quasi-static flow mu_s and b enter only as (mu - mu_s)/b) fitted to the
+replica's steady ring profile, STZ as fitted by the pipeline (displacements and torque after the reversal);
+each is then in sample on its own data and out of sample on the other's, so these rows (AIC/BIC among them) do
+not rank the models. NGF's G comes from the DEM's reloading slope (`contest_data.reloading_slope`), as in the
+contest. Fig. 7 draws these curves; across replicas each number becomes a mean with its interval.
 """
 from __future__ import annotations
 
@@ -16,6 +21,8 @@ import numpy as np
 import pandas as pd
 
 import stz
+from compare.models.contest_data import ContestDataError, replica_of
+from compare.models.contest_heldout import held_out_contest
 from compare.models.ngf_fit import (
     NGFFitError,
     finite,
@@ -92,9 +99,10 @@ def compare_run(ra) -> dict | None:
         return {"error": str(exc)}
     values, data = ra.fit.values, ra.data
     omega_stz = stz_steady_omega(values, data, ra.proto, r, omega_wall)
-    # the same elastic stiffness for both: G = (mu/s_f) s_f, s_f = measured wall stress / model's s_in
-    s_f = tau_in / predict(values, data).s_in_steady
-    G = values["mu_over_sf"] * s_f
+    try:        # G from the DEM's elastic reloading slope at the reversal (docs/ngf.md), not from the STZ fit
+        G = replica_of(ra).G
+    except ContestDataError as exc:
+        return {"error": str(exc)}
     theta = data.theta
     stop_before = _stop_before_reversal(ra)
     rev = predict_reversal_ngf(nf.values, r_in, r_out, d, rho, pr_tab, omega_wall, G, theta,
@@ -225,9 +233,12 @@ def compare_models(r, omega_dem, omega_sem, omega_stz, omega_ngf, jammed, n_para
     n = r.size
     nan = float("nan")
     tab.add("fitted parameters", nan, k["stz"], k["ngf"], "none")
-    tab.add("AIC (steady, chi2 + 2k)", nan, aic(chi2["stz"], n, k["stz"]), aic(chi2["ngf"], n, k["ngf"]), "low",
+    # fitted to different data (each model on its own): a description, not a ranking (the contest is held out)
+    own = "each model on its own fit"
+    tab.add(f"AIC (steady, chi2 + 2k; {own})", nan, aic(chi2["stz"], n, k["stz"]), aic(chi2["ngf"], n, k["ngf"]), "low",
             positive=True)
-    tab.add("BIC (steady, chi2 + k ln n)", nan, bic(chi2["stz"], n, k["stz"]), bic(chi2["ngf"], n, k["ngf"]), "low",
+    tab.add(f"BIC (steady, chi2 + k ln n; {own})", nan, bic(chi2["stz"], n, k["stz"]), bic(chi2["ngf"], n, k["ngf"]),
+            "low",
             positive=True)
     return pd.DataFrame(tab.rows)
 
@@ -240,17 +251,34 @@ def _stop_before_reversal(ra) -> float | None:
 
 
 def compare_group(runs: list, per: list | None = None) -> pd.DataFrame | None:
-    """compare_models' rows across replicas: the mean [95 % interval] of the DEM, STZ and NGF values per row,
-    and which model is closer in how many replicas. per: compare_run of each replica, if already computed."""
+    """The scene's STZ-vs-NGF rows: compare_models' rows across replicas (training "own fit": the mean [95 %
+    interval] of the DEM, STZ and NGF values per row, and which model is closer in how many replicas), then the
+    held-out contest's rows (training "held-out", `contest_heldout.held_out_table`; with >= 2 runs). per:
+    compare_run of each replica, if already computed. attrs: ngf_fits, errors, held_out (folds, replicas'
+    slopes and G, or the error)."""
     per = [compare_run(ra) for ra in runs] if per is None else per
     tabs = [p["table"] for p in per if p and "table" in p]
-    if not tabs:
+    held = held_out_contest(list(runs)) if runs else {"error": "no runs given"}
+    parts = [_own_fit_rows(tabs)] if tabs else []
+    if "table" in held:
+        parts.append(held["table"])
+    if not parts:
         return None
+    out = pd.concat(parts, ignore_index=True)
+    out.attrs["ngf_fits"] = [p["ngf"] for p in per if p and "ngf" in p]
+    out.attrs["errors"] = [p["error"] for p in per if p and "error" in p]
+    out.attrs["held_out"] = {k: v for k, v in held.items() if k != "table"}
+    return out
+
+
+def _own_fit_rows(tabs: list) -> pd.DataFrame:
+    """compare_models' rows across replicas (`compare_group`)."""
     keys = ["quantity", "ring"]
     rows = []
     for key, grp in pd.concat([t.assign(replica=i) for i, t in enumerate(tabs)]).groupby(keys, sort=False,
                                                                                           dropna=False):
-        row = {"quantity": key[0], "ring": key[1], "unit": grp["unit"].iloc[0], "n_replicas": len(grp)}
+        row = {"quantity": key[0], "ring": key[1], "unit": grp["unit"].iloc[0], "n_replicas": len(grp),
+               "training": "own fit"}
         positive = bool(grp["positive"].iloc[0]) if "positive" in grp else False
         for col in ("dem", "stz", "ngf"):
             v = pd.to_numeric(grp[col], errors="coerce").to_numpy(float)
@@ -264,7 +292,4 @@ def compare_group(runs: list, per: list | None = None) -> pd.DataFrame | None:
         votes = grp["better"][grp["better"] != ""].value_counts()     # "": not a closeness (or not finite)
         row["better"] = ", ".join(f"{k} {v}/{len(grp)}" for k, v in votes.items())
         rows.append(row)
-    out = pd.DataFrame(rows)
-    out.attrs["ngf_fits"] = [p["ngf"] for p in per if p and "ngf" in p]
-    out.attrs["errors"] = [p["error"] for p in per if p and "error" in p]
-    return out
+    return pd.DataFrame(rows)

@@ -123,13 +123,17 @@ def section_models(doc: Doc, inputs: ReportInputs):
     groups, figs = inputs.groups, inputs.figs
     doc.h(2, "STZ against nonlocal granular fluidity (NGF)")
     doc.p("NGF (Kamrin & Koval 2012; Henann & Kamrin 2013; docs/ngf.md) has no orientation variable, so it has no "
-          "memory of the shear direction. It is fitted to each replica's steady ring profile (mu_s and A; b fixed "
-          "at 0.9377, since in quasi-static flow only (mu - mu_s)/b enters), with the wall stress from the measured "
-          "torque and the pressure from the ring stress, and then predicts the reversal with the STZ fit's elastic "
-          "stiffness. STZ's parameters come from its fit to the displacements after the reversal and the torque. "
-          "So each model predicts what the other was fitted to: NGF the reversal, STZ the steady profile. "
-          "Values: mean [95 % interval] across replicas; 'closer' counts the replicas in which each model is "
-          "closer to the DEM.")
+          "memory of the shear direction. The contest is held out: leave one replica out, fit both models to the "
+          "same training data, the other replicas' steady ring profile and first d of wall torque after the "
+          "reversal (STZ: lambda, gamma, zeta; NGF: mu_s and A, b fixed at 0.9377), with one objective for both "
+          "(each observable's mean square: the profile in noise units, the torque in units of 5 % of steady). "
+          "Neither fits its stiffness: both take it from each replica's elastic reloading slope of the torque "
+          "after the reversal (NGF as G, STZ as the mu/s_f that gives its wall the same slope). Each model then "
+          "predicts the held-out replica, scored on data no training set contains: its steady profile, its ring "
+          "displacements after the reversal and the torque of its restart after a stop. MSE: geometric mean "
+          "[95 %] over held-out replicas; ln(MSE_STZ/MSE_NGF) > 0 where NGF is closer, paired per replica, "
+          "Student-t interval over replicas; 'closer' counts the held-out replicas. No AIC/BIC: a held-out score "
+          "already charges a model for parameters the training data did not pin down.")
     for g in groups:
         tab = g.models
         if tab is None:
@@ -137,46 +141,68 @@ def section_models(doc: Doc, inputs: ReportInputs):
             doc.p(f"{g.label}: no comparison" + (f" ({errs[0]})" if errs else " (needs the torque and contact "
                                                                                 "stress dumps)") + ".")
             continue
-        rows = []
-        for r in tab.itertuples():
-            ring = "" if not np.isfinite(r.ring) else f" (ring {int(r.ring) + 1})"
-            cell = [mean_interval_text(getattr(r, c), getattr(r, c + "_lo"), getattr(r, c + "_hi"))
-                    for c in ("dem", "stz", "ngf")]
-            rows.append([r.quantity + ring, r.unit or ""] + cell + [r.better])
-        doc.p(f"{g.label}, {g.n} replica(s):")
-        doc.table(["quantity", "unit", "DEM", "STZ", "NGF", "closer"], rows)
+        _contest_table(doc, g, tab)
         fits = tab.attrs.get("ngf_fits", [])
         if fits:
-            doc.p("NGF fits per replica (within-run standard errors): " + "; ".join(
-                f"mu_s = {plus_minus(f['mu_s'], f.get('mu_s_stderr'))}, A = {plus_minus(f['A'], f.get('A_stderr'))}"
-                for f in fits) + ".")
-        doc.p(_models_conclusion(tab))
+            own = "; ".join(f"mu_s = {plus_minus(f['mu_s'], f.get('mu_s_stderr'))}, "
+                            f"A = {plus_minus(f['A'], f.get('A_stderr'))}" for f in fits)
+            doc.p("Fig. 7 draws each model on its own fit (in sample, not a contest): NGF fitted to each replica's "
+                  f"steady profile alone, {own} (within-run standard errors); STZ as fitted above.")
     if png_of(figs.get("fig7")):
         doc.img(png_of(figs["fig7"]), "Fig. 7: steady ring profile (log scale) and the torque after the reversal: DEM, "
-                "STZ, NGF.")
+                "STZ, NGF, each model on its own fit.")
 
 
-def _models_conclusion(tab) -> str:
-    """One sentence per kind of observation: which model is closer and by how much (means over replicas)."""
-    def row(q):
-        m = tab[tab["quantity"] == q]
-        return None if m.empty else m.iloc[0]
+def _held_rows(tab):
+    return tab[tab["training"] == "held-out"] if "training" in tab else tab.iloc[0:0]
+
+
+def _contest_table(doc: Doc, g, tab):
+    """The held-out table of one scene, the stiffness both models used, each fold's parameters, one sentence."""
+    held, info = _held_rows(tab), tab.attrs.get("held_out", {})
+    if not len(held):
+        doc.p(f"{g.label}: no held-out contest ({info.get('error', 'no result')}).")
+        return
+    scored = held[held["ln_ratio"].notna()]
+    doc.p(f"{g.label}, {g.n} replica(s), each held out once:")
+    doc.table(["held-out observable", "MSE unit", "STZ", "NGF", "ln(MSE_STZ/MSE_NGF)", "closer"],
+              [[r.quantity.removeprefix("held-out MSE: "), r.unit, mean_interval_text(r.stz, r.stz_lo, r.stz_hi),
+                mean_interval_text(r.ngf, r.ngf_lo, r.ngf_hi),
+                mean_interval_text(r.ln_ratio, r.ln_ratio_lo, r.ln_ratio_hi, ".2f") + _small_n(r.n_replicas),
+                r.better] for r in scored.itertuples()])
+    G = held[held["quantity"].str.startswith("G from")]
+    reps = info.get("replicas", [])
+    if len(G) and reps:
+        r = G.iloc[0]
+        doc.p(f"Stiffness of both models: G = {mean_interval_text(r['dem'], r['dem_lo'], r['dem_hi'])} Pa across "
+              "replicas, from the slope of the torque over the first 0.03 d after the reversal (per replica: "
+              + "; ".join(f"{plus_minus(x['slope'], x['slope_se'])} /rad, G = {num(x['G'])} Pa" for x in reps)
+              + "). Plastic flow within that window would make it a lower bound.")
+    folds = info.get("folds", [])
+    if folds:
+        doc.p("Training fits (replica held out: STZ lambda, gamma, zeta, its mu/s_f from the slope; NGF mu_s, A): "
+              + "; ".join(f"{f['held_out']}: STZ {num(f['stz']['lam'])}, {num(f['stz']['gamma'])}, "
+                          f"{num(f['stz']['zeta'])}, {num(f['stz_mu_over_sf'])}; NGF {num(f['ngf']['mu_s'])}, "
+                          f"{num(f['ngf']['A'])}" for f in folds) + ".")
+    doc.p(contest_conclusion(held))
+
+
+def _small_n(n) -> str:
+    return " (n too small)" if n < 3 else ""
+
+
+def contest_conclusion(held) -> str:
+    """One sentence per held-out observable: which model is closer, and whether the interval says so."""
     out = []
-    chi = row("steady chi2 (pooled)")
-    if chi is not None and np.isfinite(chi["stz"]) and np.isfinite(chi["ngf"]):
-        w = "NGF" if chi["ngf"] < chi["stz"] else "STZ"
-        out.append(f"Steady profile: {w} is closer (pooled chi2 {num(chi['stz'], '.3g')} for STZ against "
-                   f"{num(chi['ngf'], '.3g')} for NGF).")
-    rms = row("torque rms error after reversal (normalised)")
-    if rms is not None and np.isfinite(rms["stz"]) and np.isfinite(rms["ngf"]):
-        w = "STZ" if rms["stz"] < rms["ngf"] else "NGF"
-        out.append(f"Reversal transient: {w} is closer (torque rms error {num(rms['stz'], '.2g')} for STZ against "
-                   f"{num(rms['ngf'], '.2g')} for NGF, in units of the steady torque).")
-    rec = row("recovery length (torque to 0.9)")
-    if rec is not None:
-        out.append(f"Torque back to 0.9 of steady after {num(rec['dem'], '.2g')} rad of wall travel in the DEM, "
-                   f"{num(rec['stz'], '.2g')} in STZ, {num(rec['ngf'], '.2g')} in NGF.")
-    return " ".join(out) or "No comparison numbers."
+    for r in held[held["ln_ratio"].notna()].itertuples():
+        what = r.quantity.removeprefix("held-out MSE: ")
+        w = "NGF" if r.ln_ratio > 0 else "STZ"
+        if np.isfinite(r.ln_ratio_lo) and (r.ln_ratio_lo > 0 or r.ln_ratio_hi < 0):
+            out.append(f"{what}: {w} is closer held out (ln MSE ratio {num(r.ln_ratio, '.2f')}, interval excludes 0).")
+        else:
+            out.append(f"{what}: {w} is closer on average ({num(r.ln_ratio, '.2f')}), but the interval includes 0"
+                       + (f" (n = {r.n_replicas} too small)" if r.n_replicas < 3 else "") + ".")
+    return " ".join(out) or "No held-out scores."
 
 
 def section_convergence(doc: Doc, inputs: ReportInputs):

@@ -81,20 +81,24 @@ def _steady_row(g) -> list[str]:
 
 
 def _contest_row(g) -> list[str]:
+    """The held-out STZ-vs-NGF contest in one row (compare.models.contest_heldout): per held-out observable the
+    closer model, ln(MSE_STZ/MSE_NGF) [95 %] (> 0: NGF closer)."""
     tab = g.models
-    if tab is None or not len(tab):
-        return ["STZ or NGF?", "not compared", "–", "–"]
-    picks = {"steady chi2 (pooled)": "steady profile", "torque rms error after reversal (normalised)":
-             "reversal torque"}
+    held = tab[tab["training"] == "held-out"] if tab is not None and "training" in tab else None
+    if held is None or not held["ln_ratio"].notna().any():
+        why = (tab.attrs.get("held_out", {}).get("error") if tab is not None else None) or "not compared"
+        return ["STZ or NGF, held out?", why, "–", "–"]
     parts, nums = [], []
-    for q, what in picks.items():
-        row = tab[tab["quantity"] == q]
-        if len(row):
-            r = row.iloc[0]
-            parts.append(f"{str(r['better']).split()[0].upper()} on the {what}")
-            nums.append(f"{what}: STZ {num(r['stz'])}, NGF {num(r['ngf'])}")
-    return ["STZ or NGF: which is closer to the DEM?", "; ".join(parts) or "–", "; ".join(nums),
-            f"{g.n} replicas; each model fitted to different data (see 'STZ against NGF')"]
+    for r in held[held["ln_ratio"].notna()].itertuples():
+        what = r.quantity.removeprefix("held-out MSE: ")
+        decided = np.isfinite(r.ln_ratio_lo) and (r.ln_ratio_lo > 0 or r.ln_ratio_hi < 0)
+        parts.append(f"{'NGF' if r.ln_ratio > 0 else 'STZ'} on the {what}" + ("" if decided else " (not resolved)"))
+        nums.append(f"{what}: {num(r.ln_ratio, '.2f')} [{num(r.ln_ratio_lo, '.2f')}, {num(r.ln_ratio_hi, '.2f')}]")
+    n = int(held["n_replicas"].iloc[0])
+    return ["STZ or NGF: which predicts a held-out replica better?", "; ".join(parts),
+            "ln(MSE_STZ/MSE_NGF): " + "; ".join(nums),
+            f"leave one of {n} replicas out; both fitted to the same training data (see 'STZ against NGF')"
+            + (" (n too small for a useful interval)" if n < 3 else "")]
 
 
 def glance_rows(g) -> list[list[str]]:
