@@ -72,7 +72,7 @@ def _n_res(reps) -> int:
 
 def _minimise(residuals, starts: list, max_nfev: int, diff_step: float):
     """least squares from the best of the starts."""
-    best0 = min(starts, key=lambda ps: float(np.sum(residuals(ps) ** 2)))
+    best0 = starts[0] if len(starts) == 1 else min(starts, key=lambda ps: float(np.sum(residuals(ps) ** 2)))
     sol = lmfit.minimize(residuals, best0, method="least_squares", diff_step=diff_step, x_scale="jac",
                          max_nfev=max_nfev)
     return {k: float(sol.params[k].value) for k in sol.params if not k.startswith("log_")}, float(sol.chisqr)
@@ -99,9 +99,10 @@ def _mu_max(reps) -> float:
     return out
 
 
-def fit_ngf_training(reps: list, max_nfev: int = 15) -> dict:
+def fit_ngf_training(reps: list, max_nfev: int = 10) -> dict:
     """NGF's mu_s and A fitted to the training replicas (module docstring), b fixed, G from each replica's
-    slope. Starts: NGF's steady-only fit to each training replica (fast; the transient is not)."""
+    slope. One start: the mean over training replicas of NGF's steady-only fit (fast; each evaluation of the
+    objective costs a transient per replica, ~0.3 s, so the starts are not scored)."""
     starts = []
     for rep in reps:
         try:
@@ -112,10 +113,11 @@ def fit_ngf_training(reps: list, max_nfev: int = 15) -> dict:
             continue
     if not starts:
         raise NGFFitError("NGF's steady fit failed on every training replica: no start for the contest's fit")
-    mu_max = _mu_max(reps)
+    start = {"mu_s": float(np.mean([s["mu_s"] for s in starts])), "b": B_FIXED,
+             "A": float(np.exp(np.mean([np.log(s["A"]) for s in starts])))}
     res = _objective(lambda v, i, rep: predict_ngf(v, rep, parts=("steady", "train"), rtol=1e-4), reps,
                      _n_res(reps))
-    values, chi2 = _minimise(res, [ngf_parameters(s, NGF_FREE, {"b": B_FIXED}, mu_max) for s in starts], max_nfev,
+    values, chi2 = _minimise(res, [ngf_parameters(start, NGF_FREE, {"b": B_FIXED}, _mu_max(reps))], max_nfev,
                              1e-3)   # 1e-3: above the transient's rtol-level jitter
     return {**{k: values[k] for k in ("mu_s", "b", "A")}, "chi2": chi2}
 
@@ -130,7 +132,7 @@ def scores(pred: dict, rep: Replica) -> dict:
     return out
 
 
-def leave_one_out(reps: list, stz_nfev: int = 40, ngf_nfev: int = 15) -> list[dict]:
+def leave_one_out(reps: list, stz_nfev: int = 40, ngf_nfev: int = 10) -> list[dict]:
     """Per held-out replica: both models' training fits, their held-out MSEs and the paired log ratios."""
     if len(reps) < 2:
         raise ValueError(f"{len(reps)} replica(s): a held-out score needs >= 2 (one to train on, one to score)")
@@ -184,7 +186,7 @@ def held_out_table(reps: list, folds: list) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def held_out_contest(runs: list, stz_nfev: int = 40, ngf_nfev: int = 15) -> dict:
+def held_out_contest(runs: list, stz_nfev: int = 40, ngf_nfev: int = 10) -> dict:
     """The held-out contest over a scene's analysed replicas (compare.study.analysis.RunAnalysis): {"table":
     held_out_table's rows, "folds": each fold's fitted parameters and MSEs, "replicas": each replica's slope and
     G}, or {"error": why not} (fewer than 2 replicas, missing data, a failed fit)."""

@@ -174,9 +174,10 @@ def _contest_table(doc: Doc, g, tab):
     reps = info.get("replicas", [])
     if len(G) and reps:
         r = G.iloc[0]
-        doc.p(f"Stiffness of both models: G = {mean_interval_text(r['dem'], r['dem_lo'], r['dem_hi'])} Pa across "
-              "replicas, from the slope of the torque over the first 0.03 d after the reversal (per replica: "
-              + "; ".join(f"{plus_minus(x['slope'], x['slope_se'])} /rad, G = {num(x['G'])} Pa" for x in reps)
+        g_iv = mean_interval_text(r["dem"], r["dem_lo"], r["dem_hi"], ".4g")
+        doc.p(f"Stiffness of both models: G = {g_iv} Pa across replicas, from the slope of the torque over the "
+              "first 0.03 d after the reversal (per replica: "
+              + "; ".join(f"{plus_minus(x['slope'], x['slope_se'])} /rad, G = {num(x['G'], '.4g')} Pa" for x in reps)
               + "). Plastic flow within that window would make it a lower bound.")
     folds = info.get("folds", [])
     if folds:
