@@ -6,8 +6,8 @@ laws only:
   slope, K = 2 G / (1 - (r_in/r_out)^2), in its own cell.
 - STZ's mu/s_f is not a free parameter: it is set so that STZ's wall reloads at the same normalised slope,
   d(s_in/s_ss)/dTheta = (mu/s_f) / (2 G_s(r_in) s_ss) (eq. 16 with the fit's stress law; G_s = int g/r dr,
-  `stz.steady.wall_stiffness`), where s_ss is the model's steady wall stress (`stz.steady.s_in_inf`, which does
-  not depend on mu/s_f). Fixing G = (mu/s_f) s_f with s_f from the wall stress would give the same number
+  `stz.steady.wall_stiffness`), where s_ss is the model's steady wall stress (from `stz.steady.r_f_estimate`;
+  it does not depend on mu/s_f). Fixing G = (mu/s_f) s_f with s_f from the wall stress would give the same number
   only if the model's steady stress were exact; tying the slope gives both models the DEM's reloading.
 
 Observables ("parts"): "steady" (ring omega, rad/s, at Replica.r), "train" (reversal torque at the training

@@ -85,7 +85,7 @@ def _contest_row(g) -> list[str]:
     closer model, ln(MSE_STZ/MSE_NGF) [95 %] (> 0: NGF closer)."""
     tab = g.models
     held = tab[tab["training"] == "held-out"] if tab is not None and "training" in tab else None
-    if held is None or not held["ln_ratio"].notna().any():
+    if held is None or "ln_ratio" not in held or not held["ln_ratio"].notna().any():
         why = (tab.attrs.get("held_out", {}).get("error") if tab is not None else None) or "not compared"
         return ["STZ or NGF, held out?", why, "–", "–"]
     parts, nums = [], []
