@@ -233,12 +233,11 @@ def compare_models(r, omega_dem, omega_sem, omega_stz, omega_ngf, jammed, n_para
     n = r.size
     nan = float("nan")
     tab.add("fitted parameters", nan, k["stz"], k["ngf"], "none")
-    # fitted to different data (each model on its own): a description, not a ranking (the contest is held out)
-    own = "each model on its own fit"
-    tab.add(f"AIC (steady, chi2 + 2k; {own})", nan, aic(chi2["stz"], n, k["stz"]), aic(chi2["ngf"], n, k["ngf"]), "low",
+    # each model on its own fit, i.e. on different data: a description, not a ranking (the contest is held out,
+    # contest_heldout, and has no AIC); the report does not show these rows
+    tab.add("AIC (steady, chi2 + 2k)", nan, aic(chi2["stz"], n, k["stz"]), aic(chi2["ngf"], n, k["ngf"]), "low",
             positive=True)
-    tab.add(f"BIC (steady, chi2 + k ln n; {own})", nan, bic(chi2["stz"], n, k["stz"]), bic(chi2["ngf"], n, k["ngf"]),
-            "low",
+    tab.add("BIC (steady, chi2 + k ln n)", nan, bic(chi2["stz"], n, k["stz"]), bic(chi2["ngf"], n, k["ngf"]), "low",
             positive=True)
     return pd.DataFrame(tab.rows)
 
