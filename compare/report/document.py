@@ -79,6 +79,7 @@ def summary(groups, conv_tab=None) -> dict:
             "stress_law_fits": g.stress_fits,
             "stz_vs_ngf": None if g.models is None else g.models.to_dict(orient="records"),
             "ngf_fits": None if g.models is None else g.models.attrs.get("ngf_fits"),
+            "stz_vs_ngf_held_out": None if g.models is None else _plain(g.models.attrs.get("held_out")),
             "m_verdict": _m_verdict(g.mverdict),
             "slip": None if g.slip is None else _plain(g.slip),
         }
