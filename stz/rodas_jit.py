@@ -106,7 +106,7 @@ def rate_constants(rate) -> np.ndarray:
 # tested for zeta = 1..1e4.  In the kernels D is formed from the first term A of the same evaluation, so
 # that the rounding of A's exponent (~zeta eps) scales A and P alike and C = A + (s - 1 - 1/zeta) P is not
 # hurt by the cancellation below yield.  Pieces whose D underflows, and s > S_MAX, call scipy directly.
-DEG = 10
+DEG = 10   # _cheb is written out for this degree
 S_MAX = 10.0
 _FL_EMPTY, _FL_M, _FL_DIRECT, _FL_P = 0, 1, 2, 3
 
@@ -143,7 +143,7 @@ def _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
             D = math.exp(z * (ls + (1.0 - sj)) + ls - lca) * kappa
             if not (D > 1e-290 and P > 1e-290):
                 flag[ip] = _FL_DIRECT
-                return
+                return _FL_DIRECT
             fvals[j] = P / D
         else:
             fvals[j] = P
@@ -153,44 +153,50 @@ def _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
             acc += tcheb[k, j] * fvals[j]
         coef[ip, k] = acc
     flag[ip] = _FL_M if below else _FL_P
+    return flag[ip]
 
 
-@njit(cache=True, error_model="numpy", inline="always")   # inlined into the node loops: a call costs 2x the evaluation
-def _P(a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
-    """P(zeta+1, zeta a) for a = |s| > 0; D = A(a) kappa (see above) when a < 1."""
-    xa = a * n_unit
-    if not (xa < flag.size):   # beyond the table (or NaN in a rejected trial stage): scipy's P
-        return _gammainc(a1, z * a)
-    ip = int(xa)
-    fl = flag[ip]
-    if fl == _FL_EMPTY:
-        _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
-        fl = flag[ip]
-    if fl == _FL_DIRECT:
-        return _gammainc(a1, z * a)
-    t = 2.0 * (xa - ip) - 1.0
-    # Clenshaw, split into two independent chains in u = T_2(t) = 2t^2 - 1 (half the latency):
-    # sum c_2k T_2k(t) = sum c_2k T_k(u);  sum c_2k+1 T_2k+1(t) = t sum c_2k+1 V_k(u), with V_0 = 1,
-    # V_1 = 2u - 1 and the same three-term recurrence V_k+1 = 2u V_k - V_k-1 (no row view: a view costs
-    # two reference-count updates, 3x the arithmetic)
+@njit(cache=True, error_model="numpy", inline="always")
+def _cheb(coef, ip, t):
+    """sum_k coef[ip, k] T_k(t) for DEG = 10: Clenshaw, split into two independent chains in u = T_2(t) =
+    2t^2 - 1 (half the latency): sum c_2k T_2k(t) = sum c_2k T_k(u); sum c_2k+1 T_2k+1(t) = t sum c_2k+1 V_k(u),
+    with V_0 = 1, V_1 = 2u - 1 and the same recurrence V_k+1 = 2u V_k - V_k-1.
+
+    Straight-line code on purpose: inlined, a helper with branches or a loop keeps numba's reference counts
+    of its array argument (an atomic increment and decrement per node and call, which took 3/4 of the old
+    helper's time); the caller does the table look-up (see _rhs)."""
     u = 2.0 * t * t - 1.0
     tu = 2.0 * u
-    e1 = 0.0
-    e2 = 0.0
-    o1 = 0.0
-    o2 = 0.0
-    for k in range(DEG // 2, 0, -1):
-        e0 = coef[ip, 2 * k] + tu * e1 - e2
-        e2 = e1
-        e1 = e0
-        if 2 * k + 1 <= DEG:
-            o0 = coef[ip, 2 * k + 1] + tu * o1 - o2
-            o2 = o1
-            o1 = o0
-    v = (coef[ip, 0] + u * e1 - e2) + t * (coef[ip, 1] + (tu - 1.0) * o1 - o2)
-    if fl == _FL_M:
-        return v * D
-    return v
+    e2 = coef[ip, 10]
+    e1 = coef[ip, 8] + tu * e2
+    e2, e1 = e1, coef[ip, 6] + tu * e1 - e2
+    e2, e1 = e1, coef[ip, 4] + tu * e1 - e2
+    e2, e1 = e1, coef[ip, 2] + tu * e1 - e2
+    o2 = coef[ip, 9]
+    o1 = coef[ip, 7] + tu * o2
+    o2, o1 = o1, coef[ip, 5] + tu * o1 - o2
+    o2, o1 = o1, coef[ip, 3] + tu * o1 - o2
+    return (coef[ip, 0] + u * e1 - e2) + t * (coef[ip, 1] + (tu - 1.0) * o1 - o2)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _piece(a, n_unit, n_piece):
+    """Index of the table piece of a = |s| (-1 beyond the table, or NaN in a rejected trial stage)."""
+    xa = a * n_unit
+    return int(xa) if xa < n_piece else -1
+
+
+@njit(cache=True, error_model="numpy")
+def _P(a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
+    """P(zeta+1, zeta a) for a = |s| > 0 through the table; D = A(a) kappa (see above) when a < 1.  The node
+    loops of _rhs and _rhs_jac repeat these lines in their own body (see _cheb); this one is for p_values."""
+    ip = _piece(a, n_unit, flag.size)
+    fl = flag[ip] if ip >= 0 else _FL_DIRECT
+    if fl == _FL_EMPTY:
+        fl = _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+    if fl == _FL_DIRECT:
+        return _gammainc(a1, z * a)
+    return _cheb(coef, ip, 2.0 * (a * n_unit - ip) - 1.0) * (D if fl == _FL_M else 1.0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -217,7 +223,7 @@ def _rhs(y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, flag, n
         a1 = rc[_RC_A1]
         lS = (z + 1.0) * math.log(S)
         glc1 = gl * rc[_RC_C1]
-        use_tab = flag.size > 0
+        n_piece = flag.size   # 0: no table, scipy's P at every node
         lca = rc[_RC_LCA]
         kappa = rc[_RC_KAPPA]
         kap_gl = kappa / gl
@@ -228,10 +234,18 @@ def _rhs(y, d, n, g, lng, wr2K, gnl, K, gl, inv_lam, rc, out, glC, coef, flag, n
             if e == 0.0 and S * g[i] < rc[_RC_C1]:
                 glC[i] = 0.0
                 continue
-            if use_tab:
-                P = _P(S * g[i], e * kap_gl, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
-            else:
+            # the table look-up of _P, in this loop's own body (see _cheb)
+            a = S * g[i]
+            ip = _piece(a, n_unit, n_piece)
+            fl = flag[ip] if ip >= 0 else _FL_DIRECT
+            if fl == _FL_EMPTY:
+                fl = _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+            if fl == _FL_DIRECT:
                 P = _gammainc(a1, x)
+            else:
+                P = _cheb(coef, ip, 2.0 * (a * n_unit - ip) - 1.0)
+                if fl == _FL_M:
+                    P *= e * kap_gl
             v = e + P * (g[i] * (gl * S) - glc1)
             glC[i] = v if v > 0.0 else 0.0
     for i in range(n):
@@ -257,6 +271,7 @@ def _rhs_jac(y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, Jsm, 
     lca = rc[_RC_LCA]
     csl = rc[_RC_CSL]
     kappa = rc[_RC_KAPPA]
+    n_piece = flag.size
     acc_f = 0.0
     acc_j = 0.0
     for i in range(n):
@@ -278,10 +293,18 @@ def _rhs_jac(y, d, n, g, wr2K, K, gl, gamma_, rc, out, Jes, Jem, Jms, Jmm, Jsm, 
             Av = math.exp(z * (la - a + 1.0) + la - lca)
             if Av == 0.0 and a < c1:
                 P = 0.0   # far below yield: P < 1e3 A underflows too (and C is clipped to 0)
-            elif flag.size > 0:
-                P = _P(a, Av * kappa, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
             else:
-                P = _gammainc(a1, z * a)
+                # the table look-up of _P, in this loop's own body (see _cheb)
+                ip = _piece(a, n_unit, n_piece)
+                fl = flag[ip] if ip >= 0 else _FL_DIRECT
+                if fl == _FL_EMPTY:
+                    fl = _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
+                if fl == _FL_DIRECT:
+                    P = _gammainc(a1, z * a)
+                else:
+                    P = _cheb(coef, ip, 2.0 * (a * n_unit - ip) - 1.0)
+                    if fl == _FL_M:
+                        P *= Av * kappa
             Cv = Av + (a - c1) * P
             if Cv < 0.0:
                 Cv = 0.0
@@ -658,18 +681,20 @@ def _segment(y, d, length, t_out, out, j_out, itol, atol, max_steps, m_slack,
 
 
 # scal layout of solve_kernel (kept in this order by stz.solver)
-(SC_ITOL, SC_K, SC_GAMMA, SC_LAM, SC_MU, SC_MSLACK, SC_MAXSTEPS, SC_NUNIT) = range(8)
+(SC_ITOL, SC_K, SC_GAMMA, SC_LAM, SC_MU, SC_MSLACK, SC_MAXSTEPS, SC_NUNIT, SC_M0) = range(9)
 
 
 @njit(cache=True, error_model="numpy")
 def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail, outr, A, Cc, D, rep, n_rec):
     """One whole solve in one call (the dispatcher's per-argument cost is ~1 us: few, packed arguments).
 
-    y0: initial state; seg: signed segment rotations (0 for a stop); tau: output points (sorted);
+    y0: initial state, or size 0 for no stress and strain and m = scal[SC_M0] at every node (the common
+    case, filled here: numpy's per-call cost is a tenth of a fit-grade solve); seg: signed segment rotations
+    (0 for a stop); tau: output points (sorted);
     nodes (3, N): stress shape g = s/s_in, Simpson weights w, radii r; scal: see SC_*; rc: rate_constants;
     coef, flag: the P table (flag of size 0: scipy's P at every node); outsel (2, n_r): node index and
     break index of each output radius; tail: the grid's Simpson tails; outr (2, n_r): elastic phi per unit
-    s_in, and the output radii; A, Cc, D: RODAS4's coefficients (coefficients(); arguments, not globals,
+    s_in for mu/s_f = 1 (divided by scal[SC_MU] here), and the output radii; A, Cc, D: RODAS4's coefficients (coefficients(); arguments, not globals,
     so that numba's cache never holds stale constants).
     rep (2, K): a step sequence to replay (``_segment``), [segment index, step end within it] (K = 0: the
     step control's own); n_rec: how many accepted step ends to record, in the same layout.
@@ -729,7 +754,13 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
     info = np.zeros(8)
     sinfo = np.zeros(6)
     work = np.zeros((25, nn))
-    y = y0.copy()
+    if y0.size == 0:
+        y = np.zeros(nn)
+        m0 = scal[SC_M0]
+        for i in range(n):
+            y[1 + n + i] = m0
+    else:
+        y = y0.copy()
     n_steps = 0
     n_rej = 0
     rec = np.empty((2, n_rec))
@@ -802,6 +833,9 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
             i += 1
         bnode[b] = i
     suffix = np.zeros(n_b)
+    el = np.empty(n_r)   # elastic phi per unit s_in
+    for k in range(n_r):
+        el[k] = outr[0, k] / scal[SC_MU]
     for j in range(n_tau):
         k0 = seg_of[j]
         res[j, 0] = k0
@@ -821,7 +855,7 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
             suffix[b] = suffix[b + 1] + acc
         for k in range(n_r):
             ii = outsel[0, k]
-            ph = 2.0 * suffix[outsel[1, k]] + sj * outr[0, k]
+            ph = 2.0 * suffix[outsel[1, k]] + sj * el[k]
             res[j, 3 + k] = states[j, 1 + ii]              # eps
             res[j, 3 + n_r + k] = states[j, 1 + n + ii]    # m
             res[j, 3 + 2 * n_r + k] = sj * g[ii]           # s
@@ -851,3 +885,28 @@ def p_values(s, coef, flag, n_unit, tcheb, rc):
         D = math.exp(z * (la + (1.0 - a)) + la - lca) * kappa
         out[i] = _P(a, D, coef, flag, n_unit, tcheb, z, a1, lca, kappa)
     return out
+
+
+@njit(cache=True)
+def input_span(tau, radii):
+    """(tau non-decreasing with finite ends, tau[0], tau[-1], min and max of radii (NaN if any is NaN or
+    there are none)) for ``stz.solver``'s input checks, in one call: numpy's reductions on these few values
+    cost ~10 us each, a sizeable part of a fit-grade solve.  A NaN or inf inside tau makes a step fail."""
+    ok = math.isfinite(tau[0]) and math.isfinite(tau[-1])
+    for j in range(1, tau.size):
+        if not tau[j] - tau[j - 1] >= 0.0:
+            ok = False
+            break
+    r_lo = np.inf
+    r_hi = -np.inf
+    nan = radii.size == 0
+    for r in radii:
+        if r != r:
+            nan = True
+        if r < r_lo:
+            r_lo = r
+        if r > r_hi:
+            r_hi = r
+    if nan:
+        r_lo = r_hi = np.nan
+    return ok, tau[0], tau[-1], r_lo, r_hi

@@ -188,17 +188,20 @@ def _checked_inputs(p, cell, segments, tau, radii, rtol):
     if not (1e-13 <= rtol <= 0.1):
         raise ValueError(f"rtol must be in [1e-13, 0.1], got {rtol!r}")
     seg = _parse_segments(segments)
-    tau_edges = np.concatenate([[0.0], np.cumsum(np.abs(seg))])
-    total = tau_edges[-1]
+    total = 0.0
+    for v in seg.tolist():   # the sum as np.cumsum forms it (plain Python: numpy's per-call cost matters here)
+        total += abs(v)
     if tau is None:
-        tau = tau_edges.copy()
+        tau = np.concatenate([[0.0], np.cumsum(np.abs(seg))])
     tau = np.asarray(tau, dtype=float).ravel()
     if tau.size == 0:
         raise ValueError("tau: at least one output point is needed")
-    # (cheap checks, the fit calls this thousands of times: finite ends and non-negative steps imply finite
-    # values, since a NaN or an inf inside makes a step NaN)
-    t_lo, t_hi = float(tau[0]), float(tau[-1])
-    if not (math.isfinite(t_lo) and math.isfinite(t_hi) and bool((np.diff(tau) >= 0).all())):
+    if radii is None:
+        radii = np.array([cell.r_in, 0.5 * (cell.r_in + cell.r_out), cell.r_out])
+    radii = np.asarray(radii, dtype=float).ravel()
+    # (one compiled pass, the fit calls this thousands of times)
+    tau_ok, t_lo, t_hi, r_lo, r_hi = _rj.input_span(tau, radii)
+    if not tau_ok:
         raise ValueError("tau must be finite and sorted (non-decreasing)")
     slack = 1e-12 * max(total, 1.0)
     if t_lo < -slack or t_hi > total + slack:
@@ -206,11 +209,7 @@ def _checked_inputs(p, cell, segments, tau, radii, rtol):
                          f"got [{t_lo:g}, {t_hi:g}]")
     if t_lo < 0.0 or t_hi > total:
         tau = np.clip(tau, 0.0, total)
-    if radii is None:
-        radii = np.array([cell.r_in, 0.5 * (cell.r_in + cell.r_out), cell.r_out])
-    radii = np.asarray(radii, dtype=float).ravel()
     rs = 1e-12 * cell.r_out
-    r_lo, r_hi = (float(radii.min()), float(radii.max())) if radii.size else (math.nan, math.nan)
     if not (math.isfinite(r_lo) and math.isfinite(r_hi)) or r_lo < cell.r_in - rs or r_hi > cell.r_out + rs:
         raise ValueError(f"radii must lie in the cell [{cell.r_in:g}, {cell.r_out:g}] m")
     if r_lo < cell.r_in or r_hi > cell.r_out:
@@ -344,10 +343,11 @@ def _layout(p_law: Params, cell: CouetteCell, radii: tuple, spec: GridSpec):
     nodes = np.ascontiguousarray(np.vstack([sh.g(grid.r), grid.w, grid.r]))
     idx, bidx = _output_index(grid, rad)
     outsel = np.ascontiguousarray(np.vstack([idx, bidx]).astype(np.int64))
-    # elastic phi per unit s_in for mu = 1 (divided by mu per call): 2 int_r^r_out g/r' dr'; and K mu
-    el1 = 2.0 * sh.G(rad)
+    # elastic phi per unit s_in for mu = 1 (divided by mu in the kernel): 2 int_r^r_out g/r' dr', and the
+    # output radii; and K / mu
+    outr = np.ascontiguousarray(np.vstack([2.0 * sh.G(rad), rad]))
     k_per_mu = 1.0 / (2.0 * float(sh.G(cell.r_in)))
-    return grid, nodes, outsel, el1, rad, k_per_mu
+    return grid, nodes, outsel, outr, k_per_mu
 
 
 def _law_only(p: Params) -> Params:
@@ -360,6 +360,7 @@ def _law_params(law, k, table_r, table_g) -> Params:
 
 
 _NO_STEPS = np.zeros((2, 0))
+_UNIFORM = np.zeros(0)   # solve_kernel's y0 for a uniform initial m (scal[SC_M0])
 
 
 def _solve_on(p: Params, cell: CouetteCell, m0, seg, tau, radii, spec: GridSpec, itol: float,
@@ -368,20 +369,17 @@ def _solve_on(p: Params, cell: CouetteCell, m0, seg, tau, radii, spec: GridSpec,
     follow (another solve's ``steps``); ``record`` > 0: keep up to that many accepted step ends in
     ``sol.steps`` (``stz.rodas_jit.solve_kernel``)."""
     tcheb, rk = _constants()
-    grid, nodes, outsel, el1, rad, k_per_mu = _layout(_law_only(p), cell, tuple(radii.tolist()), spec)
+    grid, nodes, outsel, outr, k_per_mu = _layout(_law_only(p), cell, tuple(radii.tolist()), spec)
     n = grid.n
-    y0 = np.zeros(2 * n + 1)
     if isinstance(m0, (float, int)) and not isinstance(m0, bool) and -1.0 <= m0 <= 1.0:
-        y0[1 + n:] = m0
+        y0, m_uniform = _UNIFORM, float(m0)   # the kernel fills the state
     else:
+        y0, m_uniform = np.zeros(2 * n + 1), 0.0
         y0[1 + n:] = _initial_m(m0, grid.r, cell)
     rt = _rate_table(p.zeta, p.rate_form)
     coef, flag, n_unit = _p_table(rt.zeta, rt.form) if _USE_P_TABLE and not rt.inf else _NO_TABLE
     scal = np.array([itol, k_per_mu * p.mu_over_sf, p.gamma, p.lam, p.mu_over_sf, 1e-3, float(max_steps),
-                     n_unit])
-    outr = np.empty((2, rad.size))
-    outr[0] = el1 / p.mu_over_sf
-    outr[1] = rad
+                     n_unit, m_uniform])
     res, kinfo, steps = _rj.solve_kernel(y0, seg, tau, nodes, scal, _rate_constants(rt), coef, flag,
                                          tcheb, outsel, grid.tail, outr, *rk, replay, int(record))
     status = int(kinfo[0])
@@ -401,7 +399,7 @@ def _solve_on(p: Params, cell: CouetteCell, m0, seg, tau, radii, spec: GridSpec,
         raise SolverError(f"{where}: more than {max_steps} steps at tau={t:.6g}")
     if kinfo[6] != 1.0:
         raise SolverError("non-finite state in the output")
-    nr = rad.size
+    nr = outr.shape[1]
     b = [res[:, 3 + k * nr: 3 + (k + 1) * nr] for k in range(5)]
     sol = Solution(tau=tau, theta=res[:, 1], radii=radii, s_in=res[:, 2], eps=b[0], m=b[1], s=b[2], phi=b[3],
                    u=b[4], segment=res[:, 0].astype(int), n_grid=n, n_steps=int(kinfo[1]),
