@@ -694,8 +694,8 @@ def solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag, tcheb, outsel, tail,
     nodes (3, N): stress shape g = s/s_in, Simpson weights w, radii r; scal: see SC_*; rc: rate_constants;
     coef, flag: the P table (flag of size 0: scipy's P at every node); outsel (2, n_r): node index and
     break index of each output radius; tail: the grid's Simpson tails; outr (2, n_r): elastic phi per unit
-    s_in for mu/s_f = 1 (divided by scal[SC_MU] here), and the output radii; A, Cc, D: RODAS4's coefficients (coefficients(); arguments, not globals,
-    so that numba's cache never holds stale constants).
+    s_in for mu/s_f = 1 (divided by scal[SC_MU] here), and the output radii; A, Cc, D: RODAS4's
+    coefficients (coefficients(); arguments, not globals, so that numba's cache never holds stale constants).
     rep (2, K): a step sequence to replay (``_segment``), [segment index, step end within it] (K = 0: the
     step control's own); n_rec: how many accepted step ends to record, in the same layout.
     Returns (res, info, rec): rec (2, <= n_rec) the recorded step ends;
