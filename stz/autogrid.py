@@ -81,7 +81,10 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
     3. One solve on rung i at that tolerance, corrected by the difference of the finest rung J and rung i
        on the common step sequence (a two-grid defect correction: the spatial error left is rung J's, plus
        the difference's own time error, a fraction of a per cent of it).  info["err_space"],
-       info["err_time"] are the estimates; sol.grid is rung J (the grid to hold for the same spatial error).
+       info["err_time"] are the estimates.  sol.grid, the grid to hold (``stz.choose_grid``), is the
+       coarsest rung h whose own error, e_J + d(h, J), is within SPACE_SHARE rtol (its err_space): a held
+       grid is solved without a correction, and rung J is often 10x more accurate than asked (1/r, 7 radii,
+       rtol 1e-3: rung (1, 5), 29 nodes, 3e-5; rung (1, 4), 22 nodes, 5e-5 against the share 3.5e-4).
     """
     itol_n = _s._ITOL * rtol
     r_f, width = _zones(p, cell)
@@ -95,7 +98,8 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
         return _s._solve_on(p, cell, m0, seg, tau, radii, spec(rung), itol, max_steps, **kw)
 
     rungs = _Rungs(max_intervals, lambda rung: _s._layout(law, cell, rad, spec(rung))[0].n)
-    levels, i, e_star, met = _ladder(on, rungs, max(itol_n, LADDER_ITOL), SPACE_SHARE * rtol, max_steps)
+    levels, i, e_star, met, (h, e_held) = _ladder(on, rungs, max(itol_n, LADDER_ITOL), SPACE_SHARE * rtol,
+                                                  max_steps)
     err_time, itol = _time_tolerance(p, cell, m0, seg, tau, radii, (r_f, width), rtol,
                                      e_star if math.isfinite(e_star) else 0.0, max_steps)
     sol = on(rungs[i], itol)
@@ -103,11 +107,10 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
     if fine:
         _correct(sol, levels[-1], levels[i])
     met = met and e_star + err_time <= rtol
-    held = rungs[len(levels) - 1]
-    sol.grid = spec(held, e_star)
+    sol.grid = spec(rungs[h], e_held)
     sol.info = {"rtol": rtol, "n_intervals": sol.n_grid - 1, "grid": "auto", "err_space": e_star,
                 "err_time": err_time, "rtol_met": met, "method": "rodas4", "order": rungs[i][1],
-                "corrected_by": held if fine else None}
+                "corrected_by": rungs[len(levels) - 1] if fine else None}
     if not met and warn:
         warnings.warn(f"stz.solve could not meet rtol={rtol:g}: estimated spatial error {e_star:.2g} on "
                       f"{sol.n_grid - 1} intervals of order {rungs[i][1]} (max_intervals={max_intervals}), time "
@@ -117,7 +120,7 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
 
 def _ladder(on, rungs, itol_ladder, target, max_steps):
     """(solutions of the rungs on the common step sequence, index i of the rung to solve, estimated spatial
-    error after the correction by the finest rung solved, met).
+    error after the correction by the finest rung solved, met, (index h of the rung to hold, its error)).
 
     The coarsest rung is solved at the loose tolerance itol_ladder and its step sequence replayed on the
     others (``stz.rodas_jit._segment``): on a common sequence the time error is (nearly) the same on every
@@ -141,7 +144,7 @@ def _ladder(on, rungs, itol_ladder, target, max_steps):
         d = _s.difference(levels[-1], s)
         levels.append(s)
         if d == 0.0:                               # no spatial error at all (e.g. no plastic flow)
-            return levels, j - 1, 0.0, True
+            return levels, j - 1, 0.0, True, (j - 1, 0.0)
         if d_prev is not None:
             ratios.append(d / d_prev)
         # the last ratio (the larger of the last two once steps were split: the ratios then grew along
@@ -151,15 +154,19 @@ def _ladder(on, rungs, itol_ladder, target, max_steps):
         if split and d / (1.0 - rho) <= target:
             # steps split: the rung differences carry more of the loose time error (1/r, gamma = 1e6: 60 %
             # of the difference) -- no correction; rung j - 1 within target on its own
-            return levels[:j], j - 1, d / (1.0 - rho), True
+            return levels[:j], j - 1, d / (1.0 - rho), True, (j - 1, d / (1.0 - rho))
         if not split and e_fine + CORR_NOISE * d <= target:
+            diff = [_s.difference(lv, s) for lv in levels[:j]] + [0.0]   # d(k, J)
             i = j - 1
-            while i > 0 and e_fine + CORR_NOISE * _s.difference(levels[i - 1], s) <= target:
+            while i > 0 and e_fine + CORR_NOISE * diff[i - 1] <= target:
                 i -= 1
-            return levels, i, e_fine + CORR_NOISE * _s.difference(levels[i], s), True
+            h = j   # the grid to hold: the coarsest rung within target on its own (uncorrected)
+            while h > 0 and e_fine + diff[h - 1] <= target:
+                h -= 1
+            return levels, i, e_fine + CORR_NOISE * diff[i], True, (h, e_fine + diff[h])
         d_prev = d
         j += 1
-    return levels, max(0, len(levels) - 2), e_fine, False
+    return levels, max(0, len(levels) - 2), e_fine, False, (len(levels) - 1, e_fine)
 
 
 def _correct(sol, fine, coarse):

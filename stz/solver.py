@@ -285,13 +285,14 @@ def choose_grid(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None
                 rtol: float = 1e-3, max_intervals: int = MAX_INTERVALS):
     """The grid a fit should hold fixed: the automatic grid of ``solve`` for the starting parameters p.
 
-    Returns (GridSpec, estimated spatial error at p).  Pass it as ``solve(..., grid=spec)``: the model is
-    then a smooth function of the parameters; choose again when the parameters have moved far (the r_f
+    Returns (GridSpec, its estimated spatial error at p): the coarsest rung of the automatic grid's ladder
+    whose own error is within 0.35 rtol (``stz.autogrid``).  Pass it as ``solve(..., grid=spec)``: the model
+    is then a smooth function of the parameters; choose again when the parameters have moved far (the r_f
     zone of the grid belongs to p).
     """
     sol = solve(p, cell, m0=m0, segments=segments, tau=tau, radii=radii, rtol=rtol, grid="auto",
                 max_intervals=max_intervals, warn=False)
-    return sol.grid, sol.info["err_space"]
+    return sol.grid, sol.grid.err_space
 
 
 def difference(a: Solution, b: Solution) -> float:

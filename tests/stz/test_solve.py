@@ -69,9 +69,15 @@ def test_default_solve_meets_rtol_against_converged_reference(reference, rtol):
     assert sol.info["err_space"] <= 0.35 * rtol and sol.info["err_space"] + sol.info["err_time"] <= 0.71 * rtol
     assert max(es, eu, em) <= 3 * (sol.info["err_space"] + sol.info["err_time"])
     assert sol.info["n_intervals"] == sol.n_grid - 1
-    # the grid to hold is the rung whose spatial error the (corrected) answer has
+    # the grid to hold (no correction then) is at most the correcting rung, its own error within the space
+    # share, and a solve held on it meets rtol too
     held = sol.info["corrected_by"]
-    assert held is None or (sol.grid.refine, sol.grid.order) == held
+    assert held is None or (sol.grid.refine, sol.grid.order) <= held   # the ladder's order of rungs
+    assert sol.grid.err_space <= 0.35 * rtol
+    spec, err = stz.choose_grid(P, CELL, m0=-1.0, segments=[1.0], tau=TAU, radii=RADII, rtol=rtol)
+    assert spec == sol.grid and err == sol.grid.err_space
+    on_held = stz.solve(P, CELL, m0=-1.0, segments=[1.0], tau=TAU, radii=RADII, rtol=rtol, grid=spec)
+    assert max(errors(on_held, reference)) <= rtol
 
 
 def test_fixed_grid_at_fit_grade():
