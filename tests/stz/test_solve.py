@@ -149,7 +149,11 @@ def test_default_outputs():
     (dict(segments=[]), "segments"),
     (dict(tau=[0.5, 0.2]), "sorted"),
     (dict(tau=[0.0, 1.5]), "tau must lie"),
+    (dict(tau=[0.0, np.nan, 1.0]), "sorted"),          # a NaN inside: its steps fail the order check
+    (dict(tau=[0.0, 0.5, np.inf]), "finite"),
     (dict(radii=[0.1]), "radii"),
+    (dict(radii=[0.11, np.nan, 0.12]), "radii must lie"),   # a NaN anywhere, not only at the ends
+    (dict(radii=[]), "radii must lie"),
     (dict(m0=1.5), "m0"),
     (dict(rtol=0.0), "rtol"),
 ])
