@@ -308,7 +308,8 @@ def bench_case(law, p, radii_label, quick):
         spec = dict(scipy_grids(p, radii, quick))[best["max"]["grid"]]
         s2, t2 = timed(lambda: stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=radii, rtol=best["max"]["rtol"],
                                          grid=spec), min_time=0.5, max_rep=30)
-        kern = {"time": t2, "err": errors(s2, ref), "grid": best["max"]["grid"], "rtol": best["max"]["rtol"]}
+        kern = {"time": t2, "err": errors(s2, ref), "grid": best["max"]["grid"], "rtol": best["max"]["rtol"],
+                "nodes": s2.n_grid}
     print(f"  speed-up at equal error: {speedup}", flush=True)
     return {"law": law, "radii": radii_label, "reference_error": ref_err, "default": default, "scipy": points,
             "failures": failures, "best_scipy": best, "speedup": speedup, "stz_on_scipy_grid": kern}
@@ -322,6 +323,27 @@ def fit_grade():
     s, t = timed(lambda: stz.solve(p, CELL, -1.0, SEGMENTS, tau=TAU, radii=R7, rtol=1e-3, grid=spec),
                  min_time=1.0, max_rep=500)
     return {"time": t, "err": errors(s, ref), "nodes": s.n_grid, "order": spec.order, "err_space_estimate": err}
+
+
+def laws_section(results):
+    """stz.json's "laws": {law: {"radii": label, "points": [...]}}, the work-precision points the report's
+    Fig. 5(a) reads (compare.report.figure_data.scipy_best: "solver", "time" (s), "err" {"max"}, "rtol",
+    "n_intervals"; solvers whose name starts with "stz" are this solver's points).  Per law the 23-radii case
+    (the issue's), else the first case run."""
+    out = {}
+    for r in sorted(results, key=lambda r: r["radii"] != "23 radii"):
+        if r["law"] in out:
+            continue
+        pts = [{**q, "n_intervals": q["nodes"] - 1} for q in r["scipy"]]
+        d = r["default"]
+        pts.append({"solver": "stz default", "rtol": 1e-6, "n_intervals": d["nodes"] - 1, "time": d["time"],
+                    "err": d["err"]})
+        k = r["stz_on_scipy_grid"]
+        if k:
+            pts.append({"solver": "stz on scipy's best grid", "rtol": k["rtol"], "n_intervals": k["nodes"] - 1,
+                        "time": k["time"], "err": k["err"]})
+        out[r["law"]] = {"radii": r["radii"], "points": pts}
+    return out
 
 
 def fmt_pt(b):
@@ -425,7 +447,8 @@ def main() -> int:
     (out / "stz.json").write_text(json.dumps({
         "case": {"params": {law: dict(p.__dict__) for law, p in LAWS.items()}, "cell": CELL.__dict__,
                  "segments": SEGMENTS, "tau": TAU.tolist(), "radii": {k: v.tolist() for k, v in RADII.items()}},
-        "results": results, "fit_grade": fit, "first_call": first, "call_overhead": overhead,
+        "results": results, "laws": laws_section(results), "fit_grade": fit, "first_call": first,
+        "call_overhead": overhead,
     }, indent=1, default=lambda o: float(o) if np.isscalar(o) else str(o)))
     figure(results, out)
     print(f"wrote {out}/stz.md, stz.json, stz_work_precision.png ({time.time() - t_start:.0f} s)")
