@@ -176,10 +176,8 @@ def run_scipy(method, rtol, p, grid, radii, max_fev=60000):
     n = grid.n
     y0 = np.zeros(2 * n + 1)
     y0[1 + n:] = -1.0
-    atol = np.empty(2 * n + 1)
-    atol[0] = rtol
+    atol = np.full(2 * n + 1, rtol)
     atol[1:1 + n] = rtol * (p.lam + 1.0 / p.mu_over_sf)
-    atol[1 + n:] = rtol
     count = [0]
 
     def f(t, y):
@@ -194,8 +192,7 @@ def run_scipy(method, rtol, p, grid, radii, max_fev=60000):
     if not r.success:
         raise TooMuchWork
     bidx = np.searchsorted(grid.breaks, radii)
-    idx = grid.break_index[bidx]
-    s_in = r.y[0]
+    idx, s_in = grid.break_index[bidx], r.y[0]
     phi = 2.0 * (r.y[1:1 + n].T / grid.r) @ grid.tail[bidx].T + elastic_phi(p, CELL, radii, s_in)
     return Out(s_in, r.y[1 + n:][idx].T, phi * radii), count[0]
 
@@ -326,23 +323,17 @@ def fit_grade():
 
 
 def laws_section(results):
-    """stz.json's "laws": {law: {"radii": label, "points": [...]}}, the work-precision points the report's
-    Fig. 5(a) reads (compare.report.figure_data.scipy_best: "solver", "time" (s), "err" {"max"}, "rtol",
-    "n_intervals"; solvers whose name starts with "stz" are this solver's points).  Per law the 23-radii case
-    (the issue's), else the first case run."""
+    """stz.json's "laws" {law: {"radii", "points"}}, read by the report's Fig. 5(a) (compare.report.figure_data.
+    scipy_best; solvers named "stz..." are ours): per law the 23-radii case (the issue's), else the first run."""
     out = {}
     for r in sorted(results, key=lambda r: r["radii"] != "23 radii"):
-        if r["law"] in out:
-            continue
-        pts = [{**q, "n_intervals": q["nodes"] - 1} for q in r["scipy"]]
-        d = r["default"]
-        pts.append({"solver": "stz default", "rtol": 1e-6, "n_intervals": d["nodes"] - 1, "time": d["time"],
-                    "err": d["err"]})
-        k = r["stz_on_scipy_grid"]
+        d, k = r["default"], r["stz_on_scipy_grid"]
+        pts = [{**q, "n_intervals": q["nodes"] - 1} for q in r["scipy"]] + [
+            {"solver": "stz default", "rtol": 1e-6, "n_intervals": d["nodes"] - 1, "time": d["time"], "err": d["err"]}]
         if k:
             pts.append({"solver": "stz on scipy's best grid", "rtol": k["rtol"], "n_intervals": k["nodes"] - 1,
                         "time": k["time"], "err": k["err"]})
-        out[r["law"]] = {"radii": r["radii"], "points": pts}
+        out.setdefault(r["law"], {"radii": r["radii"], "points": pts})
     return out
 
 
@@ -448,8 +439,7 @@ def main() -> int:
         "case": {"params": {law: dict(p.__dict__) for law, p in LAWS.items()}, "cell": CELL.__dict__,
                  "segments": SEGMENTS, "tau": TAU.tolist(), "radii": {k: v.tolist() for k, v in RADII.items()}},
         "results": results, "laws": laws_section(results), "fit_grade": fit, "first_call": first,
-        "call_overhead": overhead,
-    }, indent=1, default=lambda o: float(o) if np.isscalar(o) else str(o)))
+        "call_overhead": overhead}, indent=1, default=lambda o: float(o) if np.isscalar(o) else str(o)))
     figure(results, out)
     print(f"wrote {out}/stz.md, stz.json, stz_work_precision.png ({time.time() - t_start:.0f} s)")
     return 0
