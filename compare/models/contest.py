@@ -20,6 +20,7 @@ import math
 import numpy as np
 import pandas as pd
 
+import ngf
 import stz
 from compare.models.contest_data import ContestDataError, replica_of
 from compare.models.contest_heldout import held_out_contest
@@ -36,7 +37,7 @@ from compare.observables.stress import torque_balance_sigma_rt
 from compare.runs import protocol
 from compare.stats import ensemble
 
-B_FIXED = 0.9377          # Henann & Kamrin (2013), glass beads
+B_FIXED = ngf.GLASS_BEADS["b"]   # Henann & Kamrin (2013), glass beads (the one value: ngf.GLASS_BEADS)
 
 
 def aic(chi2: float, n: int, k: int) -> float:

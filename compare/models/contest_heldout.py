@@ -34,7 +34,7 @@ from compare.stats import ensemble
 
 SIGMA_T = 0.05             # the torque's scale in the training objective (5 % of steady, the profile's floor)
 SIGMA_FLOOR = 0.05         # the steady profile's model-error floor (ngf_fit.steady_residuals)
-B_FIXED = 0.9377           # Henann & Kamrin (2013), glass beads
+B_FIXED = ngf.GLASS_BEADS["b"]    # Henann & Kamrin (2013), glass beads
 STZ_FREE = ("lam", "gamma", "zeta")
 NGF_FREE = ("mu_s", "A")
 OBSERVABLES = {            # key: (row label, unit of the MSE)
