@@ -128,6 +128,22 @@ def _format_progress(scene: str, prog: dict, total: int, t0: float, start_step: 
             f"step {done}/{total} ({100 * done / max(total, 1):5.1f} %{since}) ETA {eta_s}")
 
 
+def planned_run(sc: dict, runs_root: str | Path, ranks: int | None, version: str):
+    """(scene, ranks, plan, deck, run directory, hash) of a validated scene run at ``ranks`` (default: the
+    scene's run.ranks) under ``runs_root``: the rank count joins the scene, and hence the hash, when it is not
+    the scene's own. The one rule ensure_run and the finished-runs report use."""
+    ranks = int(ranks or sc["run"]["ranks"])
+    if ranks != sc["run"]["ranks"]:
+        sc = json.loads(json.dumps(sc))
+        sc["run"]["ranks"] = ranks
+        if sc["run"]["processors"] and sc["run"]["processors"][0] * sc["run"]["processors"][1] != ranks:
+            sc["run"]["processors"] = []
+    p = make_plan(sc)
+    deck = render(sc, p)
+    run_dir, h = run_dir_for(sc, Path(runs_root), ranks, version, deck)
+    return sc, ranks, p, deck, run_dir, h
+
+
 def ensure_run(scene: str | dict, runs_root: str | Path = "runs", ranks: int | None = None,
                launcher: str | None = None, binary: str | None = None, set_name: str | None = None,
                progress=None, max_timestep_warnings: int | None = None) -> Path:
@@ -142,18 +158,10 @@ def ensure_run(scene: str | dict, runs_root: str | Path = "runs", ranks: int | N
     _install_sigterm()
     binary = binary or os.environ.get("DEM_LIGGGHTS", DEFAULT_BINARY)
     launcher = launcher if launcher is not None else os.environ.get("DEM_LAUNCHER", DEFAULT_LAUNCHER)
-    ranks = int(ranks or sc["run"]["ranks"])
-    if ranks != sc["run"]["ranks"]:
-        sc = json.loads(json.dumps(sc))
-        sc["run"]["ranks"] = ranks
-        if sc["run"]["processors"] and sc["run"]["processors"][0] * sc["run"]["processors"][1] != ranks:
-            sc["run"]["processors"] = []
     say = progress or (lambda s: print(s, file=sys.stderr, flush=True))
     exe = find_binary(binary)
     version = liggghts_version(binary)
-    p = make_plan(sc)
-    deck = render(sc, p)
-    run_dir, h = run_dir_for(sc, Path(runs_root), ranks, version, deck)
+    sc, ranks, p, deck, run_dir, h = planned_run(sc, runs_root, ranks, version)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     # One process per run directory: a second one (another pytest session, a second `make dem`) waits
     # here instead of mistaking a run in progress for an interrupted one.

@@ -7,22 +7,14 @@ deck) is not the scene as it is now and is only named.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 
 def expected_run_dir(sc: dict, runs_root: Path, ranks: int | None, version: str) -> Path:
     """The run directory `dem_inputs.ensure_run(sc, runs_root, ranks)` uses (its ranks rule, its hash)."""
-    from dem_inputs import plan, render
-    from dem_inputs.runner import run_dir_for
+    from dem_inputs.runner import planned_run
 
-    ranks = int(ranks or sc["run"]["ranks"])
-    if ranks != sc["run"]["ranks"]:          # as ensure_run: the rank count joins the scene (and the hash)
-        sc = json.loads(json.dumps(sc))
-        sc["run"]["ranks"] = ranks
-        if sc["run"]["processors"] and sc["run"]["processors"][0] * sc["run"]["processors"][1] != ranks:
-            sc["run"]["processors"] = []
-    return run_dir_for(sc, Path(runs_root), ranks, version, render(sc, plan(sc)))[0]
+    return planned_run(sc, runs_root, ranks, version)[4]
 
 
 def _base_of(sc: dict) -> str:
