@@ -187,7 +187,7 @@ def resume_lines(p: dict, z: float) -> list[str]:
 
 def runaway_lines(p: dict, phase_name: str) -> list[str]:
     """After a phase with the lid: stop with an ERROR if the lid has left the cell (the servo ran away) or a
-    mobile grain centre is above it (a grain got past its edge; side_walls_radii closes that path)."""
+    mobile grain centre is above it (a grain got past its edge; side_walls closes that path)."""
     g = p["geometry"]
     return [f"if              \"${{lid_z}} > {f(g['z_top'])} || ${{lid_z}} < 0\" then &",
             f"                \"print 'ERROR: servo lid ran away in phase {phase_name} (z = ${{lid_z}} m)'\" \"quit\"",
