@@ -22,7 +22,7 @@ import pandas as pd
 
 import ngf
 import stz
-from compare.models.contest_data import ContestDataError, replica_of
+from compare.models.contest_data import ContestDataError, replica_of, steady_pressure
 from compare.models.contest_heldout import held_out_contest
 from compare.models.ngf_fit import (
     NGFFitError,
@@ -53,15 +53,12 @@ def bic(chi2: float, n: int, k: int) -> float:
 
 
 def steady_ring_stress(ra) -> tuple[np.ndarray, np.ndarray] | None:
-    """Ring radii and the steady pressure per ring (Pa) from the contact stress."""
-    if ra.stress is None:
+    """Ring radii and the steady pressure per ring (Pa) from the contact stress (contest_data.steady_pressure),
+    None where it has too little."""
+    try:
+        return steady_pressure(ra)
+    except ContestDataError:
         return None
-    st = ra.stress[protocol.steady_mask(ra.stress["step"], ra.proto)]
-    g = st.groupby("ring")
-    p = g["pressure"].mean().to_numpy()
-    r = g["r_mid"].first().to_numpy()
-    ok = np.isfinite(p) & (p > 0)
-    return (r[ok], p[ok]) if ok.sum() >= 2 else None
 
 
 def stz_steady_omega(values: dict, data, proto: protocol.Protocol, r, omega_wall: float) -> np.ndarray:

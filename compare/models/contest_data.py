@@ -101,8 +101,9 @@ def reloading_slope(theta, torque_norm, window: float, min_samples: int = SLOPE_
     return slope, se
 
 
-def _steady_stress(ra) -> tuple:
-    """(r, pressure) per ring over the steady frames (the contact stress)."""
+def steady_pressure(ra) -> tuple:
+    """(r, pressure) per ring over the steady frames (the contact stress), the rings with a positive pressure;
+    ContestDataError without a stress table or with fewer than 2 such rings."""
     if ra.stress is None:
         raise ContestDataError(f"{ra.name}: no contact stress table (NGF needs the ring pressure)")
     st = ra.stress[protocol.steady_mask(ra.stress["step"], ra.proto)]
@@ -160,7 +161,7 @@ def replica_of(ra) -> Replica:
     return Replica(name=ra.name, r_in=r_in, r_out=r_out, r=rings["r_mid"].to_numpy(), r_lo=rings["r_lo"].to_numpy(),
                    r_hi=rings["r_hi"].to_numpy(), omega=st["omega_norm"].to_numpy() * w,
                    omega_sem=np.maximum(st["omega_norm_sem"].to_numpy() * w, 1e-12), tau_in=tau_in,
-                   p=_steady_stress(ra), d=d, rho=float(gr["density"]), omega_wall=w, rev_theta=rev_theta,
+                   p=steady_pressure(ra), d=d, rho=float(gr["density"]), omega_wall=w, rev_theta=rev_theta,
                    rev_torque=rev_torque, train=train, restart_theta=rs_theta, restart_torque=rs_torque,
                    restart_theta_acc=rs_acc, restart_sign=rs_sign, stop_before_rev=stop_rev,
                    stop_before_restart=rs_stop, slope=slope, slope_se=slope_se,
