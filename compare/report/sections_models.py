@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from compare.models.contest_data import SLOPE_TRAVEL_D
+from compare.models.contest_heldout import B_FIXED, SIGMA_T
 from compare.report.text import (
     beats,
     Doc,
@@ -125,8 +127,9 @@ def section_models(doc: Doc, inputs: ReportInputs):
     doc.p("NGF (Kamrin & Koval 2012; Henann & Kamrin 2013; docs/ngf.md) has no orientation variable, so it has no "
           "memory of the shear direction. The contest is held out: leave one replica out, fit both models to the "
           "same training data, the other replicas' steady ring profile and first d of wall torque after the "
-          "reversal (STZ: lambda, gamma, zeta; NGF: mu_s and A, b fixed at 0.9377), with one objective for both "
-          "(each observable's mean square: the profile in noise units, the torque in units of 5 % of steady). "
+          f"reversal (STZ: lambda, gamma, zeta; NGF: mu_s and A, b fixed at {B_FIXED:g}), with one objective for "
+          "both (each observable's mean square: the profile in noise units, the torque in units of "
+          f"{100 * SIGMA_T:g} % of steady). "
           "Neither fits its stiffness: both take it from each replica's elastic reloading slope of the torque "
           "after the reversal (NGF as G, STZ as the mu/s_f that gives its wall the same slope). Each model then "
           "predicts the held-out replica, scored on data no training set contains: its steady profile, its ring "
@@ -176,7 +179,7 @@ def _contest_table(doc: Doc, g, tab):
         r = G.iloc[0]
         g_iv = mean_interval_text(r["dem"], r["dem_lo"], r["dem_hi"], ".4g")
         doc.p(f"Stiffness of both models: G = {g_iv} Pa across replicas, from the slope of the torque over the "
-              "first 0.03 d after the reversal (per replica: "
+              f"first {SLOPE_TRAVEL_D:g} d after the reversal (per replica: "
               + "; ".join(f"{plus_minus(x['slope'], x['slope_se'])} /rad, G = {num(x['G'], '.4g')} Pa" for x in reps)
               + "). Plastic flow within that window would make it a lower bound.")
     folds = info.get("folds", [])
