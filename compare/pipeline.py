@@ -38,7 +38,7 @@ from compare.study.error_cost import dem_error_cost, solver_error_cost
 from compare.study.sensitivity import sensitivity_table
 from dem_inputs.meta import atomic_write_text
 
-CHECKS_VERSION = 9   # bump when compare.runs.checks / compare.stats.stationarity change what they compute
+CHECKS_VERSION = 10  # bump when compare.runs.checks / compare.stats.stationarity change what they compute
 # (7: torque_steady_last_quarter; the steady profile and pressures from the tables; 9: wall terms in the end
 # depth slices)
 

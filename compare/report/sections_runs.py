@@ -224,8 +224,11 @@ def _stress_closure(doc: Doc, inputs: ReportInputs):
         if "sigma_zz_contact" in c:
             closes = c.get("sigma_zz_closes")
             ratio_zz = c.get("sigma_zz_total_over_reference", c.get("sigma_zz_contact_over_reference"))
+            share = c.get("sigma_zz_walls_share")
             zz.append([ra.meta["scene"]["name"], num(c["sigma_zz_contact"]), num(c.get("sigma_zz_wall")),
                        num(c.get("sigma_zz_reference")), num(c.get("lid_force_per_area")), num(ratio_zz, ".3f"),
+                       num(c.get("sigma_zz_total_over_plate_reference"), ".3f"),
+                       "–" if share is None else f"{100 * share:.1f} %",
                        "wall term missing" if closes is None else ("yes" if closes else "NO"),
                        c.get("sigma_zz_reference_from", "")])
     if rows:
@@ -236,12 +239,15 @@ def _stress_closure(doc: Doc, inputs: ReportInputs):
               "every ring is within 2 % (a plate with friction takes torque: then the outer rings carry less).")
         doc.table(["run"] + [f"ring {i + 1}" for i in range(n)] + ["closes (2 %)"], rows)
     if zz:
-        doc.p("sigma_zz closure: the mean contact sigma_zz plus the walls' Love term (plate, lid: the per-atom wall "
-              "forces of the particle dump) against the virial reference F_plate (z_ref - z_plate) / V (z_ref the "
-              "lid's height in a lid run, the grains' centre of mass under gravity). Without the wall-force columns "
-              "the plate (and lid) term is missing and the ratio is the contact stress's shortfall.")
+        doc.p("sigma_zz closure (docs/stress.md): the mean contact sigma_zz plus the walls' Love term (plate, lid: "
+              "the per-atom wall forces of the particle dump) against the virial reference. In a lid run that is "
+              "the lid's force per area times the plate-lid gap over the bed height (the applied pressure); the "
+              "glued walls carry the rest of the lid's load (their share: 1 - F_plate / F_lid), so the plate's "
+              "reference is lower by that share and the exact value lies between the two. Under gravity it is "
+              "F_plate (z_com - z_plate) / V. Without the wall-force columns the plate (and lid) term is missing "
+              "and the ratio is the contact stress's shortfall.")
         doc.table(["run", "contact sigma_zz (Pa)", "wall term (Pa)", "reference (Pa)", "lid force / area (Pa)",
-                   "ratio", "closes (2 %)", "reference from"], zz)
+                   "ratio", "ratio to the plate's", "glued walls' share", "closes (2 %)", "reference from"], zz)
 
 
 def _depth_slices(doc: Doc, inputs: ReportInputs):
@@ -277,15 +283,19 @@ def _stops(doc: Doc, inputs: ReportInputs):
         thr = c.get("stops_ke_threshold")
         for s in c.get("stops") or []:
             rows.append([ra.meta["scene"]["name"], s["phase"], num(s.get("ke_dump"), ".2g"),
+                         num(s.get("ke_over_shear"), ".2g"), num(s.get("ke_median_over_shear"), ".2g"),
                          "not measured" if thr is None else num(s.get("ke_end"), ".2g"),
                          "–" if thr is None else num(thr, ".2g"),
                          "–" if s.get("rest_step") is None else str(s["rest_step"])])
     if rows:
         doc.p("Kinetic energy at the end of each stop (J per mobile grain): from the last particle frame of the stop "
-              "(1/2 m v^2), and from LIGGGHTS at the planned end where the scene sets [stops] ke_threshold "
-              "('not measured' where it does not: such a stop ends by the clock).")
-        doc.table(["run", "stop", "KE, last dump frame", "KE at the end (LIGGGHTS)", "threshold", "at rest from step"],
-                  rows)
+              "(1/2 m v^2), its mean and its median over the grains against the mean of the shear phase's last "
+              "frame before the stop (the median is the force skeleton's: without gravity a rattler keeps its "
+              "speed between rare collisions and carries most of the mean), and from LIGGGHTS at the planned end "
+              "where the scene sets [stops] ke_threshold ('not measured' where it does not: such a stop ends by "
+              "the clock).")
+        doc.table(["run", "stop", "KE, last dump frame", "mean / shear", "median / shear", "KE at the end (LIGGGHTS)",
+                   "threshold", "at rest from step"], rows)
 
 
 def _lid(doc: Doc, inputs: ReportInputs, out_dir=None):

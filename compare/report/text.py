@@ -213,9 +213,10 @@ def numerical_settings_text(conv_tab) -> str:
     to run it."""
     if conv_tab is not None and len(conv_tab):
         return "DEM numerical settings (timestep, stiffness): see 'Numerical convergence on ensemble means'."
-    return ("DEM numerical settings (timestep, stiffness): not checked in this report; run the convergence set "
-            "(`make dem SCENE=convergence`: dt / 2 and 10 x stiffer twins of the default scene) for the section "
-            "'Numerical convergence on ensemble means'.")
+    return ("DEM numerical settings (timestep, stiffness): not checked in this report; the section 'Numerical "
+            "convergence on ensemble means' comes with the stiffness ladder (`make dem SCENE=stiffness`: the lid "
+            "cell at kappa 390, 1e3, 3e3, 1e4; hours here) or the gravity cell's twins (`make dem "
+            "SCENE=convergence`: dt / 2 and E x 10); docs/liggghts.md has what they measured.")
 
 
 ERROR_COST_HEADER = ["scene", "replica", "observable", "frames per window", "independent windows", "cost (CPU s)",

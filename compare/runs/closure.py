@@ -3,13 +3,17 @@
 - Torque: in steady shear every cylinder between the walls carries the wall torque T, so each ring's
   depth-integrated sigma_rtheta (``observables.stress.ring_torque_from_stress``) over T is 1 (the brief: within
   2 % in every ring). Both are averaged over the steady window's contact frames, the torque at the same steps.
-- sigma_zz: the virial of the mobile grains' z forces, sum_i z_i F_i = 0 on average, gives
-  V <sigma_zz> = F_plate (z_ref - z_plate) for the contact stress plus the walls' Love terms
-  (``observables.stress.wall_sigma_zz``), with z_ref = z_lid in a lid run (no gravity: then <sigma_zz> is the
-  lid force per area when V's height is the plate-lid gap) and z_ref = the mobile grains' centre of mass under
-  gravity (the weight acts there: <sigma_zz> is about half the plate force per area, not all of it). The glued
-  walls' share of the load is left out (its lever arm about z_ref averages out). Without the walls' per-atom
-  forces in the particle dump (columns ``WALL_FORCE_COLUMNS``) the wall term is missing and the check says so.
+- sigma_zz: the virial of the mobile grains' z forces, sum_i z_i F_i = 0 on average, gives for the contact stress
+  plus the walls' Love terms (``observables.stress.wall_sigma_zz``)
+  V <sigma_zz> = F_plate (z_lid - z_plate) + sum_g f_g,z (z_lid - z_g)   (lid run, no gravity)
+  where the sum runs over the glued walls' contacts (their vertical load, at the height z_g where their branch
+  leaves the rings). Those are not in the tables, so the check brackets it: the glued walls carry
+  G = |F_lid| - F_plate (``sigma_zz_walls_share`` = G / |F_lid|, 1-3 % in the lid cell), at a lever arm between 0
+  and z_lid - z_plate, so V <sigma_zz> lies between F_plate H and |F_lid| H. The closure is tested against
+  the lid's force per area (the applied pressure: the issue's criterion) and the plate's is reported beside it.
+  Under gravity z_lid becomes the mobile grains' centre of mass (the weight acts there: <sigma_zz> is about half
+  the plate force per area, not all of it) and the reference is the plate's. Without the walls' per-atom forces
+  in the particle dump (columns ``WALL_FORCE_COLUMNS``) the wall term is missing and the check says so.
 """
 from __future__ import annotations
 
@@ -81,12 +85,13 @@ def zz_closure_frame(contact_zz, particles: dict, rings: Rings, height: float, c
         wall = wall + out["wall_lid_rings"]
     out["wall"] = float(np.sum(wall * vol) / vtot)
     out["total"] = contact + out["wall"]
-    if z_lid is not None:
-        z_ref = z_lid
+    if z_lid is not None:       # the applied load: the lid's force on the grains (down, so minus)
+        out["reference_plate"] = zz_reference(out["plate_force"], z_plate, z_lid, vtot)
+        out["reference"] = zz_reference(-out["lid_force"], z_plate, z_lid, vtot)
     else:
         m = particles["mass"]
         z_ref = float(np.sum(m * x[:, 2]) / np.sum(m)) if gravity else float("nan")
-    out["reference"] = zz_reference(out["plate_force"], z_plate, z_ref, vtot)
+        out["reference"] = zz_reference(out["plate_force"], z_plate, z_ref, vtot)
     return out
 
 
@@ -151,7 +156,7 @@ def _zz_summary(frames: list[dict], is_lid: bool, height: float) -> dict:
            "sigma_zz_total": total, "sigma_zz_reference": ref if ref is not None else ref_load,
            "sigma_zz_reference_from": ("lid force x (z_lid - z_plate) / V" if is_lid else
                                        "weight x (z_com - z_plate) / V (walls' support not subtracted)")
-           if ref is None else ("plate force x (z_lid - z_plate) / V" if is_lid else
+           if ref is None else ("lid force x (z_lid - z_plate) / V" if is_lid else
                                 "plate force x (z_com - z_plate) / V"),
            "plate_force": _mean(frames, "plate_force"), "lid_force": _mean(frames, "lid_force"),
            "lid_force_per_area": _mean(frames, "lid_force_per_area"),
@@ -161,6 +166,12 @@ def _zz_summary(frames: list[dict], is_lid: bool, height: float) -> dict:
         if rings_zz:
             out[f"sigma_zz_wall_{side}_by_ring"] = np.mean(rings_zz, axis=0).tolist()
     reference = out["sigma_zz_reference"]
+    ref_plate = _mean(frames, "reference_plate")
+    if ref_plate is not None and out["plate_force"] and out["lid_force"]:
+        out["sigma_zz_reference_plate"] = ref_plate
+        out["sigma_zz_walls_share"] = 1.0 - out["plate_force"] / -out["lid_force"]
+        if total is not None:
+            out["sigma_zz_total_over_plate_reference"] = total / ref_plate
     if wall is None:
         out["sigma_zz_wall_term"] = (f"missing: the particle dump has no {WALL_FORCE_COLUMNS['plate']}"
                                      f"{'/' + WALL_FORCE_COLUMNS['lid'] if is_lid else ''} column; "

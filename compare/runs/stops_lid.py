@@ -16,11 +16,15 @@ import numpy as np
 from dem_inputs.lid import servo_check
 
 
-def _ke_per_grain(fr, mobile_types, density: float) -> float:
+def _ke_per_grain(fr, mobile_types, density: float) -> tuple[float, float]:
+    """(mean, median) of 1/2 m v^2 over the mobile grains of a particle frame (J). The median is the force
+    skeleton's: without gravity a rattler keeps its speed between rare collisions and carries most of the mean."""
     m = np.isin(fr["type"], list(mobile_types))
+    if not m.any():
+        return float("nan"), float("nan")
     mass = density * 4.0 / 3.0 * np.pi * np.asarray(fr["radius"][m], float) ** 3
-    v2 = sum(np.asarray(fr[c][m], float) ** 2 for c in ("vx", "vy", "vz"))
-    return float(np.mean(0.5 * mass * v2)) if m.any() else float("nan")
+    ke = 0.5 * mass * sum(np.asarray(fr[c][m], float) ** 2 for c in ("vx", "vy", "vz"))
+    return float(np.mean(ke)), float(np.median(ke))
 
 
 def _threshold(run) -> float | None:
@@ -31,27 +35,44 @@ def _threshold(run) -> float | None:
 
 
 def stops_check(run) -> dict:
-    """checks key stops: per stop phase {phase, step_end, ke_dump (J per grain at the last particle frame of the
-    stop), dump_step, ke_rest, rest_step, ke_end (from stops.txt, None when not measured)}; stops_ke_threshold
-    (J per grain, None: not measured)."""
+    """checks key stops: per stop phase {phase, step_end, dump_step, ke_dump and ke_dump_median (J per grain at the
+    last particle frame of the stop: mean and median), ke_shear (the mean at the last particle frame of the shear
+    phase before it), ke_over_shear and ke_median_over_shear (the stop's over that: how far it came to rest),
+    ke_rest, rest_step, ke_end (from stops.txt, None when not measured)}; stops_ke_threshold (J per grain, None:
+    not measured)."""
     meta = run.meta
-    stops = [p for p in meta["phases"] if p["kind"] == "stop"]
+    phases = meta["phases"]
+    stops = [p for p in phases if p["kind"] == "stop"]
     if not stops:
         return {}
     measured = {s["phase"]: s for s in meta.get("stops") or []}
+    wanted = {p["name"] for p in stops} | {_shear_before(phases, p) for p in stops}
     last = {}
     if "particles" in run.dumps:
         for fr in run.particles():
-            ph = next((p for p in stops if p["step_start"] < fr.step <= p["step_end"]), None)
-            if ph is not None:
-                last[ph["name"]] = (fr.step, _ke_per_grain(fr, meta["types"]["mobile"], meta["grains"]["density"]))
+            ph = next((p for p in phases if p["step_start"] < fr.step <= p["step_end"]), None)
+            if ph is not None and ph["name"] in wanted:
+                last[ph["name"]] = (fr.step, *_ke_per_grain(fr, meta["types"]["mobile"], meta["grains"]["density"]))
     rows = []
     for p in stops:
         s = measured.get(p["name"], {})
-        step, ke = last.get(p["name"], (None, None))
+        step, ke, ke_med = last.get(p["name"], (None, None, None))
+        ke_shear = last.get(_shear_before(phases, p), (None, None, None))[1]
         rows.append({"phase": p["name"], "step_end": p["step_end"], "dump_step": step, "ke_dump": ke,
+                     "ke_dump_median": ke_med, "ke_shear": ke_shear, "ke_over_shear": _over(ke, ke_shear),
+                     "ke_median_over_shear": _over(ke_med, ke_shear),
                      "rest_step": s.get("rest_step"), "ke_rest": s.get("ke_rest"), "ke_end": s.get("ke_end")})
     return {"stops": rows, "stops_ke_threshold": _threshold(run) if measured else None}
+
+
+def _over(value, scale):
+    return value / scale if value is not None and scale else None
+
+
+def _shear_before(phases: list[dict], stop: dict) -> str | None:
+    """The name of the last shear phase before a stop (None when the stop comes first)."""
+    k = phases.index(stop)
+    return next((p["name"] for p in reversed(phases[:k]) if p["kind"] == "shear"), None)
 
 
 def lid_check(run, lid_rows) -> dict:

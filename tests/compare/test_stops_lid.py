@@ -4,7 +4,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from compare.runs.stops_lid import lid_check
+from compare.runs.stops_lid import _shear_before, lid_check
 
 
 def _lid_run():
@@ -37,4 +37,13 @@ def test_the_smoke_run_gives_each_stops_kinetic_energy_from_its_last_frame(smoke
     assert [s["phase"] for s in chk["stops"]] == ["stop1", "stop2", "stop3"]
     for s in chk["stops"]:
         assert 0 < s["ke_dump"] < 1e-6 and s["ke_end"] is None and s["dump_step"] <= s["step_end"]
+        assert s["ke_shear"] > 0 and s["ke_over_shear"] == pytest.approx(s["ke_dump"] / s["ke_shear"])
+        assert s["ke_dump_median"] > 0
+        assert s["ke_median_over_shear"] == pytest.approx(s["ke_dump_median"] / s["ke_shear"])
     assert len(chk["ring_strain_prepare"]) == 6 and chk["rings_strained"] == sum(chk["ring_strained"])
+
+
+def test_each_stop_is_measured_against_the_shear_phase_before_it():
+    phases = [{"name": n, "kind": k} for n, k in [("fill", "fill"), ("stop0", "stop"), ("prepare", "shear"),
+                                                  ("stop1", "stop"), ("restart", "shear"), ("stop2", "stop")]]
+    assert [_shear_before(phases, p) for p in phases if p["kind"] == "stop"] == [None, "prepare", "restart"]

@@ -15,7 +15,8 @@ from compare.observables.stress import (
     torque_closure,
     wall_sigma_zz,
 )
-from compare.runs.closure import WALL_FORCE_COLUMNS, torque_closure_check, zz_closure_frame, zz_reference
+from compare.runs.closure import (WALL_FORCE_COLUMNS, _zz_summary, torque_closure_check, zz_closure_frame,
+                                  zz_reference)
 
 C = (0.003, -0.002)
 RG = Rings.equal_width(0.0245, 0.0326, 6)        # the default cell's mobile region
@@ -129,6 +130,24 @@ def test_sigma_zz_with_the_wall_terms_equals_the_virial_reference(lid):
         np.testing.assert_allclose(out["reference"], zz_reference(plate.sum(), 0.0, x[:, 2].mean(), vtot))
     ring = RG.assign(np.array([0.028]))[0]
     np.testing.assert_allclose(wall_sigma_zz(plate, x, 0.0, RG, H, C)[ring], plate[0] * 0.0005 / (RG.area() * H)[ring])
+
+
+def test_a_lid_cell_closes_against_the_lid_force_and_reports_the_glued_walls_share():
+    """The glued walls take 3 % of the lid's load (the plate carries 97 %): the reference is the lid's force per
+    area (the applied pressure), the plate's is reported beside it, and the walls' share is 0.03."""
+    x, x1, l, f, plate, lidf, m = _column(lid=True)
+    sig, *_ = ring_stress(f, l, None, RG, H, C, x1=x1)
+    parts = {"x": x, "mass": np.full(len(x), m), WALL_FORCE_COLUMNS["plate"]: 0.97 * plate,
+             WALL_FORCE_COLUMNS["lid"]: lidf}
+    z_lid = x[-1, 2] + 0.0005
+    vtot = float((RG.area() * H).sum())
+    frame = zz_closure_frame(sig["zz"], parts, RG, H, C, 0.0, z_lid, None)
+    np.testing.assert_allclose(frame["reference"], 0.3 * z_lid / vtot)
+    np.testing.assert_allclose(frame["reference_plate"], 0.97 * 0.3 * z_lid / vtot)
+    out = _zz_summary([frame, frame], True, H)
+    np.testing.assert_allclose(out["sigma_zz_walls_share"], 0.03)
+    assert out["sigma_zz_reference_from"].startswith("lid force")
+    np.testing.assert_allclose(out["sigma_zz_total_over_plate_reference"] * 0.97, out["sigma_zz_total_over_reference"])
 
 
 def test_without_the_wall_force_columns_the_wall_term_is_missing_not_zero():
