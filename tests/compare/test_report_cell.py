@@ -35,13 +35,14 @@ def test_cell_section_reports_closure_slices_stops_and_says_what_is_missing():
 def test_lid_rows_and_stops_with_a_threshold():
     lid = {"servo": {"phases": [{"phase": "prepare", "worst_window_error": 0.0085}], "failed": False, "holds": True},
            "phases": [{"phase": "prepare", "force_over_target": 0.9982, "z_mean": 3.693e-3, "z_sd": 1.4e-5}]}
-    ra = _ra("lid_r1", lid=lid, stops=[{"phase": "stop1", "ke_dump": 1e-12, "ke_end": 2e-12, "rest_step": 240000}],
+    ra = _ra("lid_r1", lid=lid, stops=[{"phase": "stop1", "ke_dump": 1e-12, "ke_end": 2e-12, "rest_step": 240000,
+                                        "ke_over_shear": 0.05, "ke_median_over_shear": 0.002}],
              stops_ke_threshold=1e-11)
     doc = Doc()
     section_cell(doc, _inputs(ra))
     md = doc.markdown(".")
     assert "| lid_r1 | prepare | 0.9982 | 0.0085 | 3.693 | 14 | holds |" in md
-    assert "| lid_r1 | stop1 | 1e-12 | 2e-12 | 1e-11 | 240000 |" in md
+    assert "| lid_r1 | stop1 | 1e-12 | 0.05 | 0.002 | 2e-12 | 1e-11 | 240000 |" in md
 
 
 def test_strain_cell_marks_rings_below_one_and_skips_profile_rows():
