@@ -14,6 +14,38 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 TEST_RUNS = REPO / "runs" / "test"
 
+# Scheduling only, no test depends on it: `make test`'s workers (pytest-xdist, --dist loadgroup) take the tests
+# in collection order after the groups, so a long test collected last keeps one worker busy while the other
+# idles. The longest go first (longest-processing-time first), longest first, as `pytest --durations=40`
+# measured them (each 20-70 s on a quiet 2-core machine); a renamed or new test only loses its place.
+LONGEST_FIRST = (
+    "tests/compare/test_pipeline_smoke.py::test_report_over_real_replicas",
+    "tests/compare/test_stationarity.py::test_false_alarms_on_slowly_wandering",
+    "tests/compare/test_checks.py::test_checks_and_analysis_share",
+    "tests/compare/test_fit_ngf.py::test_fit_ngf_command_on_a_synthetic_rings_csv",
+    "tests/compare/test_mverdict.py::test_relax_and_decomposition_intervals",
+    "tests/stz/test_extreme.py::test_m0_just_below_one",
+    "tests/stz/test_integrator.py::test_integrator_matches_radau_oracle",
+    "tests/stz/test_stress_law.py::test_default_solve_matches_an_independent_oracle",
+    "tests/stz/test_integrator.py::test_cached_kernels_work_in_a_fresh_process",
+    "tests/dem_inputs/test_lid_resume.py",
+    "tests/dem_inputs/test_resume.py",
+    "tests/compare/test_pipeline_smoke.py::test_identical_replicas",
+    "tests/dem_inputs/test_dem_cli.py",
+    "tests/compare/test_fit_cli.py",
+    "tests/compare/test_models.py::test_compare_group",
+    "tests/dem_inputs/test_submit.py",
+    "tests/compare/test_convergence_verdict.py::test_the_verdict_numbers_of_real_replicas",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Put the LONGEST_FIRST tests first, in that order; the rest keep their order (a stable sort)."""
+    def rank(item):
+        return next((k for k, prefix in enumerate(LONGEST_FIRST) if item.nodeid.startswith(prefix)),
+                    len(LONGEST_FIRST))
+    items.sort(key=rank)
+
 
 def liggghts_available() -> bool:
     return shutil.which("liggghts") is not None and shutil.which("mpirun") is not None

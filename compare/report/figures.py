@@ -51,8 +51,11 @@ def save(fig, out: Path, name: str) -> list[Path]:
         return []
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{name}.png", out / f"{name}.pdf"]
+    # bbox_inches="tight" draws the figure once to measure it and again to write it, per file: measure once
+    fig.draw_without_rendering()
+    bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(plt.rcParams["savefig.pad_inches"])
     for p in paths:
-        fig.savefig(p, bbox_inches="tight")
+        fig.savefig(p, bbox_inches=bbox)
     plt.close(fig)
     return paths
 

@@ -78,14 +78,28 @@ def satterthwaite(se: np.ndarray, df: np.ndarray) -> tuple[float, float]:
 
 def two_sided_p(diff: float, se: float, df: float) -> float:
     """p of |t| >= |diff / se| under Student's t with df degrees of freedom (1 for a zero drift of zero error)."""
-    if not se > 0:
-        return 1.0 if diff == 0 else 0.0
-    return float(2 * stats.t.sf(abs(diff) / se, df))
+    return float(two_sided_ps(np.array([diff], float), np.array([se], float), np.array([df], float))[0])
+
+
+def two_sided_ps(diff: np.ndarray, se: np.ndarray, df: np.ndarray) -> np.ndarray:
+    """``two_sided_p`` of each (diff, se, df), in one call."""
+    ok = se > 0
+    out = np.where(diff == 0, 1.0, 0.0)
+    out[ok] = 2 * stats.t.sf(np.abs(diff[ok]) / se[ok], df[ok])
+    return out
 
 
 def half_width(se: float, df: float, level: float = 0.95) -> float:
     """The unadjusted confidence half-width t_{(1+level)/2, df} * se: the drift the test resolves."""
-    return float(stats.t.ppf(0.5 + level / 2, df) * se) if se > 0 else 0.0
+    return float(half_widths(np.array([se], float), np.array([df], float), level)[0])
+
+
+def half_widths(se: np.ndarray, df: np.ndarray, level: float = 0.95) -> np.ndarray:
+    """``half_width`` of each (se, df) pair, in one call (0 where se is not positive)."""
+    ok = se > 0
+    out = np.zeros(se.shape)
+    out[ok] = stats.t.ppf(0.5 + level / 2, df[ok]) * se[ok]
+    return out
 
 
 def holm(p) -> np.ndarray:
@@ -167,9 +181,10 @@ def stationarity(rings: pd.DataFrame, fabric: pd.DataFrame | None, step_start: i
                      "df": df})
 
     for quantity, tab in series.items():
+        ring_of, step_of, value_of = (tab[c].to_numpy() for c in ("ring", "step", "value"))
         for ring, r in r_mid.items():
-            sel = tab["ring"].to_numpy() == ring
-            add(quantity, int(ring), float(r), tab["step"].to_numpy()[sel], tab["value"].to_numpy()[sel])
+            sel = ring_of == ring
+            add(quantity, int(ring), float(r), step_of[sel], value_of[sel])
     om = pd.DataFrame(rows).query("quantity == 'omega_over_wall'").set_index("ring")["mean_q4"]
     flowing = om.abs() > flowing_min
     # The profile as a whole (ring PROFILE), over the flowing rings: a band that narrows moves every outer ring
@@ -194,8 +209,9 @@ def stationarity(rings: pd.DataFrame, fabric: pd.DataFrame | None, step_start: i
         raise StationarityError(f"ring {r0['ring']}: {r0['quantity']} has {n_min[short.index[0]]} frames in "
                                 f"a quarter of the preparation (need {min_frames}); make its dump interval "
                                 "shorter or the preparation longer")
-    table["tol"] = [half_width(s, d) for s, d in zip(table["se_diff"], table["df"])]
-    table["p"] = [two_sided_p(x, s, d) for x, s, d in zip(table["diff"], table["se_diff"], table["df"])]
+    se, df, diff = (table[c].to_numpy(float) for c in ("se_diff", "df", "diff"))
+    table["tol"] = half_widths(se, df)
+    table["p"] = two_sided_ps(diff, se, df)
     table = _judge(table, alpha)[COLUMNS]
     failing = table[table["flowing"] & ~table["stationary"]]
     verdict = {"stationary": bool(len(failing) == 0),

@@ -1,23 +1,21 @@
 """python -m compare fit-stz on a CSV made by the STZ solver (known truth), and its errors."""
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
+from cli_inprocess import run_compare
 
 import stz
 
-pytestmark = pytest.mark.slow     # subprocesses
+pytestmark = pytest.mark.slow     # fits through the command line
 
 CELL = stz.Cell(r_in=0.102, r_out=0.146)
 TRUE = stz.Params(zeta=100.0, gamma=18000.0, lam=0.04, mu_over_sf=100.0)
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "compare", "fit-stz", *args], capture_output=True, text=True,
-                          timeout=600, check=False)
+    return run_compare("fit-stz", *args)
 
 
 def test_fit_stz_command_recovers_parameters(tmp_path):

@@ -1,12 +1,11 @@
 """NGF fit on synthetic ring profiles made by the NGF solver (known truth, seeded noise), its errors, the
 reversal prediction, the STZ-vs-NGF table, and the fit-ngf command on a synthetic rings CSV."""
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
+from cli_inprocess import run_compare
 
 import ngf
 from compare.models.contest import compare_models
@@ -183,8 +182,7 @@ def test_compare_models_table_picks_the_model_that_matches():
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "compare", "fit-ngf", *args], capture_output=True, text=True,
-                          timeout=600, check=False)
+    return run_compare("fit-ngf", *args)
 
 
 def test_fit_ngf_command_on_a_synthetic_rings_csv(tmp_path):
