@@ -78,10 +78,11 @@ def stress_shape_measured(r, r_in: float, k: float) -> np.ndarray:
     return (r_in / np.asarray(r, float)) ** float(k)
 
 
-def strain_drive(ra, variant: str = "number", tau_scale: float = 1.0) -> StrainDrive | None:
+def strain_drive(ra, variant: str = "number", boundary=None) -> StrainDrive | None:
     """The StrainDrive of one analysed run (None without fabric, torque, displacements or a fit).
-    tau_scale: the model's boundary rotation per wall rotation (1: no slip; a slip-driven fit's f, whose
-    FitData has every rotation scaled by f, see ``compare.study.analysis.slipped``)."""
+    boundary: the model's boundary rotation as a function of the wall's accumulated rotation (None: the wall's
+    own, no slip; a ``compare.models.ring_drive.BoundaryMap`` for the model driven by ring 1's measured
+    rotation, whose FitData has its domain from ring 1 and every rotation mapped, ``ring_drive.ring_driven``)."""
     if ra.fabric is None or ra.fit is None or ra.torque is None or ra.disp is None or ra.disp.empty:
         return None
     proto, data, values = ra.proto, ra.data, ra.fit.values
@@ -104,23 +105,27 @@ def strain_drive(ra, variant: str = "number", tau_scale: float = 1.0) -> StrainD
     eps = kinematic.local_strain_signed(r, _rotation_at(ra.disp, proto, steps, list(rings)))
     eps = eps - eps[0]                                  # phi is measured from the reversal: eps(origin) = 0
     p = make_params(values, data)
-    tau_steady = protocol.theta_acc_of_steps(proto, steps_all[steady]) * tau_scale
-    tau_after = protocol.theta_acc_of_steps(proto, steps) * tau_scale
-    tau_after[0] = proto.t_rev * tau_scale
+    to_model = (lambda x: x) if boundary is None else boundary
+    wall_after = protocol.theta_acc_of_steps(proto, steps)
+    wall_after[0] = proto.t_rev
+    tau_steady = to_model(protocol.theta_acc_of_steps(proto, steps_all[steady]))
+    tau_after = to_model(wall_after)
     tau = np.unique(np.concatenate([tau_steady, tau_after]))
-    sol = stz.solve(p, data.cell, m0=data.m0, segments=data.segments, tau=tau, radii=r, rtol=1e-5)
+    radii = np.clip(r, data.cell.r_in, data.cell.r_out)      # ring 1 is the ring-driven domain's boundary
+    sol = stz.solve(p, data.cell, m0=data.m0, segments=data.segments, tau=tau, radii=radii, rtol=1e-5)
     i_st, i_af = np.searchsorted(tau, tau_steady), np.searchsorted(tau, tau_after)
     s_in_ss = float(np.abs(sol.s_in[i_st]).mean())      # the model's steady wall stress, units of s_f
     sl = ra.stress_law or {}
     k = float(sl["k"]) if np.isfinite(sl.get("k", np.nan)) and sl.get("k", 0) >= 0.5 else None
-    g = (stress_shape_measured(r, data.cell.r_in, k) if k is not None
-         else np.asarray(stz.steady.stress_shape(r, p, data.cell)))
+    g = (stress_shape_measured(radii, data.cell.r_in, k) if k is not None
+         else np.asarray(stz.steady.stress_shape(radii, p, data.cell)))
     s = torque_norm_at(ra.torque, proto, steps)[:, None] * s_in_ss * g[None]
     mu = float(values["mu_over_sf"])
     eps_pl = kinematic.plastic_strain(eps, s, mu)
     e_stz = sol.eps[i_af] - sol.eps[i_af[0]]
-    t_after = tau_after[1:] / tau_scale                  # wall travel, whatever the model's boundary does
-    return StrainDrive(name=ra.name, r=r, travel_d=(t_after - proto.t_rev) * data.cell.r_in / ra.d_mean,
+    # wall travel, whatever the model's boundary does (its radius: the unslipped cell's, the wall's)
+    travel_d = (wall_after[1:] - proto.t_rev) * ra.cell.r_in / ra.d_mean
+    return StrainDrive(name=ra.name, r=r, travel_d=travel_d,
                        a_rt=a[after], a_ss=np.nanmean(a[steady], axis=0), m_stz=sol.m[i_af[1:]],
                        m_stz_steady=sol.m[i_st].mean(axis=0), eps=eps, s=s, eps_pl=eps_pl, eps_pl_stz=e_stz,
                        s_stz=sol.s[i_af], mu_over_sf=mu, lam_kin=float(values["lam"]),

@@ -320,53 +320,69 @@ def section_stages(doc: Doc, inputs: ReportInputs):
 SLIP_ROWS = ("total", "flow", "amplitude", "m_dynamics", "m_dynamics_fabric")
 
 
+def _arrows(ok, key, fmt=".3g") -> str:
+    return ", ".join(f"{p[key + '_no_slip']:{fmt}} -> {p[key]:{fmt}}" for p in ok)
+
+
 def slip_sentence(g) -> str:
-    """One sentence for the Verdict: what driving the model at ring 1's measured rate does (pure)."""
+    """One sentence for the Verdict: what driving the model by ring 1's measured rotation does (pure)."""
     sl = getattr(g, "slip", None)
     if not sl:
         return ""
     per = sl["replicas"]
-    f = ", ".join(f"{p['f']:.2f}" for p in per)
     ok = [p for p in per if "error" not in p]
-    out = f"Slip: with the model's boundary turning at ring 1's measured rate (f = {f} of the wall), "
+    out = "Slip: with the model's domain from ring 1, driven by ring 1's measured rotation"
     if ok:
-        out += ("lambda " + ", ".join(f"{p['lam_no_slip']:.3g} -> {p['lam']:.3g}" for p in ok) + ", gamma "
-                + ", ".join(f"{p['gamma_no_slip']:.3g} -> {p['gamma']:.3g}" for p in ok) + ", displacement rms "
-                + ", ".join(f"{p['displacement_rms_d_no_slip']:.2g} -> {p['displacement_rms_d']:.2g} d" for p in ok))
+        out += (" (ring 1 turns at " + ", ".join(f"{p['f_reversal']:.2f}" for p in ok) + " of the wall over the "
+                "reversal), lambda " + _arrows(ok, "lam") + ", gamma per wall radian "
+                + ", ".join(f"{p['gamma_no_slip']:.3g} -> {p['gamma_per_wall_radian']:.3g}" for p in ok)
+                + ", displacement rms on rings 2..N " + _arrows(ok, "displacement_rms_d", ".2g") + " d")
     if len(ok) < len(per):
-        out += ("; " if ok else "") + f"the fit fails for {len(per) - len(ok)} of {len(per)} replicas"
+        out += ("; " if ok else ", ") + f"the fit fails for {len(per) - len(ok)} of {len(per)} replicas"
     if sl.get("rows"):
-        t0, t1 = sl["rows_no_slip"]["total"], sl["rows"]["total"]
-        out += f"; ln MSE_STZ/MSE_relax {t0.point:.2f} -> {t1.point:.2f} [{t1.lo:.2f}, {t1.hi:.2f}]"
+        for key, name in (("total", "ln MSE_STZ/MSE_relax"), ("m_dynamics", "m dynamics")):
+            t0, t1 = sl["rows_no_slip"][key], sl["rows"][key]
+            out += f"; {name} {t0.point:.2f} -> {t1.point:.2f} [{t1.lo:.2f}, {t1.hi:.2f}]"
     worse = [p for p in ok if p["displacement_rms_d"] > 2 * p["displacement_rms_d_no_slip"]]
     if worse:      # a slip fit that describes the displacements far worse is no basis for a verdict
         out += (f"; but in {len(worse)} of {len(ok)} replicas the slip fit's displacement rms is more than twice the "
-                "fit's without slip: a constant slip does not describe the reversal, and these numbers are no verdict")
+                "fit's without slip, and these numbers are no verdict")
     return out + " (section 'Slip at the inner wall')."
 
 
+def _se(p, k, fmt=".3g") -> str:
+    """'no slip +- se -> slip +- se' of one parameter."""
+    if k not in p:
+        return f"{num(p[k + '_no_slip'], fmt)}"
+    return (f"{num(p[k + '_no_slip'], fmt)} +- {num(p.get(k + '_no_slip_se'), '.2g')} -> "
+            f"{num(p[k], fmt)} +- {num(p.get(k + '_se'), '.2g')}")
+
+
 def section_slip(doc: Doc, inputs: ReportInputs):
-    """The STZ fit and the m verdict with the model driven at ring 1's measured rotation rate."""
+    """The STZ fit and the m verdict with the model driven by ring 1's measured rotation."""
     groups = [g for g in inputs.groups if getattr(g, "slip", None)]
     if not groups:
         return
     doc.h(2, "Slip at the inner wall")
-    doc.p("The model's boundary turns with the wall, while the first ring of grains turns slower: the slip is then "
-          "charged to plastic strain near the wall, which biases gamma and lambda. Here each replica is refitted with "
-          "the boundary turning at f = ring 1's steady rotation rate over the wall's (before the reversal; one "
-          "constant per replica, not a fitted slip law), and the m verdict is redone with those fits when every "
-          "replica's fit succeeds (kinematic STZ and relax are driven by the measured strain, so the flow and "
-          "amplitude rows move through the fit and the m-dynamics row through lambda).")
+    doc.p("The model's boundary turns with the wall, while the first ring of grains turns at about half its rate: "
+          "the slip is then charged to plastic strain near the wall, which biases gamma and lambda. Here each "
+          "replica is refitted with the model's domain starting at ring 1's radius, its boundary turning with ring "
+          "1's measured rotation (the model is rate-independent: only the rotation at each moment enters), the "
+          "stress there from the measured torque by torque balance (T/(2 pi r_1^2 H), in units of its steady value "
+          "the same normalised torque), the data rings 2..N (compare.models.ring_drive). gamma is then per radian "
+          "of ring 1; times ring 1's rotation per wall rotation over the reversal (f) it is per wall radian. The m "
+          "verdict is redone with those fits when every replica's fit succeeds. Parameters +- standard error; the "
+          "displacement rms of both fits on the same rings 2..N.")
     for g in groups:
         sl = g.slip
-
-        def arrow(p, k, fmt=".3g"):
-            return f"{num(p[k + '_no_slip'], fmt)} -> {num(p[k], fmt)}" if k in p else f"{num(p[k + '_no_slip'], fmt)}"
-
-        doc.table(["replica", "f", "lambda (no slip -> slip)", "gamma", "zeta", "mu/s_f", "displacement rms (d)",
-                   "slip fit"],
-                  [[p["replica"], f"{p['f']:.3f}", arrow(p, "lam"), arrow(p, "gamma"), arrow(p, "zeta"),
-                    arrow(p, "mu_over_sf"), arrow(p, "displacement_rms_d", ".2g"), p.get("error", "ok")]
+        doc.table(["replica", "f (phase before / reversal)", "lambda (no slip -> slip)", "gamma (per ring-1 radian)",
+                   "gamma per wall radian", "zeta", "mu/s_f", "displacement rms (d)", "max |corr|", "slip fit"],
+                  [[p["replica"], f"{num(p.get('f_before'), '.3f')} / {num(p.get('f_reversal'), '.3f')}",
+                    _se(p, "lam"), _se(p, "gamma"),
+                    f"{num(p['gamma_no_slip'])} -> {num(p.get('gamma_per_wall_radian'))}", _se(p, "zeta"),
+                    _se(p, "mu_over_sf"),
+                    f"{num(p.get('displacement_rms_d_no_slip'), '.2g')} -> {num(p.get('displacement_rms_d'), '.2g')}",
+                    num(p.get("max_abs_corr"), ".2f"), p.get("error", "ok")]
                    for p in sl["replicas"]])
         if sl.get("rows"):
             doc.table(["ln MSE ratio", "no slip [95 %]", f"slip [95 %] ({sl['n_boot']} draws)"],

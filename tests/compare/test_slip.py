@@ -26,26 +26,62 @@ def test_slipped_scales_every_rotation_the_model_sees_and_not_the_measured_displ
             slipped(_data(), f)
 
 
+def _row(**kw):
+    base = {"replica": "r1", "f_before": 0.54, "f_reversal": 0.56, "lam_no_slip": 0.048, "lam_no_slip_se": 0.0015,
+            "lam": 0.025, "lam_se": 0.0012, "gamma_no_slip": 753.0, "gamma_no_slip_se": 14.0, "gamma": 1558.0,
+            "gamma_se": 40.0, "gamma_per_wall_radian": 872.0, "zeta_no_slip": 101.0, "zeta": 138.0,
+            "mu_over_sf_no_slip": 76.0, "mu_over_sf": 94.0, "displacement_rms_d_no_slip": 0.039,
+            "displacement_rms_d": 0.027, "max_abs_corr": 0.66}
+    return {**base, **kw}
+
 
 def test_the_slip_sentence_says_what_moved_and_which_fits_failed():
     from types import SimpleNamespace
 
     from compare.models.decompose import Interval
     from compare.report.sections_models import slip_sentence
-    base = {"f": 0.5, "lam_no_slip": 0.049, "gamma_no_slip": 711.0, "zeta_no_slip": 95.0, "mu_over_sf_no_slip": 76.0,
-            "displacement_rms_d_no_slip": 0.045}
-    ok = {**base, "replica": "r1", "lam": 0.028, "gamma": 433.0, "zeta": 1.0, "mu_over_sf": 247.0,
-          "displacement_rms_d": 0.38}
-    bad = {**base, "replica": "r2", "error": "singular Jacobian"}
-    g = SimpleNamespace(slip={"replicas": [ok, bad], "rows": None, "rows_no_slip": {"total": Interval(1.5, 1.2, 1.9)},
-                              "n_boot": 10})
+    bad = {"replica": "r2", "error": "singular Jacobian", "lam_no_slip": 0.1}
+    no_slip = {"total": Interval(1.43, 1.12, 1.82), "m_dynamics": Interval(1.23, 0.51, 1.78)}
+    g = SimpleNamespace(slip={"replicas": [_row(), bad], "rows": None, "rows_no_slip": no_slip, "n_boot": 10})
     text = slip_sentence(g)
-    assert "lambda 0.049 -> 0.028" in text and "0.045 -> 0.38 d" in text and "fails for 1 of 2" in text
-    g.slip["replicas"] = [ok]
-    g.slip["rows"] = {"total": Interval(1.0, 0.5, 1.4)}
-    assert "ln MSE_STZ/MSE_relax 1.50 -> 1.00 [0.50, 1.40]" in slip_sentence(g)
-    # a slip fit 8x worse on the displacements is flagged as no verdict; one as good is not
-    assert "in 1 of 1 replicas the slip fit's displacement rms is more than twice" in slip_sentence(g)
-    g.slip["replicas"] = [{**ok, "displacement_rms_d": 0.05}]
-    assert "no verdict" not in slip_sentence(g)
+    assert "driven by ring 1's measured rotation (ring 1 turns at 0.56 of the wall" in text
+    assert "lambda 0.048 -> 0.025" in text and "gamma per wall radian 753 -> 872" in text
+    assert "rings 2..N 0.039 -> 0.027 d" in text and "fails for 1 of 2" in text
+    assert "no verdict" not in text
+    g.slip["replicas"] = [_row()]
+    g.slip["rows"] = {"total": Interval(1.09, 0.65, 1.41), "m_dynamics": Interval(0.64, -0.01, 1.12)}
+    text = slip_sentence(g)
+    assert "ln MSE_STZ/MSE_relax 1.43 -> 1.09 [0.65, 1.41]" in text and "m dynamics 1.23 -> 0.64 [-0.01, 1.12]" in text
+    # a slip fit twice as bad on the displacements is flagged as no verdict
+    g.slip["replicas"] = [_row(displacement_rms_d=0.09)]
+    assert "more than twice" in slip_sentence(g) and "no verdict" in slip_sentence(g)
     assert slip_sentence(SimpleNamespace(slip=None)) == ""
+
+
+def test_the_slip_section_tables_the_parameters_with_their_errors():
+    from types import SimpleNamespace
+
+    from compare.models.decompose import Interval
+    from compare.report.sections_models import section_slip
+
+    class Doc:
+        def __init__(self):
+            self.out = []
+
+        def h(self, level, text):
+            self.out.append(text)
+
+        def p(self, text):
+            self.out.append(text)
+
+        def table(self, header, rows):
+            self.out.append((header, rows))
+
+    rows = {k: Interval(1.0, 0.5, 1.5) for k in ("total", "flow", "amplitude", "m_dynamics", "m_dynamics_fabric")}
+    g = SimpleNamespace(label="1 mm", slip={"replicas": [_row()], "rows": rows, "rows_no_slip": rows, "n_boot": 10})
+    doc = Doc()
+    section_slip(doc, SimpleNamespace(groups=[g]))
+    header, body = doc.out[2]
+    assert "gamma per wall radian" in header
+    assert body[0][2] == "0.048 +- 0.0015 -> 0.025 +- 0.0012" and body[0][1] == "0.540 / 0.560"
+    assert len(doc.out[3][1]) == 5
