@@ -3,8 +3,9 @@
 `replica_of(ra)` takes a `compare.study.analysis.RunAnalysis` apart into a `Replica`: the steady ring profile
 (NGF's fitting data: omega, its SEM, the wall stress from the torque balance and the ring pressure), the wall
 torque after the reversal (the first `TRAIN_TRAVEL_D` of wall travel is training data), the ring displacements
-after the reversal and the torque of the restart after a stop (both held out), and the elastic reloading slope
-of the wall torque at the reversal, from which both models take their stiffness (`reloading_slope`).
+after the reversal and the torque of every restart after a stop, before and after the reversal (all held out),
+and the elastic reloading slope of the wall torque at the reversal, from which both models take their stiffness
+(`reloading_slope`).
 """
 from __future__ import annotations
 
@@ -25,6 +26,20 @@ PAPER_START = {"lam": 0.04, "gamma": 1000.0, "zeta": 100.0, "mu_over_sf": 100.0}
 
 class ContestDataError(ValueError):
     """A replica lacks what the held-out contest needs (the error says what)."""
+
+
+@dataclass(frozen=True)
+class Restart:
+    """A restart after a stop, in the direction of the shear before the stop. theta: wall rotation since its
+    start (rad); torque: torque / steady torque, positive for its drive; theta_acc: accumulated |Theta| at its
+    start (the STZ model's clock); sign: its drive in the paper frame; history: NGF's protocol from steady flow
+    before the reversal up to its start (signed rotations in the paper frame and ("stop", seconds) pauses)."""
+
+    theta: np.ndarray
+    torque: np.ndarray
+    theta_acc: float
+    sign: int
+    history: tuple
 
 
 @dataclass(frozen=True)
@@ -69,6 +84,7 @@ class Replica:
     G: float
     data: FitData
     stz_start: dict                       # the replica's own STZ fit (a start for the contest's fits, no more)
+    restarts_after: tuple = ()            # every restart after a stop after the reversal (Restart), held out too
 
     @property
     def train_theta(self) -> np.ndarray:
@@ -135,6 +151,35 @@ def _restart(ra, data: FitData):
     return None, None, None, -1, None
 
 
+def restarts_after_reversal(ra, data: FitData) -> tuple:
+    """Every shear phase after the reversal that follows a stop and keeps the drive of the shear before the stop
+    (the paper's protocol: one, "stop, positive again"), as Restarts with at least 2 torque samples."""
+    pr, out = ra.proto, []
+    history = [("stop", _pause(ra, pr.i_rev - 1))] if pr.phases[pr.i_rev - 1]["kind"] == "stop" else []
+    for i in range(pr.i_rev, len(pr.phases)):
+        ph = pr.phases[i]
+        if ph["kind"] == "stop":
+            history.append(("stop", _pause(ra, i)))
+            continue
+        t0 = float(pr.theta_acc_start[i])
+        t1 = t0 + abs(ph["theta_end"] - ph["theta_start"])
+        sign = int(np.sign(pr.segments[i]))
+        prev = next((q for q in reversed(pr.phases[:i]) if q["kind"] == "shear"), None)
+        if i > pr.i_rev and pr.phases[i - 1]["kind"] == "stop" and prev is not None and prev["drive"] == ph["drive"]:
+            x = data.torque_theta_acc
+            sel = (x >= t0) & (x <= t1)
+            if sel.sum() >= 2:
+                out.append(Restart(theta=x[sel] - t0, torque=sign * data.torque_norm[sel], theta_acc=t0, sign=sign,
+                                   history=tuple(history)))
+        history.append(sign * (t1 - t0))
+    return tuple(out)
+
+
+def _pause(ra, i: int) -> float:
+    ph = ra.proto.phases[i]
+    return (ph["step_end"] - ph["step_start"]) * ra.meta["timestep"]
+
+
 def replica_of(ra) -> Replica:
     """The contest's view of one analysed replica (ContestDataError naming what is missing)."""
     data = ra.data
@@ -166,4 +211,5 @@ def replica_of(ra) -> Replica:
                    restart_theta_acc=rs_acc, restart_sign=rs_sign, stop_before_rev=stop_rev,
                    stop_before_restart=rs_stop, slope=slope, slope_se=slope_se,
                    G=ngf.transient.shear_modulus_from_slope(slope * tau_in, cell), data=data,
-                   stz_start=dict(ra.fit.values) if ra.fit is not None else dict(PAPER_START))
+                   stz_start=dict(ra.fit.values) if ra.fit is not None else dict(PAPER_START),
+                   restarts_after=restarts_after_reversal(ra, data))

@@ -7,7 +7,8 @@ for both (`training_residuals`: each observable's mean square, the profile in no
 STZ fits lam, gamma, zeta; NGF fits mu_s and A (b fixed at Henann & Kamrin's 0.9377: in quasi-static flow only
 (mu - mu_s)/b enters). Neither fits its stiffness: both take it from each replica's measured reloading slope
 (`contest_predict`). Replica i is then predicted with those parameters and scored on its steady profile, its
-ring displacements after the reversal and its restart-after-stop torque, which no training set contains.
+ring displacements after the reversal and the torque of every restart after a stop (before the reversal and
+after it), which no training set contains.
 
 Score = MSE per observable: the steady profile in noise units (as the in-sample table), the displacements in
 grain diameters, the restart torque in units of the steady torque. Per held-out replica the paired
@@ -41,6 +42,7 @@ OBSERVABLES = {            # key: (row label, unit of the MSE)
     "steady": ("steady ring profile", "noise units^2"),
     "u": ("ring displacements after the reversal", "d^2"),
     "restart": ("torque of the restart after a stop", "(T/T_ss)^2"),
+    "restart_after_reversal": ("torque of the restart after a stop after the reversal", "(T/T_ss)^2"),
 }
 SMALL_N = 3                # below this many held-out replicas the interval is too wide to read
 
@@ -129,6 +131,10 @@ def scores(pred: dict, rep: Replica) -> dict:
            "u": float(np.mean(((np.asarray(pred["u"]) - rep.data.u) / rep.d) ** 2))}
     out["restart"] = (float(np.mean((np.asarray(pred["restart"]) - rep.restart_torque) ** 2))
                       if "restart" in pred and rep.restart_torque is not None else float("nan"))
+    out["restart_after_reversal"] = (
+        float(np.mean((np.asarray(pred["restart_after_reversal"])
+                       - np.concatenate([rs.torque for rs in rep.restarts_after])) ** 2))
+        if "restart_after_reversal" in pred and rep.restarts_after else float("nan"))
     return out
 
 

@@ -12,7 +12,8 @@ laws only:
 
 Observables ("parts"): "steady" (ring omega, rad/s, at Replica.r), "train" (reversal torque at the training
 samples), "u" (ring displacements since the reversal at data.theta, data.r, m), "restart" (torque of the restart
-after a stop, positive for its drive).
+after a stop before the reversal, positive for its drive), "restart_after_reversal" (the same for every restart
+after a stop after the reversal, `Replica.restarts_after`, concatenated).
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from compare.models.contest_data import Replica
 from compare.models.ngf_fit import predict_steady
 from compare.models.stz_fit import make_params
 
-PARTS = ("steady", "train", "u", "restart")
+PARTS = ("steady", "train", "u", "restart", "restart_after_reversal")
 NGF_PREP = 0.2             # rad of steady flow before the pause (NGF starts from its steady state anyway)
 
 
@@ -50,6 +51,8 @@ def _stz_tau(rep: Replica, parts) -> tuple[np.ndarray, dict]:
         pieces["u"] = t1 + rep.data.theta
     if "restart" in parts and rep.restart_theta is not None:
         pieces["restart"] = rep.restart_theta_acc + rep.restart_theta
+    if "restart_after_reversal" in parts and rep.restarts_after:
+        pieces["restart_after_reversal"] = np.concatenate([rs.theta_acc + rs.theta for rs in rep.restarts_after])
     tau = np.concatenate(list(pieces.values()))
     order = np.argsort(tau, kind="stable")
     inv = np.empty_like(order)
@@ -90,6 +93,9 @@ def predict_stz(values: dict, rep: Replica, parts=PARTS, grid=None, rtol: float 
         out["u"] = sol.u[where["u"], nr:] - sol.u[i1, nr:]
     if "restart" in where:
         out["restart"] = rep.restart_sign * sol.s_in[where["restart"]] / s_ref
+    if "restart_after_reversal" in where:
+        sign = np.concatenate([np.full(rs.theta.size, rs.sign) for rs in rep.restarts_after])
+        out["restart_after_reversal"] = sign * sol.s_in[where["restart_after_reversal"]] / s_ref
     return out
 
 
@@ -123,4 +129,17 @@ def predict_ngf(values: dict, rep: Replica, parts=PARTS, n: int = 101, rtol: flo
         res = ngf.transient.run(prm, cell, rep.p, rep.G, rep.omega_wall, [-NGF_PREP, *pause, -length],
                                 NGF_PREP + rep.restart_theta, radii=rep.r[:1], n=n, rtol=rtol)
         out["restart"] = -res.tau_in / res.tau_steady
+    if "restart_after_reversal" in parts and rep.restarts_after:
+        out["restart_after_reversal"] = np.concatenate([_ngf_restart(prm, cell, rep, rs, n, rtol)
+                                                        for rs in rep.restarts_after])
     return out
+
+
+def _ngf_restart(prm, cell, rep: Replica, rs, n: int, rtol: float) -> np.ndarray:
+    """NGF's torque of one restart after the reversal (positive for its drive): from steady flow before the
+    reversal through the restart's history (the reversal, its pauses) and the restart itself."""
+    length = float(rs.theta[-1]) + 1e-9
+    before = sum(abs(float(x)) for x in rs.history if not isinstance(x, tuple))
+    res = ngf.transient.run(prm, cell, rep.p, rep.G, rep.omega_wall, [-NGF_PREP, *rs.history, rs.sign * length],
+                            NGF_PREP + before + rs.theta, radii=rep.r[:1], n=n, rtol=rtol)
+    return rs.sign * res.tau_in / res.tau_steady

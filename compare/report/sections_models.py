@@ -133,7 +133,8 @@ def section_models(doc: Doc, inputs: ReportInputs):
           "Neither fits its stiffness: both take it from each replica's elastic reloading slope of the torque "
           "after the reversal (NGF as G, STZ as the mu/s_f that gives its wall the same slope). Each model then "
           "predicts the held-out replica, scored on data no training set contains: its steady profile, its ring "
-          "displacements after the reversal and the torque of its restart after a stop. MSE: geometric mean "
+          "displacements after the reversal and the torque of its restarts after a stop (the one before the "
+          "reversal, and the one after it, which follows the reversal's history). MSE: geometric mean "
           "[95 %] over held-out replicas; ln(MSE_STZ/MSE_NGF) > 0 where NGF is closer, paired per replica, "
           "Student-t interval over replicas; 'closer' counts the held-out replicas. No AIC/BIC: a held-out score "
           "already charges a model for parameters the training data did not pin down.")

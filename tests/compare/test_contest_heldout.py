@@ -8,7 +8,7 @@ import pytest
 import ngf
 import stz
 from compare.models import contest_heldout as ch
-from compare.models.contest_data import ContestDataError, Replica, reloading_slope
+from compare.models.contest_data import ContestDataError, Replica, Restart, reloading_slope, restarts_after_reversal
 from compare.models.contest_predict import predict_ngf, predict_stz, stz_mu_over_sf
 from compare.models.stz_fit import FitData, make_params
 
@@ -16,7 +16,7 @@ R_IN, R_OUT, D, RHO, W = 0.020, 0.030, 1e-3, 2500.0, 0.1
 EDGES = np.linspace(0.0205, 0.0295, 6)
 NGF_TRUE = {"mu_s": 0.40, "b": 0.9377, "A": 0.6}
 STZ_TRUE = {"lam": 0.05, "gamma": 600.0, "zeta": 30.0}
-SEGMENTS = [-0.3, "stop", -0.04, "stop", 0.1]          # prepare, stop, restart, stop, reverse
+SEGMENTS = [-0.3, "stop", -0.04, "stop", 0.1, "stop", 0.03]   # prepare, stop, restart, stop, reverse, stop, restart
 
 
 def _replica(p0: float, tau_in: float, slope: float) -> Replica:
@@ -33,7 +33,9 @@ def _replica(p0: float, tau_in: float, slope: float) -> Replica:
                    restart_theta=np.linspace(1e-4, 0.04, 15), restart_torque=np.zeros(15), restart_theta_acc=0.3,
                    restart_sign=-1, stop_before_rev=0.05, stop_before_restart=0.05, slope=slope, slope_se=0.0,
                    G=ngf.transient.shear_modulus_from_slope(slope * tau_in, ngf.Cell(R_IN, R_OUT)), data=data,
-                   stz_start={"lam": 0.08, "gamma": 400.0, "zeta": 60.0, "mu_over_sf": 100.0})
+                   stz_start={"lam": 0.08, "gamma": 400.0, "zeta": 60.0, "mu_over_sf": 100.0},
+                   restarts_after=(Restart(theta=np.linspace(1e-4, 0.03, 12), torque=np.zeros(12), theta_acc=0.44,
+                                           sign=1, history=(("stop", 0.05), 0.1, ("stop", 0.05))),))
 
 
 def _observed(rep: Replica, pred: dict, seed: int) -> Replica:
@@ -44,7 +46,11 @@ def _observed(rep: Replica, pred: dict, seed: int) -> Replica:
     return dataclasses.replace(rep, omega=om, omega_sem=0.02 * np.abs(om) + 1e-9,
                                rev_torque=pred["train"] + 0.01 * rng.standard_normal(rep.rev_theta.size),
                                restart_torque=pred["restart"] + 0.01 * rng.standard_normal(rep.restart_theta.size),
-                               data=dataclasses.replace(rep.data, u=u))
+                               data=dataclasses.replace(rep.data, u=u),
+                               restarts_after=tuple(
+                                   dataclasses.replace(rs, torque=pred["restart_after_reversal"]
+                                                       + 0.01 * rng.standard_normal(rs.theta.size))
+                                   for rs in rep.restarts_after))
 
 
 def _ngf_replicas():
@@ -88,7 +94,7 @@ def test_the_contest_prefers_the_model_that_made_the_data(truth):
             # > 0: NGF closer; every held-out observable of every fold names the model that made the data
             assert (lr > 0) == (truth == "ngf"), (key, f["held_out"], lr, f["mse"])
     scored = tab[tab["ln_ratio"].notna()]
-    assert len(scored) == 3 and (scored["n_replicas"] == 2).all()
+    assert len(scored) == 4 and (scored["n_replicas"] == 2).all()     # both restarts after a stop are scored
     assert scored["better"].str.startswith(truth).all() and scored["interval"].str.endswith("(n too small)").all()
 
 
@@ -104,3 +110,26 @@ def test_reloading_slope_is_the_line_through_the_first_samples():
 
 def test_fewer_than_two_replicas_say_why():
     assert "needs >= 2" in ch.held_out_contest([object()])["error"]
+
+
+def test_every_restart_after_a_stop_after_the_reversal_is_found_with_its_history():
+    from types import SimpleNamespace
+
+    from compare.runs.protocol import protocol_of
+    spans = [("shear", -1, 0.3), ("stop", 0, 0.0), ("shear", -1, 0.04), ("stop", 0, 0.0), ("shear", 1, 0.1),
+             ("stop", 0, 0.0), ("shear", 1, 0.03), ("stop", 0, 0.0), ("shear", -1, 0.02)]   # the last: a reversal
+    phases, th, step = [], 0.0, 0
+    for kind, drive, rot in spans:
+        n = 100 if kind == "stop" else int(rot * 1e4)
+        phases.append({"kind": kind, "drive": drive, "theta_start": th, "theta_end": th + drive * rot,
+                       "step_start": step, "step_end": step + n})
+        th, step = th + drive * rot, step + n
+    proto = protocol_of({"phases": phases, "drive": {"omega": 1.0}})
+    x = np.linspace(0.0, 0.49, 491)
+    data = SimpleNamespace(torque_theta_acc=x, torque_norm=np.ones(x.size))
+    found = restarts_after_reversal(SimpleNamespace(proto=proto, meta={"timestep": 1e-3}), data)
+    assert len(found) == 1                              # the restart at 0.44 (same drive); not the last reversal
+    rs = found[0]
+    assert rs.theta_acc == pytest.approx(0.44) and rs.sign == 1 and rs.theta[-1] == pytest.approx(0.03, abs=1e-3)
+    assert rs.history == (("stop", pytest.approx(0.1)), pytest.approx(0.1), ("stop", pytest.approx(0.1)))
+    np.testing.assert_array_equal(rs.torque, np.ones(rs.theta.size))
