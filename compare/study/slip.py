@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+import stz
 from compare.models.ring_drive import BoundaryMap, ring_drive_of
 from compare.models.strain_drive import strain_drive
 from compare.models.stz_fit import FitError, initial_estimates
@@ -79,12 +80,12 @@ def slip_variant(g: Group, cache_dir: Path, fit_options: dict, n_boot: int = 500
             data, bmap = ring_drive_of(ra)
             rates = ring_rates(ra, bmap)
             fit_b = cached_fit([data], ring_starts(ra, data, rates["f_reversal"]), cache_dir / "slip", fit_options)
-        except FitError as exc:
+            d = strain_drive(dataclasses.replace(ra, data=data, fit=fit_b), boundary=bmap)
+        except (FitError, stz.SolverError) as exc:     # one replica's failure is reported, not fatal
             per.append({"replica": ra.name, "error": str(exc),
                         **{f"{k}_no_slip": ra.fit.values[k] for k in KEYS}})
             continue
         per.append(_row(ra, fit_b, rates))
-        d = strain_drive(dataclasses.replace(ra, data=data, fit=fit_b), boundary=bmap)
         if d is not None:
             drives.append(d)
     rows = mverdict.m_verdict(drives, n_boot=n_boot).rows if len(drives) == g.n else None

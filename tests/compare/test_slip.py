@@ -85,3 +85,16 @@ def test_the_slip_section_tables_the_parameters_with_their_errors():
     assert "gamma per wall radian" in header
     assert body[0][2] == "0.048 +- 0.0015 -> 0.025 +- 0.0012" and body[0][1] == "0.540 / 0.560"
     assert len(doc.out[3][1]) == 5
+
+
+def test_a_replica_without_ring_data_is_reported_and_leaves_no_slip_verdict(tmp_path):
+    from types import SimpleNamespace
+
+    from compare.study.slip import slip_variant
+    fit = SimpleNamespace(values={"lam": 0.05, "gamma": 700.0, "zeta": 100.0, "mu_over_sf": 80.0})
+    ra = SimpleNamespace(name="r1", fit=fit, data=None, disp=None, rings=None)
+    g = SimpleNamespace(mverdict=SimpleNamespace(rows={"total": 1.0}), runs=[ra], n=1)
+    out = slip_variant(g, tmp_path, {})
+    assert out["rows"] is None and out["method"] == "ring-1 drive"
+    assert "no displacement or ring table" in out["replicas"][0]["error"] and out["replicas"][0]["lam_no_slip"] == 0.05
+    assert slip_variant(SimpleNamespace(mverdict=None), tmp_path, {}) is None
