@@ -41,7 +41,7 @@ NGF_FREE = ("mu_s", "A")
 OBSERVABLES = {            # key: (row label, unit of the MSE)
     "steady": ("steady ring profile", "noise units^2"),
     "u": ("ring displacements after the reversal", "d^2"),
-    "restart": ("torque of the restart after a stop", "(T/T_ss)^2"),
+    "restart": ("torque of the restart after a stop before the reversal", "(T/T_ss)^2"),
     "restart_after_reversal": ("torque of the restart after a stop after the reversal", "(T/T_ss)^2"),
 }
 SMALL_N = 3                # below this many held-out replicas the interval is too wide to read
