@@ -1,16 +1,13 @@
 """Why a constant slip at the wall gives no fit: profiles of the fit of one replica with the model's boundary at
 r_in turning at f times the wall (``compare.study.analysis.slipped``), and the model's own ring rates then.
 
-    python -m compare.study.slip_diagnosis RUN_DIR [RUN_DIR ...]
-
-prints, per run: the measured steady ring rates; the unslipped fit; the constant-slip fit at f = ring 1's steady
+``report_lines(ra)`` of an analysed run (``compare.pipeline.analyse_run``; docs/verdict.md gives the command)
+lists: the measured steady ring rates; the unslipped fit; the constant-slip fit at f = ring 1's steady
 rate with each of zeta and lambda held on a grid (the displacement rms and the model's ring rates at each); the
 fit with f held on a grid (a fitted slip, profiled); and the ring-1 drive's fit (``compare.models.ring_drive``).
 The rms is the comparable number (the fits' costs are scaled by each fit's own noise).
 """
 from __future__ import annotations
-
-import sys
 
 import numpy as np
 
@@ -65,30 +62,19 @@ def _line(tag: str, res: dict) -> str:
             + " ".join(f"{x:.3f}" for x in res["ring_rates"]))
 
 
-def main(argv=None) -> int:
-    from compare.pipeline import Timer, analyse_run
-    from compare.runs.run import open_run
-    from compare.study.slip import ring_starts, ring_rates
+def report_lines(ra) -> list[str]:
+    """The profiles of one analysed run as text lines, and the ring-1 drive's fit beside them."""
     from compare.models.ring_drive import ring_drive_of
-    for path in argv if argv is not None else sys.argv[1:]:
-        ra = analyse_run(open_run(path), 6, Timer(), {})
-        pr = constant_slip_profiles(ra)
-        print(f"{ra.name}: f = {pr['f']:.3f}; measured ring rates "
-              + " ".join(f"{x:.3f}" for x in pr["measured_rates"]))
-        print(f"  no slip: rms {pr['rms_no_slip_d']:.3f} d; model ring rates "
-              + " ".join(f"{x:.3f}" for x in pr["rates_no_slip"]))
-        print(_line("constant slip, all free", pr["free"]))
-        for name in ("zeta", "lam", "f_profile"):
-            for x, res in pr[name].items():
-                print(_line(f"{name} = {x:g}", res))
-        data, bmap = ring_drive_of(ra)
-        rates = ring_rates(ra, bmap)
-        res = fit([data], ring_starts(ra, data, rates["f_reversal"]))
-        print(f"  ring-1 drive (f before {rates['f_before']:.3f}, over the reversal {rates['f_reversal']:.3f}): "
-              + ", ".join(f"{k} {x:.3g} +- {res.stderr[k]:.2g}" for k, x in res.values.items())
-              + f"; rms (rings 2..N) {res.sigma_u / ra.d_mean:.3f} d")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    from compare.study.slip import ring_rates, ring_starts
+    pr = constant_slip_profiles(ra)
+    out = [f"{ra.name}: f = {pr['f']:.3f}; measured ring rates " + " ".join(f"{x:.3f}" for x in pr["measured_rates"]),
+           f"  no slip: rms {pr['rms_no_slip_d']:.3f} d; model ring rates "
+           + " ".join(f"{x:.3f}" for x in pr["rates_no_slip"]), _line("constant slip, all free", pr["free"])]
+    out += [_line(f"{name} = {x:g}", res) for name in ("zeta", "lam", "f_profile") for x, res in pr[name].items()]
+    data, bmap = ring_drive_of(ra)
+    rates = ring_rates(ra, bmap)
+    res = fit([data], ring_starts(ra, data, rates["f_reversal"]))
+    out.append(f"  ring-1 drive (f before {rates['f_before']:.3f}, over the reversal {rates['f_reversal']:.3f}): "
+               + ", ".join(f"{k} {x:.3g} +- {res.stderr[k]:.2g}" for k, x in res.values.items())
+               + f"; rms (rings 2..N) {res.sigma_u / ra.d_mean:.3f} d")
+    return out
