@@ -28,6 +28,10 @@ N_TIME_MAX = 4        # probe solves at itol_l, itol_l / TIME_RATIO, ... (at mos
 TIME_RATIO = 10.0
 ITOL_CAP = 30.0       # the final local tolerance: at most this many times the nominal (= itol_l) ...
 TRANSFER = 3.0        # ... and above the nominal only with this margin on the probe's time error
+COARSEN_BELOW = 0.25  # a solve whose estimates add up to less than this share of rtol is coarsened ...
+COARSEN_TOTAL = 0.5   # ... to the coarsest plan whose estimates add up to at most this share
+LOOSEN = 3.0          # a solve whose time tolerance is at its cap with a time error below LOOSEN_BELOW rtol is
+LOOSEN_BELOW = 0.15   # solved again at LOOSEN times the tolerance (see solve_auto)
 
 
 N_BASE = 8             # the rungs refine the panels of the Simpson grid of this many intervals
@@ -85,6 +89,10 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
        coarsest rung h whose own error, e_J + d(h, J), is within SPACE_SHARE rtol (its err_space): a held
        grid is solved without a correction, and rung J is often 10x more accurate than asked (1/r, 7 radii,
        rtol 1e-3: rung (1, 5), 29 nodes, 3e-5; rung (1, 4), 22 nodes, 5e-5 against the share 3.5e-4).
+    4. A plan whose estimates add up to less than COARSEN_BELOW rtol is coarsened (``_coarsen``) to the
+       coarsest within COARSEN_TOTAL rtol, and one whose time tolerance is at its cap with a small time error
+       is solved again at LOOSEN times it, kept if the measured difference leaves the total within
+       COARSEN_TOTAL (zeta = 1e4, the r^-6 table: 0.05-0.08 rtol before, docs/solver.md).
     """
     itol_n = _s._ITOL * rtol
     r_f, width = _zones(p, cell)
@@ -98,29 +106,46 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
         return _s._solve_on(p, cell, m0, seg, tau, radii, spec(rung), itol, max_steps, **kw)
 
     rungs = _Rungs(max_intervals, lambda rung: _s._layout(law, cell, rad, spec(rung))[0].n)
-    levels, i, e_star, met, (h, e_held) = _ladder(on, rungs, max(itol_n, LADDER_ITOL), SPACE_SHARE * rtol,
-                                                  max_steps)
+    itol_ladder = max(itol_n, LADDER_ITOL)
+    levels, i, e_star, met, (h, e_held), lad = _ladder(on, rungs, itol_ladder, SPACE_SHARE * rtol, max_steps)
     err_time, itol = _time_tolerance(p, cell, m0, seg, tau, radii, (r_f, width), rtol,
                                      e_star if math.isfinite(e_star) else 0.0, max_steps)
-    sol = on(rungs[i], itol)
-    fine = i + 1 < len(levels)
-    if fine:
-        _correct(sol, levels[-1], levels[i])
+    plan = (rungs[i], levels[-1], levels[i]) if i + 1 < len(levels) else (rungs[i], None, None)
+    if met and lad is not None and e_star + err_time < COARSEN_BELOW * rtol:
+        coarse = _coarsen(on, lad, itol_ladder, COARSEN_TOTAL * rtol - err_time, max_steps)
+        if coarse is not None:
+            plan, e_star = coarse
+    sol = on(plan[0], itol)
+    if plan[1] is not None:
+        _correct(sol, plan[1], plan[2])
+    if met and err_time < LOOSEN_BELOW * rtol and itol >= ITOL_CAP * itol_n * (1.0 - 1e-12):
+        # the time tolerance is at its cap and the time error still small (zeta = 1e4, the r^-6 table): the
+        # same plan at LOOSEN times the tolerance, kept if its measured difference d from this solve (on
+        # this grid, so no probe-to-grid transfer) leaves the total within COARSEN_TOTAL; its time error
+        # is then at most err_time + d
+        loose = on(plan[0], LOOSEN * itol)
+        if plan[1] is not None:
+            _correct(loose, plan[1], plan[2])
+        d_t = _s.difference(loose, sol)
+        if e_star + err_time + d_t <= COARSEN_TOTAL * rtol:
+            sol, err_time = loose, err_time + d_t
     met = met and e_star + err_time <= rtol
     sol.grid = spec(rungs[h], e_held)
     sol.info = {"rtol": rtol, "n_intervals": sol.n_grid - 1, "grid": "auto", "err_space": e_star,
-                "err_time": err_time, "rtol_met": met, "method": "rodas4", "order": rungs[i][1],
-                "corrected_by": rungs[len(levels) - 1] if fine else None}
+                "err_time": err_time, "rtol_met": met, "method": "rodas4", "order": plan[0][1],
+                "corrected_by": (plan[1].grid.refine, plan[1].grid.order) if plan[1] is not None else None}
     if not met and warn:
         warnings.warn(f"stz.solve could not meet rtol={rtol:g}: estimated spatial error {e_star:.2g} on "
-                      f"{sol.n_grid - 1} intervals of order {rungs[i][1]} (max_intervals={max_intervals}), time "
+                      f"{sol.n_grid - 1} intervals of order {plan[0][1]} (max_intervals={max_intervals}), time "
                       f"error {err_time:.2g}", _s.SpaceToleranceWarning, stacklevel=4)
     return sol
 
 
 def _ladder(on, rungs, itol_ladder, target, max_steps):
     """(solutions of the rungs on the common step sequence, index i of the rung to solve, estimated spatial
-    error after the correction by the finest rung solved, met, (index h of the rung to hold, its error)).
+    error after the correction by the finest rung solved, met, (index h of the rung to hold, its error),
+    what ``_coarsen`` needs: None, or the rungs and their solutions up to the finest, J, with the common
+    step sequence, J's estimated error and whether steps were split).
 
     The coarsest rung is solved at the loose tolerance itol_ladder and its step sequence replayed on the
     others (``stz.rodas_jit._segment``): on a common sequence the time error is (nearly) the same on every
@@ -144,17 +169,19 @@ def _ladder(on, rungs, itol_ladder, target, max_steps):
         d = _s.difference(levels[-1], s)
         levels.append(s)
         if d == 0.0:                               # no spatial error at all (e.g. no plastic flow)
-            return levels, j - 1, 0.0, True, (j - 1, 0.0)
+            return levels, j - 1, 0.0, True, (j - 1, 0.0), None
         if d_prev is not None:
             ratios.append(d / d_prev)
         # the last ratio (the larger of the last two once steps were split: the ratios then grew along
         # the ladder, 1/r at gamma = 1e6: 0.18, 0.26, 0.40)
         rho = min(RHO_MAX, max(RHO_MIN, max(ratios[-2:]) if split else ratios[-1]))
         e_fine = d * rho / (1.0 - rho)
+        lad = {"rungs": [rungs[k] for k in range(j + 1)], "levels": levels, "e_fine": e_fine, "split": split,
+               "steps": steps}
         if split and d / (1.0 - rho) <= target:
             # steps split: the rung differences carry more of the loose time error (1/r, gamma = 1e6: 60 %
             # of the difference) -- no correction; rung j - 1 within target on its own
-            return levels[:j], j - 1, d / (1.0 - rho), True, (j - 1, d / (1.0 - rho))
+            return levels[:j], j - 1, d / (1.0 - rho), True, (j - 1, d / (1.0 - rho)), lad
         if not split and e_fine + CORR_NOISE * d <= target:
             diff = [_s.difference(lv, s) for lv in levels[:j]] + [0.0]   # d(k, J)
             i = j - 1
@@ -163,10 +190,44 @@ def _ladder(on, rungs, itol_ladder, target, max_steps):
             h = j   # the grid to hold: the coarsest rung within target on its own (uncorrected)
             while h > 0 and e_fine + diff[h - 1] <= target:
                 h -= 1
-            return levels, i, e_fine + CORR_NOISE * diff[i], True, (h, e_fine + diff[h])
+            return levels, i, e_fine + CORR_NOISE * diff[i], True, (h, e_fine + diff[h]), lad
         d_prev = d
         j += 1
-    return levels, max(0, len(levels) - 2), e_fine, False, (len(levels) - 1, e_fine)
+    return levels, max(0, len(levels) - 2), e_fine, False, (len(levels) - 1, e_fine), None
+
+
+def _coarsen(on, lad, itol_ladder, budget, max_steps):
+    """((rung to solve, fine, coarse level of its correction or None, None), its estimated spatial error) of
+    the coarsest plan within ``budget``, or None when there is none coarser than the ladder's.
+
+    The ladder's refined rungs gain 10-60x each at a knee of C (zeta = 1e4, the r^-6 table), so its plan can
+    land 10x below its share with no rung between (docs/solver.md).  A rung c's own error is e_J + d(c, J)
+    (J the finest rung, both on the common step sequence).  c is the coarsest rung within budget, or the
+    rung of 3/4 of its panels when that is within budget too (solved on the common sequence: a finer ladder
+    at the price of one solve, only here).  The plan solves rung i <= c corrected by c, within budget with
+    CORR_NOISE d(i, c) for the correction's own error; with split steps, c itself, uncorrected."""
+    rungs, levels, split = lad["rungs"], lad["levels"], lad["split"]
+    top = len(rungs) - (2 if split else 1)      # the rung the ladder's plan solves (split) or corrects by
+    fine = levels[-1]
+    err = [lad["e_fine"] + _s.difference(lv, fine) for lv in levels[:top]] + [0.0]
+    c = next(k for k in range(top + 1) if k == top or err[k] <= budget)
+    cands = list(zip(rungs[:c + 1], levels[:c + 1], err[:c + 1]))
+    if c >= 1 and rungs[c - 1][1] == rungs[c][1] == Q_LADDER and rungs[c][0] >= 4:
+        mid = (3 * rungs[c][0] // 4, Q_LADDER)
+        sm = on(mid, itol_ladder, replay=lad["steps"], record=max_steps)
+        e_mid = lad["e_fine"] + _s.difference(sm, fine)
+        if sm.steps.shape[1] == lad["steps"].shape[1] and e_mid <= budget:   # (no step split: comparable)
+            cands[-1] = (mid, sm, e_mid)
+    if cands[-1][0] == rungs[top]:
+        return None
+    rung, lv, e_c = cands[-1]
+    if split:
+        return (rung, None, None), e_c
+    for r_i, lv_i, _ in cands[:-1]:          # the coarsest rung whose correction by c stays within budget
+        e_i = e_c + CORR_NOISE * _s.difference(lv_i, lv)
+        if e_i <= budget:
+            return (r_i, lv, lv_i), e_i
+    return (rung, None, None), e_c
 
 
 def _correct(sol, fine, coarse):

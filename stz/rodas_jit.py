@@ -98,8 +98,9 @@ def rate_constants(rate) -> np.ndarray:
 # --- P(a, x) for the fixed a = zeta + 1 of a solve: piecewise Chebyshev interpolation of scipy's values ------
 # One solve calls P ~1e5 times at 170 ns each (87 % of the run time at rtol 1e-6).  The s = x/zeta axis
 # [0, S_MAX] is cut into pieces of width 1/ceil(2 sqrt(zeta)) (the width of C's knee), s = 1 being a cut.
-# A piece is built on first use from DEG+1 scipy values at its Chebyshev points and kept for later solves
-# with the same zeta.  Below s = 1, where C = A + (s - 1 - 1/zeta) P cancels, the smooth Kummer factor
+# A piece is built on first use from DEG+1 values of P at its Chebyshev points (Kummer's series where it is
+# short, else scipy's P: ``_build_piece``) and kept for later solves with the same zeta.  Below s = 1,
+# where C = A + (s - 1 - 1/zeta) P cancels, the smooth Kummer factor
 # M = P / D with D = x^a e^-x / Gamma(a+1) is interpolated (D is A times a constant, already formed for
 # the first term of eq. 12); above s = 1, P itself.  Degree 10 on pieces of width 1/ceil(2 sqrt(zeta)):
 # within 3e-13 of scipy's P wherever P > 1e-30 (scipy's own error there, against mpmath, is up to 1e-13),
@@ -129,24 +130,39 @@ def cheb_matrix() -> np.ndarray:
 
 @njit(cache=True, error_model="numpy")
 def _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
+    """Fill table piece ip (see above) and return its flag.  M (below yield) or P = D M (above) from the
+    series of ``_kummer_m`` where it is short (zeta up to ~150 near yield), else scipy's P at each node
+    (P = 1 at every node once it is 1 at the piece's lower end)."""
     nd = tcheb.shape[0]
     lo = ip / n_unit
     below = ip < n_unit
+    series = _kummer_terms(z * (ip + 1) / n_unit, a1) <= KUMMER_MAX_TERMS
+    p_one = False
+    if not series and not below:
+        p_one = _gammainc(a1, z * lo) == 1.0   # P rises with x: 1 on the whole piece
     fvals = np.empty(nd)
+    xs = np.empty(nd)
+    ds = np.empty(nd)
     for j in range(nd):
         tj = math.cos(math.pi * (j + 0.5) / nd)
         sj = lo + 0.5 * (tj + 1.0) / n_unit
-        P = _gammainc(a1, z * sj)
-        if below:
+        xs[j] = z * sj
+        if below or series:
             # ln s + (1 - s), not (ln s - s) + 1: no rounding of O(1) terms that zeta would amplify
             ls = math.log(sj)
-            D = math.exp(z * (ls + (1.0 - sj)) + ls - lca) * kappa
-            if not (D > 1e-290 and P > 1e-290):
-                flag[ip] = _FL_DIRECT
-                return _FL_DIRECT
-            fvals[j] = P / D
-        else:
-            fvals[j] = P
+            ds[j] = math.exp(z * (ls + (1.0 - sj)) + ls - lca) * kappa
+        if not series:
+            fvals[j] = 1.0 if p_one else _gammainc(a1, xs[j])
+        if below and not (ds[j] > 1e-290 and (series or fvals[j] > 1e-290)):   # (series: P >= D, as M >= 1)
+            flag[ip] = _FL_DIRECT
+            return _FL_DIRECT
+        if below and not series:
+            fvals[j] /= ds[j]
+    if series:
+        _kummer_m(xs, a1, fvals)
+        if not below:
+            for j in range(nd):
+                fvals[j] = min(1.0, fvals[j] * ds[j])
     for k in range(nd):
         acc = 0.0
         for j in range(nd):
@@ -154,6 +170,49 @@ def _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
         coef[ip, k] = acc
     flag[ip] = _FL_M if below else _FL_P
     return flag[ip]
+
+
+# a piece's series is summed while it has at most this many terms (11 nodes x 150 terms cost about as much
+# as scipy's P at the 11 nodes)
+KUMMER_MAX_TERMS = 150.0
+
+
+@njit(cache=True, error_model="numpy")
+def _kummer_terms(x, a1):
+    """About how many terms ``_kummer_m`` sums at x to 1e-17: its terms x^k / (a1+1)_k fall below
+    exp(-39.2) once k (k + 1) / (2 (a1 + k)) >= 39.2 for x <= a1 (and (x/(a1+1))^k <= e^-39.2), and past
+    k = x - a1 likewise with x for a1 above it."""
+    if x <= a1:
+        geo = 39.2 / math.log((a1 + 1.0) / x) if x > 0.0 else 0.0
+        return min(geo, 39.2 + math.sqrt(39.2 * 39.2 + 78.4 * a1))
+    return (x - a1) + 39.2 + math.sqrt(39.2 * 39.2 + 78.4 * x)
+
+
+@njit(cache=True, error_model="numpy")
+def _kummer_m(xs, a1, out):
+    """out[j] = M(x_j) = P(a1, x) / D(x) = sum_k x^k / ((a1+1) ... (a1+k)) (Kummer's 1F1(1; a1+1; x)), a
+    series of positive terms, so its rounding stays at a few eps.  All nodes of a piece in one
+    loop over k (independent chains, no division per node): for zeta = 100 near yield a third of the cost
+    of scipy's P at the 11 nodes (a fit rebuilds the table for each new zeta)."""
+    nd = xs.size
+    term = np.ones(nd)
+    acc = np.ones(nd)    # (local arrays: the compiler keeps them apart from xs and out)
+    x = xs.copy()
+    jm = np.argmax(xs)
+    xmax = xs[jm]
+    k = 1.0
+    while True:
+        for _ in range(4):
+            inv = 1.0 / (a1 + k)
+            for j in range(nd):
+                term[j] = term[j] * x[j] * inv
+                acc[j] = acc[j] + term[j]
+            k += 1.0
+        # past its largest term the rest of the slowest series (largest x) is below term r / (1 - r),
+        # r = xmax / (a1 + k)
+        if a1 + k > xmax and term[jm] * xmax < 1e-17 * acc[jm] * (a1 + k - xmax) or k > 1e6:
+            break
+    out[:] = acc
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -154,11 +154,6 @@ def _initial_m(m0, r: np.ndarray, cell: CouetteCell) -> np.ndarray:
 
 
 @lru_cache(maxsize=64)
-def _rate_table(zeta: float, form: str) -> RateTable:
-    return RateTable(zeta, form)
-
-
-@lru_cache(maxsize=64)
 def _grid_cached(r_in: float, r_out: float, radii: tuple, n_intervals: int, r_f: float | None = None,
                  width: float = 0.0, order: int = 3, refine: int = 0) -> RadialGrid:
     return make_grid(r_in, r_out, np.array(radii), n_intervals, r_f=r_f, width=width, order=order,
@@ -255,7 +250,8 @@ def solve(p: Params, cell: CouetteCell, m0=-1.0, segments=(1.0,), tau=None, radi
         measurement (``stz.autogrid``, docs/solver.md): Gauss-Lobatto panels of rising order and number are
         compared on one replayed step sequence at a loose tolerance until one is within 0.35 rtol in space;
         the time tolerance is set from the time error measured on a coarse probe grid to fill 0.7 rtol in
-        all; the answer is a solve on a coarser rung plus the rungs' difference (a two-grid correction).
+        all; the answer is a solve on a coarser rung plus the rungs' difference (a two-grid correction);
+        a plan far more accurate than asked is coarsened, or loosened in time, by measurement.
         The solution reports both estimates (info["err_space"], info["err_time"]).  The grid then changes with the
         parameters: a fit holds one instead (``choose_grid``).  "uniform" (equal Simpson intervals between
         the output radii) or "adaptive": fixed Simpson grids of ``n_intervals`` (default from rtol) with no
@@ -321,9 +317,12 @@ _NO_TABLE = (np.zeros((0, 1)), np.zeros(0, dtype=np.int8), 1.0)
 
 
 @lru_cache(maxsize=32)
-def _p_table(zeta: float, form: str):
-    """The engine's P table for one (zeta, rate form), kept across solves (filled lazily)."""
-    return _rj.p_table(zeta)
+def _zeta_state(zeta: float, form: str):
+    """(RateTable, its packed constants for the kernels, the engine's P table) of one (zeta, rate form), kept
+    across solves (the table fills as it is used); one cache for all three, as a fit may change zeta on
+    every call (three caches cost 25 us a new zeta, a twentieth of a fit-grade solve)."""
+    rt = RateTable(zeta, form)
+    return rt, _rj.rate_constants(rt), (_NO_TABLE if rt.inf else _rj.p_table(rt.zeta))
 
 
 @lru_cache(maxsize=1)
@@ -377,11 +376,11 @@ def _solve_on(p: Params, cell: CouetteCell, m0, seg, tau, radii, spec: GridSpec,
     else:
         y0, m_uniform = np.zeros(2 * n + 1), 0.0
         y0[1 + n:] = _initial_m(m0, grid.r, cell)
-    rt = _rate_table(p.zeta, p.rate_form)
-    coef, flag, n_unit = _p_table(rt.zeta, rt.form) if _USE_P_TABLE and not rt.inf else _NO_TABLE
+    rt, rc, table = _zeta_state(p.zeta, p.rate_form)
+    coef, flag, n_unit = table if _USE_P_TABLE else _NO_TABLE
     scal = np.array([itol, k_per_mu * p.mu_over_sf, p.gamma, p.lam, p.mu_over_sf, 1e-3, float(max_steps),
                      n_unit, m_uniform])
-    res, kinfo, steps = _rj.solve_kernel(y0, seg, tau, nodes, scal, _rate_constants(rt), coef, flag,
+    res, kinfo, steps = _rj.solve_kernel(y0, seg, tau, nodes, scal, rc, coef, flag,
                                          tcheb, outsel, grid.tail, outr, *rk, replay, int(record))
     status = int(kinfo[0])
     if status != _rj.OK:
@@ -408,12 +407,3 @@ def _solve_on(p: Params, cell: CouetteCell, m0, seg, tau, radii, spec: GridSpec,
     if record:
         sol.steps = np.ascontiguousarray(steps)
     return sol
-
-
-@lru_cache(maxsize=64)
-def _rate_constants_cached(zeta: float, form: str) -> np.ndarray:
-    return _rj.rate_constants(_rate_table(zeta, form))
-
-
-def _rate_constants(rt: RateTable) -> np.ndarray:
-    return _rate_constants_cached(rt.zeta, rt.form)

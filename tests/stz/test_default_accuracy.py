@@ -1,6 +1,7 @@
 """Issues 9 and 20: at default settings stz.solve meets rtol = 1e-6 (s_in and u relative, m absolute) against
 a converged reference, on every stress law and the extreme cases, with an achieved error of at least 0.1 rtol
-(it does not buy much more accuracy than asked), and reports estimates that hold (docs/solver.md has the table).
+(it does not buy much more accuracy than asked), and reports estimates that hold (the true error at most 3x
+them; docs/solver.md has the table).
 
 Reference: the same equations at rtol 1e-9 on a far finer grid (``reference``)."""
 import numpy as np
@@ -40,14 +41,13 @@ def reference(p, m0, segments, n_auto=None):
                      grid=GridSpec(autogrid.N_BASE, r_f, width, order=8, refine=8))
 
 
-# The 7 of 48 cases where the default call is more than 10x more accurate than asked (0.05-0.09 rtol), and
-# why (docs/solver.md): the refined rungs of the ladder gain 10-60x each (there is no rung between), so the
-# corrected spatial error can land far below its 0.35 rtol share; and these cases' time error is small
-# (~0.01 per unit of local tolerance at zeta = 1e4 and on the r^-6 table), so even the loosest final time
-# tolerance allowed (the probe's itol_l, 30x the nominal) does not fill the time share.
-OVER_ACCURATE = {("1/r", "zeta 1e4, gamma 1e5, lambda 0.01"), ("1/r2", "zeta 1e4, gamma 1e5, lambda 0.01"),
-                 ("k=3", "zeta 1e4, gamma 1e5, lambda 0.01"), ("k=3", "zeta=10000"), ("table r^-6", "zeta=10000"),
-                 ("table r^-6", "paper, one segment"), ("table r^-6", "paper, m0 = +1, negative drive, stop, reversal")}
+# The 2 of 48 cases where the default call is more than 10x more accurate than asked (0.06 and 0.10 rtol), and
+# why (docs/solver.md): both have a time error of ~0.1 rtol that does not grow with a looser local tolerance
+# (r^-6 table, one segment: 0.095 at 30x the nominal and 0.096 at 90x), and a space estimate that is 3-4x
+# cautious, so no coarser plan passes its budget; at gamma = 1e6 the coarser plan's time error cancels more
+# of its space error (0.14 rtol on 577 nodes, 0.06 on 433).  The other five of the former seven (zeta = 1e4)
+# now land in [0.13, 0.37] through autogrid._coarsen and the LOOSEN re-solve.
+OVER_ACCURATE = {("table r^-6", "paper, one segment"), ("table r^-6", "gamma=1e+06")}
 
 
 @pytest.mark.parametrize("law,name,kw,m0,segments", CASES, ids=[f"{c[0]}: {c[1]}" for c in CASES])
@@ -60,9 +60,9 @@ def test_default_settings_meet_rtol(law, name, kw, m0, segments):
     # ... without buying much more accuracy than asked (issue 20: within [0.1, 1] x rtol; the named
     # exceptions within [0.03, 1])
     assert err >= (0.03e-6 if (law, name) in OVER_ACCURATE else 0.1e-6), (err, sol.info)
-    # the estimate is of the right size: the true error is not far above it (5x: the time estimate comes
-    # from a coarse probe grid, whose time error is up to 3x below the chosen grid's)
-    assert err <= 5.0 * (sol.info["err_space"] + sol.info["err_time"]) + 1e-9
+    # the estimate is of the right size: the true error is not far above it (3x: the time estimate comes
+    # from a coarse probe grid, whose time error is up to 3x below the chosen grid's; measured at most 1.93x)
+    assert err <= 3.0 * (sol.info["err_space"] + sol.info["err_time"]) + 1e-9
     assert np.all(np.abs(sol.m) <= 1.0)
 
 

@@ -126,6 +126,23 @@ def test_tabulated_P_matches_scipy(zeta):
     assert np.any(flag != 0)  # built lazily
 
 
+@pytest.mark.parametrize("zeta,s", [(1.0, (0.05, 0.5, 0.99, 3.0, 9.0)), (100.0, (0.1, 0.6, 0.95, 1.0, 1.1, 1.25)),
+                                     (1e4, (0.75, 0.9))])
+def test_kummer_series_of_the_table_matches_mpmath(zeta, s):
+    # the table's pieces near yield are filled from M = P / D = 1F1(1; a+1; x) (a = zeta + 1), summed as a
+    # series of positive terms (rodas_jit._kummer_m), instead of scipy's P at each node
+    a1 = zeta + 1.0
+    x = zeta * np.array(s)
+    got = np.empty(x.size)
+    rodas_jit._kummer_m(x, a1, got)
+    mp.mp.dps = 30
+    ref = np.array([float(mp.hyp1f1(1, a1 + 1, v)) for v in x])
+    np.testing.assert_allclose(got, ref, rtol=2e-15)
+    # and it is only used where it is short (zeta = 1e4 near yield falls back to scipy)
+    assert rodas_jit._kummer_terms(100.0 * 0.999, 101.0) <= rodas_jit.KUMMER_MAX_TERMS
+    assert rodas_jit._kummer_terms(1e4 * 0.999, 1e4 + 1.0) > rodas_jit.KUMMER_MAX_TERMS
+
+
 def test_tabulated_P_matches_mpmath_near_yield():
     zeta = 1e3
     s = np.array([0.9, 0.97, 0.99, 0.999, 1.0, 1.001, 1.01, 1.05])
