@@ -29,7 +29,7 @@ TIME_RATIO = 10.0
 ITOL_CAP = 30.0       # the final local tolerance: at most this many times the nominal (= itol_l) ...
 TRANSFER = 3.0        # ... and above the nominal only with this margin on the probe's time error
 COARSEN_BELOW = 0.25  # a solve whose estimates add up to less than this share of rtol is coarsened ...
-COARSEN_TOTAL = 0.5   # ... to the coarsest plan whose estimates add up to at most this share
+COARSEN_TOTAL = 0.6   # ... to the coarsest plan whose estimates add up to at most this share
 LOOSEN = 3.0          # a solve whose time tolerance is at its cap with a time error below LOOSEN_BELOW rtol is
 LOOSEN_BELOW = 0.15   # solved again at LOOSEN times the tolerance (see solve_auto)
 
@@ -92,7 +92,7 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
     4. A plan whose estimates add up to less than COARSEN_BELOW rtol is coarsened (``_coarsen``) to the
        coarsest within COARSEN_TOTAL rtol, and one whose time tolerance is at its cap with a small time error
        is solved again at LOOSEN times it, kept if the measured difference leaves the total within
-       COARSEN_TOTAL (zeta = 1e4, the r^-6 table: 0.05-0.08 rtol before, docs/solver.md).
+       COARSEN_TOTAL (zeta = 1e4, the r^-6 table: 0.05-0.10 rtol before, 0.13-0.52 now; docs/solver.md).
     """
     itol_n = _s._ITOL * rtol
     r_f, width = _zones(p, cell)

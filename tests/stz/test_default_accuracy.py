@@ -41,13 +41,12 @@ def reference(p, m0, segments, n_auto=None):
                      grid=GridSpec(autogrid.N_BASE, r_f, width, order=8, refine=8))
 
 
-# The 2 of 48 cases where the default call is more than 10x more accurate than asked (0.06 and 0.10 rtol), and
-# why (docs/solver.md): both have a time error of ~0.1 rtol that does not grow with a looser local tolerance
-# (r^-6 table, one segment: 0.095 at 30x the nominal and 0.096 at 90x), and a space estimate that is 3-4x
-# cautious, so no coarser plan passes its budget; at gamma = 1e6 the coarser plan's time error cancels more
-# of its space error (0.14 rtol on 577 nodes, 0.06 on 433).  The other five of the former seven (zeta = 1e4)
-# now land in [0.13, 0.37] through autogrid._coarsen and the LOOSEN re-solve.
-OVER_ACCURATE = {("table r^-6", "paper, one segment"), ("table r^-6", "gamma=1e+06")}
+# The 1 of 48 cases where the default call is more than 10x more accurate than asked (0.06 rtol), and why
+# (docs/solver.md): steps were split (gamma = 1e6) and the time tolerance is below its cap, so only the space
+# side can be coarsened; the coarser plan (433 nodes instead of 577) has the larger space error, as estimated,
+# but its time error cancels more of it (0.14 rtol before, 0.06 after).  The seven former exceptions (zeta =
+# 1e4, the r^-6 table) now land in [0.13, 0.52] through autogrid._coarsen and the LOOSEN re-solve.
+OVER_ACCURATE = {("table r^-6", "gamma=1e+06")}
 
 
 @pytest.mark.parametrize("law,name,kw,m0,segments", CASES, ids=[f"{c[0]}: {c[1]}" for c in CASES])
