@@ -69,3 +69,15 @@ def test_m0_plus_one_forward_is_exact_at_default():
     p = stz.Params(**BASE)
     sol = stz.solve(p, CELL, 1.0, [1.0], TAU, RADII)
     assert np.all(sol.eps == 0.0) and sol.info["err_space"] == 0.0 and sol.info["rtol_met"]
+
+
+if __name__ == "__main__":
+    # the table of docs/solver.md: PYTHONPATH=. python tests/stz/test_default_accuracy.py
+    print("| law | case | error / rtol | est. space | est. time | nodes | order | corrected by |")
+    for law, name, kw, m0, segments in CASES:
+        p = stz.Params(**{**BASE, **kw, **LAWS[law]})
+        sol = stz.solve(p, CELL, m0, segments, TAU, RADII)
+        err = stz.difference(sol, reference(p, m0, segments))
+        i = sol.info
+        print(f"| {law} | {name} | {err / 1e-6:.2f} | {i['err_space'] / 1e-6:.2f} | {i['err_time'] / 1e-6:.2f} | "
+              f"{sol.n_grid} | {i['order']} | {i['corrected_by'] or '-'} |", flush=True)
