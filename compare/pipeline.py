@@ -24,7 +24,7 @@ import pandas as pd
 
 from compare.models import contest
 from compare.models.stress_law import stress_law_check
-from compare.models.stz_fit import FitError, initial_estimates
+from compare.models.stz_fit import FitError
 from compare.models.tracking import m_tracking
 from compare.report import document
 from compare.report import figures
@@ -32,12 +32,15 @@ from compare.runs import protocol
 from compare.runs.checks import run_checks
 from compare.study import analysis, replicas
 from compare.study.analysis import RunAnalysis
-from compare.study.fits import cached_fit, primary_law, stress_law_fits
+from compare.study.fits import cached_fit, cached_starts, primary_law, stress_law_fits
 from compare.study.slip import slip_variant
 from compare.study.error_cost import dem_error_cost, solver_error_cost
+from compare.study.sensitivity import N_BOOT as SENSITIVITY_N_BOOT
 from compare.study.sensitivity import sensitivity_table
 from dem_inputs.meta import atomic_write_text
 
+N_BOOT = 2000        # the report's bootstrap draws (skills, m verdict); `compare pipeline --n-boot`
+SLIP_N_BOOT = 500    # at most this many for the slip variant's m verdict
 CHECKS_VERSION = 10  # bump when compare.runs.checks / compare.stats.stationarity change what they compute
 # (7: torque_steady_last_quarter; the steady profile and pressures from the tables; 9: wall terms in the end
 # depth slices)
@@ -120,9 +123,10 @@ def analyse_run(run, n_rings: int, timer: Timer, fit_options: dict) -> RunAnalys
     data = dataclasses.replace(analysis.fit_data(meta, tb["disp"], tb["torque"], proto, cell, stress_law=law), k=k)
     ra = dataclasses.replace(ra, data=data)
     with timer("fit", run_name):
-        starts = initial_estimates(data, steady["r_mid"].to_numpy(), steady["omega_norm"].to_numpy())
+        fit_dir = Path(run.path) / "analysis" / "fit"
+        starts = cached_starts(data, steady["r_mid"].to_numpy(), steady["omega_norm"].to_numpy(), fit_dir)
         try:
-            fit_res = cached_fit([data], starts, Path(run.path) / "analysis" / "fit", fit_options)
+            fit_res = cached_fit([data], starts, fit_dir, fit_options)
         except FitError as exc:
             raise FitError(f"{run.path}: {exc}") from exc
     with timer("model curves", run_name):
@@ -137,7 +141,7 @@ def report_name(name: str) -> str:
 
 
 def run_pipeline(name: str, runs_root="runs", ranks=None, launcher=None, jobs=None, n_rings=6,
-                 out: str | None = None, fit_options: dict | None = None, say=None) -> Path:
+                 out: str | None = None, fit_options: dict | None = None, say=None, n_boot: int = N_BOOT) -> Path:
     """`make dem`: ensure the DEM runs of scene set `name`, then analyse them and write the report.
     say: callable for one-line progress of the analysis stages (None: quiet)."""
     import dem_inputs
@@ -147,13 +151,15 @@ def run_pipeline(name: str, runs_root="runs", ranks=None, launcher=None, jobs=No
         run_dirs = dem_inputs.ensure_runs(name, runs_root=runs_root, ranks=ranks, launcher=launcher, jobs=jobs)
     out_dir = Path(out) if out else Path(runs_root) / "report" / report_name(name)
     return build_report(run_dirs, name, out_dir, n_rings=n_rings, fit_options=fit_options, timer=timer,
-                        bench_dir=Path(runs_root) / "bench")
+                        bench_dir=Path(runs_root) / "bench", n_boot=n_boot)
 
 
 def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options: dict,
-                  n_boot: int = 2000) -> replicas.Group:
+                  n_boot: int = N_BOOT) -> replicas.Group:
     """Across the replicas of one scene: numbers with intervals, the joint fit, skill against the nulls, the
-    stress-law fits and STZ against NGF; a new Group (the one given is not changed)."""
+    stress-law fits and STZ against NGF; a new Group (the one given is not changed). n_boot: the bootstrap
+    draws of the skills and the m verdict; the slip variant and the sensitivity rows take at most their own
+    fewer (SLIP_N_BOOT, sensitivity.N_BOOT)."""
     g = replicas.summarize(g)
     joint = None
     if g.n >= 2:
@@ -172,10 +178,12 @@ def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options:
     with timer("m verdict", g.name):
         g = replicas.m_verdict(g, n_boot=n_boot)
     with timer("slip", g.name):
-        g = dataclasses.replace(g, slip=slip_variant(g, cache_dir / g.name, fit_options))
+        g = dataclasses.replace(g, slip=slip_variant(g, cache_dir / g.name, fit_options,
+                                                     n_boot=min(n_boot, SLIP_N_BOOT)))
     if g.skill is not None:
         with timer("sensitivity", g.name):
-            g = dataclasses.replace(g, sensitivity=sensitivity_table(list(g.runs)))
+            g = dataclasses.replace(g, sensitivity=sensitivity_table(list(g.runs),
+                                                                     n_boot=min(n_boot, SENSITIVITY_N_BOOT)))
     with timer("stress-law fits", g.name):
         g = dataclasses.replace(g, stress_fits=stress_law_fits(g, cache_dir / g.name, fit_options))
     with timer("STZ vs NGF", g.name):
@@ -185,14 +193,16 @@ def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options:
 
 
 def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None, timer: Timer | None = None,
-                 bench_dir: Path | None = None) -> Path:
-    """Tables, fits, m vs fabric per replica; then per scene across its replicas; figures and report."""
+                 bench_dir: Path | None = None, n_boot: int = N_BOOT) -> Path:
+    """Tables, fits, m vs fabric per replica; then per scene across its replicas; figures and report.
+    n_boot: bootstrap draws of the intervals (``analyse_group``; the report states the count it used)."""
     from compare.runs.run import open_run
 
     timer = timer or Timer()
     fit_options = fit_options or {}
     analysed = [analyse_run(open_run(p), n_rings, timer, fit_options) for p in run_dirs]
-    groups = [analyse_group(g, Path(out_dir) / "fits", timer, fit_options) for g in replicas.group_runs(analysed)]
+    groups = [analyse_group(g, Path(out_dir) / "fits", timer, fit_options, n_boot)
+              for g in replicas.group_runs(analysed)]
     main = sorted((g for g in groups if not g.convergence_of), key=lambda g: g.runs[0].d_mean)
     by_name = {g.name: g for g in groups}
     conv_rows = []

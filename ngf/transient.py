@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.sparse import csc_matrix, diags, lil_matrix
+from scipy.sparse import csc_matrix, diags
 
 from .model import Cell, Params, SolverError, g_loc, inertial_time, on_grid
 from .steady import FORMS, laplacian_bands, ring_average, solve_fd, source, tau_for_wall_rate
@@ -75,6 +75,14 @@ class CouetteNGF:
         self.a2 = (prm.A * prm.d) ** 2
         lo, dg, up = laplacian_bands(r)
         self.L = diags([lo[1:], dg, up[:-1]], [-1, 0, 1], shape=(n, n), format="csr")
+        # the Jacobian's fixed sparsity (``jac``): the plastic-rate block's tridiagonal (a2 L - diag dF) / t0,
+        # its tau_in column, the strain rows (diagonal and tau_in column) and the stress row
+        Lc = self.L.tocoo()
+        idx = np.arange(n)
+        last = np.full(n, 2 * n)
+        self._jac_rows = np.concatenate([Lc.row, idx, idx, n + idx, n + idx, last, [2 * n]])
+        self._jac_cols = np.concatenate([Lc.col, idx, last, idx, last, idx, [2 * n]])
+        self._jac_L = (prm.A * prm.d) ** 2 * Lc.data / (t0_factor * inertial_time(self.p, prm))[Lc.row]
         w = np.full(n, r[1] - r[0])
         w[0] = w[-1] = 0.5 * (r[1] - r[0])
         self.w_over_r = w / r                                   # trapezoid weights of int ... / r dr
@@ -99,22 +107,19 @@ class CouetteNGF:
         return out
 
     def jac(self, t, y):
+        """d rhs / d y, assembled in one pass on the sparsity fixed in __init__ (rows: plastic rate g, strain,
+        tau_in; columns the same)."""
         n = self.n
         g, tau_in = y[:n], y[-1]
         mu = self.mu(tau_in)
         _, dF = source(g, mu, self.p, self.prm, self.form)
-        J = lil_matrix((2 * n + 1, 2 * n + 1))
-        Jgg = (self.a2 * self.L - diags(dF)).multiply(1.0 / self.t0[:, None])
-        J[:n, :n] = Jgg
         dmu = np.sign(tau_in) * self.shape / self.p
-        J[:n, -1] = (-_dF_dmu(g, mu, self.p, self.prm, self.form) * dmu / self.t0)[:, None]
         s_over_p = self.shape / self.p
-        idx = np.arange(n)
-        J[n + idx, idx] = tau_in * s_over_p
-        J[n:2 * n, -1] = (s_over_p * g)[:, None]
-        J[-1, :n] = -self.K * self.w_over_r * tau_in * s_over_p
-        J[-1, -1] = -self.K * float(self.w_over_r @ (s_over_p * g))
-        return csc_matrix(J)
+        vals = np.concatenate([self._jac_L, -dF / self.t0,
+                               -_dF_dmu(g, mu, self.p, self.prm, self.form) * dmu / self.t0,
+                               tau_in * s_over_p, s_over_p * g, -self.K * self.w_over_r * tau_in * s_over_p,
+                               [-self.K * float(self.w_over_r @ (s_over_p * g))]])
+        return csc_matrix((vals, (self._jac_rows, self._jac_cols)), shape=(2 * n + 1, 2 * n + 1))
 
     def steady_state(self, omega_wall: float) -> np.ndarray:
         """The state of steady flow at wall angular velocity omega_wall (rad/s, signed), eps_p = 0."""

@@ -14,6 +14,11 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 TEST_RUNS = REPO / "runs" / "test"
 
+# The reports the tests build draw 200 bootstrap samples, not the 2000 of `make dem`: the tests check what the
+# report holds and how it is wired; the intervals' coverage is tested on synthetic data (tests/compare/test_nulls.py,
+# test_mverdict.py, test_decompose.py), where the truth is known.
+REPORT_N_BOOT = 200
+
 # Scheduling only, no test depends on it: `make test`'s workers (pytest-xdist, --dist loadgroup) take the tests
 # in collection order after the groups, so a long test collected last keeps one worker busy while the other
 # idles. The longest go first (longest-processing-time first), longest first, as `pytest --durations=40`
@@ -85,5 +90,5 @@ def smoke_report(smoke_run, tmp_path_factory) -> Path:
     ``make test``'s workers build it once, not once each)."""
     from compare.pipeline import build_report
     tmp = tmp_path_factory.mktemp("smoke_report")
-    return build_report([smoke_run], "smoke", tmp / "report", bench_dir=tmp / "no-bench")
+    return build_report([smoke_run], "smoke", tmp / "report", bench_dir=tmp / "no-bench", n_boot=REPORT_N_BOOT)
 

@@ -1,6 +1,7 @@
 """python -m compare pipeline NAME: DEM runs, tables, fit, figures and report for a scene or scene set."""
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -15,6 +16,8 @@ def add_arguments(p):
     p.add_argument("--launcher", default=None, help="launcher template, e.g. 'srun -n {ranks}'")
     p.add_argument("--jobs", type=int, default=None, help="LIGGGHTS runs at once (default: by cores)")
     p.add_argument("--n-rings", type=int, default=6)
+    p.add_argument("--n-boot", type=_draws, default=None,
+                   help="bootstrap draws of the report's intervals (default 2000; fewer for a quick look)")
     p.add_argument("--out", default=None, help="report folder (default: RUNS/report/NAME, NAME the set's or the "
                                                "scene's name, also when a scene file's path is given)")
     p.add_argument("--finished-only", action="store_true",
@@ -40,7 +43,22 @@ def _finished_report(args) -> Path:
                        f"set with `python -m dem_inputs run {args.name} --runs {args.runs}` first)")
     out = Path(args.out) if args.out else Path(args.runs) / "report" / report_name(args.name)
     return build_report(run_dirs, args.name, out, n_rings=args.n_rings, timer=Timer(_stderr),
-                        bench_dir=Path(args.runs) / "bench")
+                        bench_dir=Path(args.runs) / "bench", **_n_boot(args))
+
+
+def _draws(text: str) -> int:
+    """--n-boot's value: an integer >= 50 (fewer draws cannot place a 95 % interval's ends)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if n < 50:
+        raise argparse.ArgumentTypeError(f"{n}: the intervals need at least 50 bootstrap draws")
+    return n
+
+
+def _n_boot(args) -> dict:
+    return {} if args.n_boot is None else {"n_boot": args.n_boot}
 
 
 def run(args) -> int:
@@ -51,7 +69,7 @@ def run(args) -> int:
         path = _finished_report(args)
     else:
         path = run_pipeline(args.name, runs_root=args.runs, ranks=args.ranks, launcher=args.launcher,
-                            jobs=args.jobs, n_rings=args.n_rings, out=args.out, say=_stderr)
+                            jobs=args.jobs, n_rings=args.n_rings, out=args.out, say=_stderr, **_n_boot(args))
     print(f"report: {path}")
     print(f"report (HTML, figures inline): {path.with_suffix('.html')}")
     return 0

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from compare.models import contest
-from compare.models.stz_fit import FitError, FitResult, chi2, fit
+from compare.models.stz_fit import FitError, FitResult, chi2, fit, initial_estimates
 from dem_inputs.meta import atomic_write_text
 
 if TYPE_CHECKING:
@@ -33,6 +33,23 @@ def fit_key(datas, options: dict, starts) -> str:
                             sort_keys=True, default=str).encode())
     h.update(json.dumps({"v": FIT_VERSION, "starts": starts, **options}, sort_keys=True, default=str).encode())
     return h.hexdigest()[:16]
+
+
+STARTS_VERSION = 1   # bump when compare.models.stz_fit.initial_estimates changes what it returns
+
+
+def cached_starts(data, steady_r, steady_omega, cache_dir: Path) -> list[dict]:
+    """`compare.models.stz_fit.initial_estimates` (the paper's steady-state procedure on a zeta scan: a few
+    seconds of quadratures), cached by its inputs beside the fits: every later analysis of the run reuses it."""
+    h = hashlib.sha256(fit_key([data], {"starts_version": STARTS_VERSION}, None).encode())
+    for a in (steady_r, steady_omega):
+        h.update(np.ascontiguousarray(a, float).tobytes())
+    path = cache_dir / f"starts-{h.hexdigest()[:16]}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    starts = initial_estimates(data, steady_r, steady_omega)
+    atomic_write_text(path, json.dumps(starts, indent=1))
+    return starts
 
 
 def cached_fit(datas, starts: list[dict], cache_dir: Path, options: dict) -> FitResult:

@@ -24,7 +24,7 @@ from compare.models.ring_drive import BoundaryMap, ring_drive_of
 from compare.models.strain_drive import strain_drive
 from compare.models.stz_fit import FitError, initial_estimates
 from compare.study import mverdict
-from compare.study.fits import cached_fit
+from compare.study.fits import cached_fit, cached_starts
 
 if TYPE_CHECKING:
     from compare.study.replicas import Group
@@ -43,12 +43,13 @@ def ring_rates(ra, bmap: BoundaryMap) -> dict:
     return {"f_before": bmap.rate(x0b, x1b), "f_reversal": bmap.rate(proto.t_rev, min(x1r, bmap.x_end))}
 
 
-def ring_starts(ra, data, f_rev: float) -> list[dict]:
+def ring_starts(ra, data, f_rev: float, cache_dir: Path | None = None) -> list[dict]:
     """The paper's steady procedure on rings 2..N (their rates over ring 1's), and the unslipped optimum with
-    gamma per radian of ring 1 (gamma / f)."""
+    gamma per radian of ring 1 (gamma / f). cache_dir: keep the procedure's result there (``cached_starts``)."""
     st = ra.steady
     w = st["omega_norm"].to_numpy()
-    starts = initial_estimates(data, st["r_mid"].to_numpy()[1:], w[1:] / w[0])
+    r, om = st["r_mid"].to_numpy()[1:], w[1:] / w[0]
+    starts = initial_estimates(data, r, om) if cache_dir is None else cached_starts(data, r, om, cache_dir)
     return starts + [{**ra.fit.values, "gamma": ra.fit.values["gamma"] / f_rev}]
 
 
@@ -79,7 +80,8 @@ def slip_variant(g: Group, cache_dir: Path, fit_options: dict, n_boot: int = 500
         try:
             data, bmap = ring_drive_of(ra)
             rates = ring_rates(ra, bmap)
-            fit_b = cached_fit([data], ring_starts(ra, data, rates["f_reversal"]), cache_dir / "slip", fit_options)
+            slip_dir = cache_dir / "slip"
+            fit_b = cached_fit([data], ring_starts(ra, data, rates["f_reversal"], slip_dir), slip_dir, fit_options)
             d = strain_drive(dataclasses.replace(ra, data=data, fit=fit_b), boundary=bmap)
         except (FitError, stz.SolverError) as exc:     # one replica's failure is reported, not fatal
             per.append({"replica": ra.name, "error": str(exc),

@@ -1,6 +1,7 @@
 """The analysis chain on a real smoke-scene run: tables, fit, m vs fabric, figures, report."""
 import numpy as np
 import pytest
+from conftest import REPORT_N_BOOT
 from figure_checks import _finite_artists
 
 from compare.pipeline import build_report
@@ -103,7 +104,7 @@ def _as_replicas(smoke_run, root, n=2):
 
 def test_report_over_real_replicas_has_the_verdict_first_and_intervals(smoke_replicas, tmp_path):
     import json
-    md = build_report(smoke_replicas, "smoke", tmp_path / "report", bench_dir=tmp_path / "nb")
+    md = build_report(smoke_replicas, "smoke", tmp_path / "report", bench_dir=tmp_path / "nb", n_boot=REPORT_N_BOOT)
     text = md.read_text()
     assert text.index("## Verdict") < text.index("## DEM runs") < text.index("## Fitted STZ parameters")
     assert "joint fit over 2 replicas" in text and "frozen:" in text and "relax:" in text
