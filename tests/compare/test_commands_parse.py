@@ -117,3 +117,10 @@ def test_run_dir_for_every_command(files, tmp_path):
     np.testing.assert_allclose(t["wall_travel"], 2.0 * 0.95 * t["time"])
     s = pd.read_csv(tmp_path / "stress.csv")
     np.testing.assert_allclose(s["volume"], np.tile(np.pi * np.diff(np.linspace(1, 2, 4) ** 2) * 0.1, 2))
+
+
+@pytest.mark.parametrize("value, why", [("10", "at least 50"), ("many", "not an integer")])
+def test_pipeline_refuses_too_few_bootstrap_draws(value, why, capsys):
+    with pytest.raises(SystemExit) as exc:                      # argparse: before any DEM run or analysis
+        main(["pipeline", "smoke", "--n-boot", value])
+    assert exc.value.code == 2 and why in capsys.readouterr().err
