@@ -94,6 +94,8 @@ def _as_replicas(smoke_run, root, n=2):
     for i in range(n):
         d = root / f"r{i}"
         shutil.copytree(smoke_run, d, ignore=shutil.ignore_patterns("analysis"))
+        if (smoke_run / "analysis" / "fit").is_dir():    # the fit caches are keyed by the data, not the run
+            shutil.copytree(smoke_run / "analysis" / "fit", d / "analysis" / "fit")
         m = json.loads((d / "meta.json").read_text())
         m["scene"].update(replica=i, base="smoke")
         (d / "meta.json").write_text(json.dumps(m))
