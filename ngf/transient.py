@@ -82,7 +82,7 @@ class CouetteNGF:
         last = np.full(n, 2 * n)
         self._jac_rows = np.concatenate([Lc.row, idx, idx, n + idx, n + idx, last, [2 * n]])
         self._jac_cols = np.concatenate([Lc.col, idx, last, idx, last, idx, [2 * n]])
-        self._jac_L = (prm.A * prm.d) ** 2 * Lc.data / (t0_factor * inertial_time(self.p, prm))[Lc.row]
+        self._jac_L = self.a2 * Lc.data / self.t0[Lc.row]
         w = np.full(n, r[1] - r[0])
         w[0] = w[-1] = 0.5 * (r[1] - r[0])
         self.w_over_r = w / r                                   # trapezoid weights of int ... / r dr

@@ -21,7 +21,7 @@ REPORT_N_BOOT = 200
 
 # Scheduling only, no test depends on it: `make test`'s workers (pytest-xdist, --dist loadgroup) take the tests
 # in collection order after the groups, so a long test collected last keeps one worker busy while the other
-# idles. The longest go first (longest-processing-time first), longest first, as `pytest --durations=40`
+# idles. So the longest go first (longest-processing-time first), in the order `pytest --durations=40`
 # measured them (each 20-70 s on a quiet 2-core machine); a renamed or new test only loses its place.
 LONGEST_FIRST = (
     "tests/compare/test_pipeline_smoke.py::test_report_over_real_replicas",

@@ -46,7 +46,8 @@ def stops_check(run) -> dict:
     if not stops:
         return {}
     measured = {s["phase"]: s for s in meta.get("stops") or []}
-    wanted = {p["name"] for p in stops} | {_shear_before(phases, p) for p in stops}
+    before = {p["name"]: _shear_before(phases, p) for p in stops}
+    wanted = set(before) | set(before.values())
     last = {}
     if "particles" in run.dumps:
         for fr in run.particles():
@@ -57,7 +58,7 @@ def stops_check(run) -> dict:
     for p in stops:
         s = measured.get(p["name"], {})
         step, ke, ke_med = last.get(p["name"], (None, None, None))
-        ke_shear = last.get(_shear_before(phases, p), (None, None, None))[1]
+        ke_shear = last.get(before[p["name"]], (None, None, None))[1]
         rows.append({"phase": p["name"], "step_end": p["step_end"], "dump_step": step, "ke_dump": ke,
                      "ke_dump_median": ke_med, "ke_shear": ke_shear, "ke_over_shear": _over(ke, ke_shear),
                      "ke_median_over_shear": _over(ke_med, ke_shear),

@@ -17,8 +17,7 @@ def run_compare(*args: str) -> SimpleNamespace:
         try:
             code = main(list(args))
         except SystemExit as exc:          # argparse's usage errors exit 2; sys.exit("message") prints it, exits 1
-            code = exc.code if isinstance(exc.code, int) or exc.code is None else 1
             if isinstance(exc.code, str):
                 print(exc.code, file=err)
-            code = 0 if code is None else code
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
