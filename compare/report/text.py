@@ -215,8 +215,8 @@ def numerical_settings_text(conv_tab) -> str:
         return "DEM numerical settings (timestep, stiffness): see 'Numerical convergence on ensemble means'."
     return ("DEM numerical settings (timestep, stiffness): not checked in this report; the section 'Numerical "
             "convergence on ensemble means' comes with the stiffness ladder (`make dem SCENE=stiffness`: the lid "
-            "cell at kappa 390, 1e3, 3e3, 1e4; hours here) or the gravity cell's twins (`make dem "
-            "SCENE=convergence`: dt / 2 and E x 10); docs/liggghts.md has what they measured.")
+            "cell at kappa 390, 1e3 (the default's), 3e3, 1e4, and dt / 2 at 1e3; hours here) or the 4 g cell's twins "
+            "(`make dem SCENE=gravity_convergence`: dt / 2 and E x 10); docs/liggghts.md has what they measured.")
 
 
 ERROR_COST_HEADER = ["scene", "replica", "observable", "frames per window", "independent windows", "cost (CPU s)",

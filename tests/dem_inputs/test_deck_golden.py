@@ -19,10 +19,11 @@ from dem_inputs.scene import canonical_json, replica_scene
 FROZEN = {
     "bottom_1mm": ("6f0f9a43b4ade74b", "eb1c10da09971b1b"),
     "bottom_2mm": ("1ca1ba0365cbd57c", "6e718a52caa32d81"),
-    "default_1mm": ("c422aaaf557b4f2e", "6f6df581d8567347"),
-    "default_1mm_dt2": ("badc975f7efa50ba", "db4943e25c6cbb73"),
-    "default_1mm_stiff": ("6524001517b0ac22", "1aae1860605da928"),
-    "default_2mm": ("3ae6c2ee646c52af", "140a822b4ee8612f"),
+    # the old default cell and its twins renamed gravity_* (stop 20): their decks equal the old default_1mm* decks
+    # but for the scene name and description (checked line by line when renamed)
+    "gravity_1mm": ("8f91986c28ff6831", "9813154b91eb2fb0"),
+    "gravity_1mm_dt2": ("f89ea98bab1e04db", "df5aa87543b7b51e"),
+    "gravity_1mm_stiff": ("b85e1b9f6607fc01", "888cc3074a415336"),
     "large_1mm": ("d4b78f4a2e1b7263", "f93f295cc0f6dce9"),
     "large_2mm": ("c808728410d99983", "af8e6d40161abd1c"),
     "smoke": ("c093a22925b20f65", "2833e8326a7dec54"),
@@ -30,19 +31,20 @@ FROZEN = {
 FROZEN_NOW = {
     "bottom_1mm": ("0baf4903c8fce31f", "c5120d489b46d503"),
     "bottom_2mm": ("7d7dc7596e1d5edd", "83a1480b95996908"),
-    "default_1mm": ("48177841b384d964", "1208e24b2940e2fc"),
-    "default_1mm_dt2": ("86402215daab0b73", "f4197ea4b65065df"),
+    # the servo-lid default (stop 20): the ladder's lid_k1e3 with rest-tested stops, no pos, timestep limits
+    "default_1mm": ("97776ab42dd5cb8b", "c7b3d4a609b35324"),
     # the kappa-390 rung of the stiffness ladder; changed on purpose: side walls through the glued centres (a
     # grain had got past the lid), the escape check, restarts with the lid on and the wall forces
     "default_1mm_lid": ("bc4205916c9e2689", "155ad6a872079b27"),
-    "default_1mm_stiff": ("e4dd3f2ccebc8f6f", "fdb2c7ddaafa8be9"),
-    "default_2mm": ("e06851604fa40a8f", "be2c9accc1dcd069"),
+    "gravity_1mm": ("737c38dc5617f5b2", "2621a73b10ae68ee"),
+    "gravity_1mm_dt2": ("d256b1f85604dd58", "a4ea61a0de22b344"),
+    "gravity_1mm_stiff": ("fe7c028f9f2cbb04", "91d2f0f97cacc7d1"),
     "large_1mm": ("a39707b4219b1106", "13a9cbfed32c42e6"),
     "large_2mm": ("56bc272341ba64ef", "0a282e3f7fa8585d"),
     "smoke": ("5e910fd6178767c0", "2e415ba1f5f53c0e"),
 }
-FROZEN_REPLICA_2_OF_3 = {"smoke": "0bd5ecf6b45073ec", "default_1mm": "993b6773fc7d34c6",
-                         "default_1mm_lid": "9cddf8cb39476f16"}
+FROZEN_REPLICA_2_OF_3 = {"smoke": "0bd5ecf6b45073ec", "gravity_1mm": "8394fdbac37d81d4",
+                         "default_1mm": "e78f489f321acfc0", "default_1mm_lid": "9cddf8cb39476f16"}
 
 
 def _sha(text: str) -> str:

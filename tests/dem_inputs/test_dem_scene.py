@@ -5,6 +5,7 @@ import copy
 import itertools
 import tomllib
 
+import numpy as np
 import pytest
 
 from dem_inputs import SceneError, list_scenes, load_scene, load_sets, plan, render, write_deck
@@ -36,16 +37,32 @@ def test_sets_name_existing_scenes():
             assert n in list_scenes()
 
 
-def test_convergence_set_halves_dt_and_stiffens_with_the_default_replica_count():
-    assert set_replicas("convergence") == set_replicas("default")
-    base = load_scene("default_1mm")
-    dt2, stiff = load_scene("default_1mm_dt2"), load_scene("default_1mm_stiff")
-    assert dt2["scene"]["convergence_of"] == stiff["scene"]["convergence_of"] == "default_1mm"
+def test_gravity_convergence_set_halves_dt_and_stiffens_with_the_default_replica_count():
+    assert set_replicas("gravity_convergence") == set_replicas("gravity") == set_replicas("default")
+    base = load_scene("gravity_1mm")
+    dt2, stiff = load_scene("gravity_1mm_dt2"), load_scene("gravity_1mm_stiff")
+    assert dt2["scene"]["convergence_of"] == stiff["scene"]["convergence_of"] == "gravity_1mm"
     assert dt2["numerics"]["timestep_rayleigh_fraction"] == base["numerics"]["timestep_rayleigh_fraction"] / 2
     assert stiff["grains"]["youngs_modulus"] == pytest.approx(10 * base["grains"]["youngs_modulus"])
     for tw in (dt2, stiff):   # nothing else differs: same cell, grains (but E), seeds, protocol
         for sec in ("geometry", "walls", "seeds", "phases", "outputs"):
             assert tw[sec] == base[sec], sec
+
+
+def test_default_cell_is_the_ladders_kappa_1e3_rung_with_lighter_outputs_and_checks_that_fire():
+    """The default's physics is lid_k1e3's (the ladder's rung that carries its convergence evidence): only the
+    rest test of the stops, the contact dump's pos column and the timestep check's limits differ."""
+    a, b = load_scene("default_1mm"), load_scene("lid_k1e3")
+    assert a["confinement"]["mode"] == "lid" and a["confinement"]["pressure"] == 100.0
+    for sec in ("geometry", "grains", "walls", "numerics", "seeds", "phases", "confinement", "run"):
+        assert a[sec] == b[sec], sec
+    assert {k: v for k, v in a["outputs"].items() if k != "contacts_pos"} == \
+        {k: v for k, v in b["outputs"].items() if k != "contacts_pos"}
+    assert a["outputs"]["contacts_pos"] is False and a.get("timestep_check") is not None
+    assert "convergence_of" not in a["scene"] or not a["scene"]["convergence_of"]
+    g = a["grains"]
+    kappa = (g["youngs_modulus"] / ((1 - g["poisson"] ** 2) * a["confinement"]["pressure"])) ** (2 / 3)
+    assert kappa == pytest.approx(1e3, rel=1e-6)
 
 
 def test_default_cell_has_the_paper_shape_and_a_torque_free_bottom():
@@ -55,9 +72,12 @@ def test_default_cell_has_the_paper_shape_and_a_torque_free_bottom():
     assert g["r_in"] >= 20 * d and g["gap"] - 2 * d >= 8 * d
     assert sc["walls"]["bottom_friction"] == 0 and sc["walls"]["model"] == "random_glued_grains"
     deck = render(sc)
-    # the friction matrix gives the bottom material (type 4) zero friction against every type
-    fr = next(ln for ln in deck.splitlines() if "coefficientFriction" in ln).split("peratomtypepair 4")[1].split()
-    assert [float(v) for v in fr[12:16]] == [0, 0, 0, 0] and float(fr[0]) == sc["grains"]["friction"]
+    # the friction matrix gives the bottom material (type 4) and the lid (type 5) zero friction against every type
+    line = next(ln for ln in deck.splitlines() if "coefficientFriction" in ln).split("peratomtypepair")[1].split()
+    n = int(line[0])
+    fr = np.array([float(v) for v in line[1:]]).reshape(n, n)
+    assert n == 5 and sc["confinement"]["mode"] == "lid"
+    assert not fr[3:].any() and not fr[:, 3:].any() and np.all(fr[:3, :3] == sc["grains"]["friction"])
 
 
 # The set `sizes` (the lid cells at equal kappa and inertial number): tests/dem_inputs/test_size_study.py.

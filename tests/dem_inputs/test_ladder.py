@@ -43,7 +43,7 @@ def test_ladder_scene_is_the_lid_cell_at_another_stiffness(name):
 
 
 def test_stiffness_set():
-    assert load_sets()["stiffness"] == ["default_1mm_lid", "lid_k1e3", "lid_k3e3", "lid_k1e4"]
+    assert load_sets()["stiffness"] == ["default_1mm_lid", "lid_k1e3", "lid_k3e3", "lid_k1e4", "lid_k1e3_dt2"]
     raw = tomllib.loads((SCENES_DIR / "sets.toml").read_text())
     assert raw["stiffness"]["replicas"] == 3
 

@@ -131,11 +131,11 @@ def test_no_restart_file_is_written_with_the_lid_on():
     assert "write_restart" in head and "write_restart" not in tail
 
 
-def test_default_lid_scene_is_the_default_cell_with_a_lid():
-    a, b = load_scene("default_1mm"), load_scene("default_1mm_lid")
+def test_lid_scene_is_the_gravity_cell_with_a_lid():
+    a, b = load_scene("gravity_1mm"), load_scene("default_1mm_lid")
     for sec in ("geometry", "grains", "walls", "seeds"):
         assert a[sec] == b[sec], sec
-    # the lid cell adds the wall forces (its stress closure) to the default's outputs, and restarts with the lid
+    # the lid cell adds the wall forces (its stress closure) to the 4 g cell's outputs, and restarts with the lid
     assert {**a["outputs"], "wall_forces": True} == b["outputs"] and b["run"]["restarts_with_lid"]
     assert b["confinement"]["mode"] == "lid" and "confinement" not in a
 

@@ -83,10 +83,11 @@ def test_wall_and_bottom_options_not_implemented_are_named(key, value):
 def test_default_set_plans_three_replicas_with_distinct_hashes_and_twins_paired():
     _, scenes = plan_runs("default")
     assert [s["name"] for s in scenes] == ["default_1mm_r1", "default_1mm_r2", "default_1mm_r3"]
-    _, conv = plan_runs("convergence")
+    _, scenes = plan_runs("gravity")
+    _, conv = plan_runs("gravity_convergence")
     twins = [s for s in conv if s["scene"]["convergence_of"]]
     assert len(twins) == 6
-    assert {s["scene"]["convergence_of"] for s in twins} == {"default_1mm_r1", "default_1mm_r2", "default_1mm_r3"}
+    assert {s["scene"]["convergence_of"] for s in twins} == {"gravity_1mm_r1", "gravity_1mm_r2", "gravity_1mm_r3"}
     for tw in twins:                      # the twin of replica k has replica k's seeds
         k = tw["replica"]["index"]
         assert tw["seeds"] == scenes[k - 1]["seeds"] and tw["scene"]["convergence_of"].endswith(f"_r{k}")

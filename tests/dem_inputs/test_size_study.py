@@ -1,4 +1,4 @@
-"""The size study (set `sizes`, issue 18): 1 mm grains in the default lid cell and in the cell doubled in metres,
+"""The size study (set `sizes`, issue 18): 1 mm grains in the default (lid) cell and in the cell doubled in metres,
 2 mm grains in the doubled cell; equal kappa and inertial number at the wall, gap/d as intended, the 2 mm cell
 the 1 mm one scaled (every dimensionless number equal), decks that render with timestep checks that can fire."""
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 from dem_inputs import load_scene, load_sets, plan, render
 from dem_inputs.lid import kappa_of
 
-SIZES = ("default_1mm_lid", "size_1mm_x2", "size_2mm_x2")
+SIZES = ("default_1mm", "size_1mm_x2", "size_2mm_x2")
 
 
 @pytest.fixture(scope="module")
@@ -37,9 +37,9 @@ def test_the_sizes_set_is_the_three_lid_cells():
 
 
 def test_equal_kappa_and_inertial_number_at_the_wall(plans):
-    ref = plans["default_1mm_lid"][0]
+    ref = plans["default_1mm"][0]
     for n, (sc, p) in plans.items():
-        assert _kappa(sc) == pytest.approx(_kappa(ref)) == pytest.approx(389.68, rel=1e-4), n
+        assert _kappa(sc) == pytest.approx(_kappa(ref)) == pytest.approx(1e3, rel=1e-6), n
         assert p["lid"]["kappa"] == pytest.approx(_kappa(ref)), n
         assert _inertial_wall(sc) == pytest.approx(_inertial_wall(ref)), n
         assert sc["confinement"]["mode"] == "lid" and sc["confinement"]["pressure"] == 100.0, n
@@ -57,7 +57,7 @@ def test_gap_over_d_is_what_the_study_asks(plans):
 
 def test_the_2mm_cell_is_the_default_scaled(plans):
     """Every length x 2, g / 2, the same speed and stresses: the same run in units of d and d / v."""
-    (a, pa), (c, pc) = plans["default_1mm_lid"], plans["size_2mm_x2"]
+    (a, pa), (c, pc) = plans["default_1mm"], plans["size_2mm_x2"]
     for k in ("r_in", "gap", "fill_height", "height"):
         assert c["geometry"][k] == pytest.approx(2 * a["geometry"][k]), k
     assert c["grains"]["d_mean"] == 2 * a["grains"]["d_mean"]
@@ -68,15 +68,15 @@ def test_the_2mm_cell_is_the_default_scaled(plans):
     assert pc["inner_layer"]["n"] == pa["inner_layer"]["n"] and pc["outer_layer"]["n"] == pa["outer_layer"]["n"]
     assert [ph["steps"] for ph in pc["phases"]] == [ph["steps"] for ph in pa["phases"]]
     assert pc["lid"]["target_force"] == pytest.approx(4 * pa["lid"]["target_force"])   # P A, A ~ s^2
-    # the rest of the scene is default_1mm_lid's (grains, walls, outputs, protocol)
-    for sec in ("walls", "outputs", "phases", "seeds"):
-        assert c[sec] == a[sec], sec
+    # the rest of the scene is default_1mm's (grains, walls, outputs, protocol)
+    for sec in ("walls", "outputs", "phases", "seeds", "timestep_check"):
+        assert c.get(sec) == a.get(sec), sec
     assert {k: v for k, v in c["grains"].items() if k != "d_mean"} == \
         {k: v for k, v in a["grains"].items() if k != "d_mean"}
 
 
 def test_decks_render_with_a_timestep_check_that_can_fire(plans):
-    for n in ("size_1mm_x2", "size_2mm_x2"):
+    for n in SIZES:
         sc, p = plans[n]
         line = next(ln for ln in render(sc, p).splitlines() if "check/timestep/gran" in ln)
         f_r, f_h = float(line.split()[5]), float(line.split()[6])
