@@ -19,7 +19,7 @@ from dem_inputs.scene import canonical_json, replica_scene
 FROZEN = {
     "bottom_1mm": ("6f0f9a43b4ade74b", "eb1c10da09971b1b"),
     "bottom_2mm": ("1ca1ba0365cbd57c", "6e718a52caa32d81"),
-    # the old default cell and its twins renamed gravity_* (stop 20): their decks equal the old default_1mm* decks
+    # the old default cell and its twins, renamed gravity_*: their decks equal the old default_1mm* decks
     # but for the scene name and description (checked line by line when renamed)
     "gravity_1mm": ("8f91986c28ff6831", "9813154b91eb2fb0"),
     "gravity_1mm_dt2": ("f89ea98bab1e04db", "df5aa87543b7b51e"),
@@ -31,7 +31,7 @@ FROZEN = {
 FROZEN_NOW = {
     "bottom_1mm": ("0baf4903c8fce31f", "c5120d489b46d503"),
     "bottom_2mm": ("7d7dc7596e1d5edd", "83a1480b95996908"),
-    # the servo-lid default (stop 20): the ladder's lid_k1e3 with rest-tested stops, no pos, timestep limits
+    # the servo-lid default: the ladder's lid_k1e3 with rest-tested stops, no pos, timestep limits
     "default_1mm": ("97776ab42dd5cb8b", "c7b3d4a609b35324"),
     # the kappa-390 rung of the stiffness ladder; changed on purpose: side walls through the glued centres (a
     # grain had got past the lid), the escape check, restarts with the lid on and the wall forces
