@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from compare.study import sizes
 from compare.report.text import (
     Doc,
     method_text,
@@ -24,6 +25,7 @@ from compare.report.sections_models import (
     set_status,
 )
 from compare.report.sections_runs import section_cell, section_dem_runs, section_fit, section_observations
+from compare.report.sections_size import section_size
 from compare.report.verdict import section_verdict
 
 
@@ -43,7 +45,7 @@ def write(out_dir: Path, name: str, groups, figs: dict, solver_tab, dem_tab, sta
           "95 % interval across them, unless it says otherwise.")
     section_dem_runs(doc, inputs)
     section_cell(doc, inputs, out_dir)        # the cell's own checks: stresses that close, P(z), stops, lid
-    for section in (section_fit, section_observations, section_m_fabric, section_slip,
+    for section in (section_fit, section_size, section_observations, section_m_fabric, section_slip,
                     section_stress_law, section_models, section_convergence, section_error_cost, section_stages):
         section(doc, inputs)
 
@@ -88,6 +90,8 @@ def summary(groups, conv_tab=None) -> dict:
         out["convergence"] = conv_tab.drop(columns=["twin_verdict"], errors="ignore").to_dict(orient="records")
         if "twin_verdict" in conv_tab:
             out["convergence_verdicts"] = dict(zip(conv_tab["twin"], conv_tab["twin_verdict"]))
+    if sizes.is_size_study(groups):
+        out["sizes"] = {"cells": _plain(sizes.size_rows(groups)), "contrasts": sizes.size_contrasts(groups)}
     return out
 
 
