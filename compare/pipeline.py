@@ -204,13 +204,7 @@ def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None
     groups = [analyse_group(g, Path(out_dir) / "fits", timer, fit_options, n_boot)
               for g in replicas.group_runs(analysed)]
     main = sorted((g for g in groups if not g.convergence_of), key=lambda g: g.runs[0].d_mean)
-    by_name = {g.name: g for g in groups}
-    conv_rows = []
-    for tw in (g for g in groups if g.convergence_of):
-        base = by_name.get(tw.convergence_of)
-        if base is None:
-            raise ValueError(f"{tw.name} is a convergence twin of {tw.convergence_of!r}, which is not in this set")
-        conv_rows += replicas.convergence(base, tw)
+    conv_rows = [row for base, tw in replicas.convergence_pairs(groups) for row in replicas.convergence(base, tw)]
     conv_tab = pd.DataFrame(conv_rows)
     runs = [ra for g in main for ra in g.runs]
     fig_dir = Path(out_dir) / "figures"

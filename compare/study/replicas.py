@@ -276,6 +276,36 @@ def _what_changed(base: Group, twin: Group) -> str:
             f"{mt['grains']['youngs_modulus']:.3g} Pa")
 
 
+def _stiffness_only(base: Group, twin: Group) -> bool:
+    """The twin changes only the grains' stiffness: another E at the same timestep fraction of the Rayleigh time."""
+    mb, mt = base.runs[0].meta, twin.runs[0].meta
+    same_rest = ({k: v for k, v in mb["grains"].items() if k != "youngs_modulus"} ==
+                 {k: v for k, v in mt["grains"].items() if k != "youngs_modulus"})
+    frac_b, frac_t = mb["timestep"] / mb["rayleigh_time"], mt["timestep"] / mt["rayleigh_time"]
+    return (same_rest and mb["grains"]["youngs_modulus"] != mt["grains"]["youngs_modulus"]
+            and abs(frac_b - frac_t) <= 1e-9 * frac_b)
+
+
+def convergence_pairs(groups) -> list[tuple[Group, Group]]:
+    """(base, twin) pairs for the convergence table: each twin against the scene it names (``convergence_of``),
+    and, on a stiffness ladder (twins of one base that change only E), each rung against the rung below it, so
+    that the table says where the numbers stop moving (kappa 1e3 -> 3e3, not only 390 -> 3e3)."""
+    by_name = {g.name: g for g in groups}
+    pairs = []
+    for tw in (g for g in groups if g.convergence_of):
+        base = by_name.get(tw.convergence_of)
+        if base is None:
+            raise ValueError(f"{tw.name} is a convergence twin of {tw.convergence_of!r}, which is not in this set")
+        pairs.append((base, tw))
+    for base in groups:
+        rungs = sorted((tw for b, tw in pairs if b is base and _stiffness_only(base, tw)),
+                       key=lambda g: g.runs[0].meta["grains"]["youngs_modulus"])
+        rungs = [r for r in rungs if r.runs[0].meta["grains"]["youngs_modulus"] >
+                 base.runs[0].meta["grains"]["youngs_modulus"]]
+        pairs += list(zip(rungs[:-1], rungs[1:]))
+    return pairs
+
+
 def convergence(base: Group, twin: Group, level: float = 0.95) -> list[dict]:
     """Twin against base, quantity by quantity (``all_numbers``: the Verdict's skills, decomposition and flip
     ratios included), on ensemble means against the replica scatter. A replica whose value is not finite (a

@@ -97,7 +97,8 @@ def test_the_twin_verdict_reaches_the_report():
 def test_a_set_reported_part_way_says_what_is_missing():
     g = replicas.Group(runs=[_ra("default_1mm_lid") for _ in range(2)], name="default_1mm_lid")
     lines = set_status("stiffness", [g], pd.DataFrame())
-    assert lines[0].endswith("Not run yet (no finished replica): lid_k1e3, lid_k3e3, lid_k1e4.")
+    assert lines[0].endswith("Not run yet (no finished replica): lid_k1e3, lid_k3e3, lid_k1e4, lid_k1e3_dt2 "
+                             "(or its base lid_k1e3 has none).")
     assert lines[1] == "Fewer replicas than the set's 3 (used with their count): default_1mm_lid (2 of 3)."
     # a twin without its base: the base is what is missing
     tw = replicas.Group(runs=[_ra("lid_k1e3") for _ in range(3)], name="lid_k1e3", convergence_of="default_1mm_lid")

@@ -87,3 +87,21 @@ def test_replicas_of_one_scene_are_grouped_and_repeated_indices_refused():
     assert groups[1].convergence_of == "x"
     with pytest.raises(ValueError, match="repeat"):
         replicas.group_runs([ra("x_r1", "x", 1), ra("x_r1", "x", 1)])
+
+
+def test_a_stiffness_ladder_is_compared_rung_by_rung_and_a_dt_twin_against_its_rung():
+    def g(name, E, dt, conv=None):
+        meta = {"timestep": dt, "rayleigh_time": 10 * dt * (1 if "dt2" not in name else 2),
+                "grains": {"youngs_modulus": E, "poisson": 0.3}}
+        return replicas.Group(name=name, label=name, runs=[_ra(meta) for _ in range(2)], convergence_of=conv)
+    base = g("lid", 7e5, 2e-5)
+    k1, k3, k10 = g("k1e3", 2.9e6, 1e-5, "lid"), g("k3e3", 1.5e7, 5e-6, "lid"), g("k1e4", 9e7, 2e-6, "lid")
+    dt2 = g("k1e3_dt2", 2.9e6, 5e-6, "k1e3")
+    pairs = [(a.name, b.name) for a, b in replicas.convergence_pairs([base, k10, k1, dt2, k3])]
+    # declared pairs first (each twin against the scene it names), then the ladder's steps in E
+    assert pairs[:4] == [("lid", "k1e4"), ("lid", "k1e3"), ("k1e3", "k1e3_dt2"), ("lid", "k3e3")]
+    assert pairs[4:] == [("k1e3", "k3e3"), ("k3e3", "k1e4")]
+    # a twin that changes the timestep fraction is not a rung; a twin of a scene not in the set is an error
+    assert replicas._stiffness_only(k1, dt2) is False and replicas._stiffness_only(base, k3) is True
+    with pytest.raises(ValueError, match="k3e3 is a convergence twin of 'lid', which is not in this set"):
+        replicas.convergence_pairs([k3])
