@@ -41,14 +41,19 @@ from dem_inputs.scene import SCENES_DIR, replica_seeds, validate
 
 SHORT = [("fill", "fill", 0, 0.3), ("settle", "settle", 0, 0.1), ("prepare", "shear", -1, 0.3),
          ("reverse", "shear", 1, 0.3)]
+LID_SETTLE_D = 0.5     # a lid cell's lid phase, shortened: the lid comes down and the servo starts (not timed)
 
 
 def short_scene(name: str, outputs: bool, ranks: int, rep: int = 0, replica: int = 1, skin_d: float | None = None
                 ) -> dict:
     raw = tomllib.loads((SCENES_DIR / f"{name}.toml").read_text())
     dense = {p["name"]: p for p in raw["phases"]}
+    short = list(SHORT)
+    lid = raw.get("confinement", {}).get("mode") == "lid"
+    if lid:   # a lid cell: its lid phase (a settle) after the settle, so that the timed shear runs under the lid
+        short.insert(2, (raw["confinement"]["lid_phase"], "settle", 0, LID_SETTLE_D))
     raw["phases"] = []
-    for n, kind, drive, travel in SHORT:
+    for n, kind, drive, travel in short:
         ph = {"name": n, "kind": kind, "drive": drive, "travel_d": travel}
         for k in ("contacts_every_d", "particles_every_d"):
             if k in dense.get(n, {}):
@@ -56,6 +61,8 @@ def short_scene(name: str, outputs: bool, ranks: int, rep: int = 0, replica: int
         raw["phases"].append(ph)
     if not outputs:
         raw.setdefault("outputs", {}).update(particles=False, contacts=False, torque=False, vtk=False)
+        for k in ("contacts_pos", "wall_forces"):      # options of the dumps switched off here
+            raw["outputs"].pop(k, None)
     raw.setdefault("run", {})["ranks"] = ranks
     raw["run"]["processors"] = []
     if skin_d is not None:
