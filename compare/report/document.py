@@ -91,7 +91,10 @@ def summary(groups, conv_tab=None) -> dict:
         if "twin_verdict" in conv_tab:
             out["convergence_verdicts"] = dict(zip(conv_tab["twin"], conv_tab["twin_verdict"]))
     if sizes.is_size_study(groups):
-        out["sizes"] = {"cells": _plain(sizes.size_rows(groups)), "contrasts": sizes.size_contrasts(groups)}
+        # NaN (no interval, no expectation) as null: summary.json stays strict JSON
+        contrasts = [{k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in c.items()}
+                     for c in sizes.size_contrasts(groups)]
+        out["sizes"] = {"cells": _plain(sizes.size_rows(groups)), "contrasts": contrasts}
     return out
 
 

@@ -19,7 +19,7 @@ def _iv(iv) -> str:
 
 
 def contrast_text(c: dict) -> str:
-    """'0.81 [0.2, 1.4] (paper 2.4: no)': a ln ratio with its interval and what is expected of it."""
+    """'0.81 [0.20, 1.40] (paper's power law 2.43: excluded)': a ln ratio, its interval and what is expected."""
     if not math.isfinite(c["lo"]):
         return f"{num(c['ln_ratio'], '.2f')} (no scatter on either side)"
     out = f"{num(c['ln_ratio'], '.2f')} [{num(c['lo'], '.2f')}, {num(c['hi'], '.2f')}]"
