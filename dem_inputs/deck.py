@@ -393,7 +393,7 @@ def render(scene: dict, p: dict | None = None) -> str:
     L.append("fix             drive inner move linear 0 0 0   # the inner layer holds still until a shear phase")
     for k, ph in enumerate(p["phases"], 1):
         L += sections.phase_opening(p, k)
-        L += run_commands(p, k)
+        L += run_commands(p, k) + stops.reference_lines(p, k)   # ke_fraction: the shear's KE before any init
         L += sections.phase_closing(p, k)
         L.append(f"print           \"PHASE_END {ph['name']}\"")
         L += restart_commands(p, k)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from . import lid
+from . import lid, stops
 from .formats import PARTICLE_COLUMNS, TORQUE_COLUMNS, wall_force_dump_column
 from .meta import TYPE_INNER_WALL as TYPE_INNER
 from .meta import TYPE_MOBILE
@@ -220,7 +220,8 @@ def observables(scene: dict, p: dict) -> list[str]:
             f"fix             torque_out all print {tq['every']} \"${{stp}} ${{time}} ${{theta}} ${{torque}}\" "
             f"file {tq['files'][0]} screen no title \"# {' '.join(TORQUE_COLUMNS)}\"",
         ]
-    return L + ["thermo_style    custom step atoms ke c_overlap_max",
+    L += stops.observable_lines(p)     # the stops' skeleton measure (none by default: the deck unchanged)
+    return L + [f"thermo_style    custom step atoms ke c_overlap_max{stops.thermo_columns(p)}",
                 "thermo_modify   lost error norm no flush yes",
                 f"thermo          {p['thermo_every']}"]
 

@@ -19,6 +19,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+THERMO_NAME_WIDTH = 8      # LIGGGHTS prints thermo names cut to this many characters
 _VERSION = re.compile(r"^LIGGGHTS \(Version (?P<v>[^,)]+)")
 _PHASE_BEGIN = re.compile(r"^PHASE_BEGIN (?P<name>\S+)(?P<rest>.*)$")
 _PHASE_END = re.compile(r"^PHASE_END (?P<name>\S+)")
@@ -161,13 +162,17 @@ class LogState:
                 "phase_steps": ph.steps, "total_done": ph.step_start + done}
 
     def thermo_column(self, name: str) -> list[tuple[int, float]]:
-        """(step, value) of a thermo column over all phases; name as printed (LIGGGHTS truncates long
-        names, e.g. ``c_overlap_max`` prints as ``overlap_``: a prefix matches)."""
+        """(step, value) of a thermo column over all phases; name as in the deck (LIGGGHTS prints a name
+        without its ``c_``/``v_``/``f_`` and cut to 8 characters, e.g. ``c_overlap_max`` as ``overlap_``): the
+        exact name first, then the cut one (never a shorter other column: ``KinEng`` is not ``v_ke_grain``)."""
         out = []
         bare = re.sub(r"^[cvf]_", "", name)
         for ph in self.phases:
             cols = ph.thermo_columns
-            idx = next((i for i, c in enumerate(cols) if c in (name, bare) or bare.startswith(c)), None)
+            idx = next((i for i, c in enumerate(cols) if c in (name, bare)), None)
+            if idx is None:
+                idx = next((i for i, c in enumerate(cols) if len(c) == THERMO_NAME_WIDTH and bare.startswith(c)),
+                           None)
             if idx is None:
                 continue
             out.extend((int(r[0]), r[idx]) for r in ph.thermo)

@@ -5,6 +5,8 @@ key then filled in; a scene without it validates, renders and hashes exactly as 
 """
 from __future__ import annotations
 
+from .stops import MEASURES
+
 
 def _pos(v):
     return v > 0
@@ -55,6 +57,7 @@ OPTIONAL_SCHEMA: dict[str, dict[str, tuple]] = {
     "stops": {
         # Stops that end at rest (dem_inputs.stops): a stop runs in chunks of chunk_d wall travel until the
         # translational kinetic energy per mobile grain is below ke_threshold (J); its travel_d is the maximum.
+        # ke_threshold (J per grain) or, in OPTIONAL_KEYS, ke_fraction: exactly one (0 = not given).
         "ke_threshold": ((float, int), 0.0, _pos, "must be > 0 (J per mobile grain)"),
         "chunk_d": ((float, int), 0.02, _pos, "must be > 0 (wall travel in d)"),
     },
@@ -76,17 +79,32 @@ OPTIONAL_KEYS: dict[str, dict[str, tuple]] = {
         # Absent = false: the lid decks written before resuming with a lid existed keep their text (and hash).
         "restarts_with_lid": ((bool,), False, None, ""),
     },
+    "stops": {
+        # What is at rest (dem_inputs.stops): "mobile", the mean over the mobile grains (the deck of before the
+        # key), or "skeleton", the mean over the mobile grains with >= 2 grain contacts (rattlers left out).
+        "measure": ((str,), "mobile", lambda v: v in MEASURES, f"must be one of {MEASURES}"),
+        # At rest below this fraction of the same measure at the end of the shear phase just before the stop.
+        "ke_fraction": ((float, int), 0.0, lambda v: 0 < v < 1, "must be in (0, 1) (of the shear phase's energy)"),
+    },
 }
 
 
 def check_stops(scene: dict) -> str | None:
-    """The [stops] section: a threshold, stop phases to apply it to, chunks no longer than the shortest stop."""
+    """The [stops] section: one limit, stop phases to apply it to (each after a shear phase for ke_fraction), chunks
+    no longer than the shortest stop."""
     s = scene["stops"]
-    if s["ke_threshold"] <= 0:
-        return "stops.ke_threshold: missing (J per mobile grain; the kinetic energy a stop must fall below)"
-    stops = [p for p in scene["phases"] if p["kind"] == "stop"]
+    if (s["ke_threshold"] > 0) == bool(s.get("ke_fraction")):
+        return ("stops.ke_threshold or stops.ke_fraction: " + ("give only one" if s["ke_threshold"] > 0 else
+                "missing") + " (the kinetic energy per grain a stop must fall below: in J, or as a fraction of "
+                "the shear phase's before the stop)")
+    phases = scene["phases"]
+    stops = [p for p in phases if p["kind"] == "stop"]
     if not stops:
         return "stops: the scene has no stop phase to end at rest"
+    first = next((p for p in phases if p["kind"] in ("stop", "shear")), None)
+    if s.get("ke_fraction") and first is not None and first["kind"] == "stop":
+        return (f"stops.ke_fraction: stop {first['name']!r} has no shear phase before it whose kinetic energy it "
+                "could be a fraction of; give stops.ke_threshold (J per grain) instead")
     shortest = min(p["travel_d"] for p in stops)
     if s["chunk_d"] > shortest:
         return f"stops.chunk_d = {s['chunk_d']} is longer than the shortest stop (travel_d = {shortest})"

@@ -25,7 +25,10 @@ def _smoke(stops: dict, stop_travel: float | None = None, short: bool = False) -
 
 
 @pytest.mark.parametrize("stops,match", [
-    ({}, r"stops.ke_threshold: missing"),
+    ({}, r"stops.ke_threshold or stops.ke_fraction: missing"),
+    ({"ke_threshold": 1e-12, "ke_fraction": 0.1}, r"stops.ke_threshold or stops.ke_fraction: give only one"),
+    ({"ke_fraction": 1.5}, r"stops.ke_fraction = 1.5 must be in \(0, 1\)"),
+    ({"ke_fraction": 0.1, "measure": "median"}, r"stops.measure = 'median' must be one of \('mobile', 'skeleton'\)"),
     ({"ke_threshold": -1.0}, r"stops.ke_threshold = -1.0 must be > 0"),
     ({"ke_threshold": 1e-12, "chunk_d": 0.5}, r"stops.chunk_d = 0.5 is longer than the shortest stop"),
     ({"ke_threshold": 1e-12, "chunks": 3}, r"unknown key stops.chunks"),
@@ -33,6 +36,17 @@ def _smoke(stops: dict, stop_travel: float | None = None, short: bool = False) -
 def test_bad_stops_keys_are_named(stops, match):
     with pytest.raises(SceneError, match=match):
         _smoke(stops)
+
+
+def test_a_fraction_needs_a_shear_phase_before_the_stop():
+    raw = tomllib.loads((SCENES_DIR / "smoke.toml").read_text())
+    k = next(i for i, ph in enumerate(raw["phases"]) if ph["kind"] == "shear")
+    raw["phases"].insert(k, {"name": "stop0", "kind": "stop", "travel_d": 0.2})
+    raw["stops"] = {"ke_fraction": 0.1}
+    with pytest.raises(SceneError, match=r"stops.ke_fraction: stop 'stop0' has no shear phase before it"):
+        validate(raw, "x", "x.toml")
+    raw["stops"] = {"ke_threshold": 1e-12}
+    validate(raw, "x", "x.toml")                       # an absolute threshold needs none
 
 
 def test_stop_runs_in_chunks_to_its_planned_end():
@@ -69,5 +83,70 @@ def test_a_stop_that_never_comes_to_rest_fails_the_run(tmp_path):
     sc = _smoke({"ke_threshold": 1e-20, "chunk_d": 0.05}, short=True)
     with pytest.raises(RunError, match=r"scene smoke_rest: stop stop1 did not come to rest by its planned end "
                                        r".*stops.ke_threshold = 1e-20") as e:
+        ensure_run(sc, tmp_path, ranks=1, **QUIET)
+    assert not (e.value.run_dir / "DONE").exists()
+
+
+def _smoke_lid(stops: dict) -> dict:
+    """smoke_lid cut after stop1 with a 1 d prepare (real LIGGGHTS about 40 s): the lid comes down in compress,
+    holds P in prepare (the servo check's window is 1 d), then the stop."""
+    raw = tomllib.loads((SCENES_DIR / "smoke_lid.toml").read_text())
+    k = next(i for i, ph in enumerate(raw["phases"]) if ph["kind"] == "stop")
+    raw["phases"] = raw["phases"][:k + 1]
+    raw["phases"][k - 1]["travel_d"] = 1.0
+    raw["stops"] = stops
+    return validate(raw, "smoke_lid_rest", "smoke_lid.toml (cut, with [stops], in the test)")
+
+
+def test_the_skeleton_measure_is_a_thermo_column_and_the_reference_is_read_right_after_the_shear_run():
+    sc = _smoke_lid({"measure": "skeleton", "ke_fraction": 0.3})
+    p, lines = plan(sc), render(sc).splitlines()
+    assert p["stops"]["measure"] == "skeleton" and p["stops"]["columns"][-1] == "n_skeleton"
+    thermo = next(ln for ln in lines if ln.startswith("thermo_style"))
+    assert thermo.split()[-2:] == ["v_ke_grain", "c_n_skeleton"]
+    assert lines.index(thermo) > next(i for i, ln in enumerate(lines) if ln.startswith("variable        ke_grain"))
+    shear = next(ph for ph in p["phases"] if ph["kind"] == "shear")
+    last_run = max(i for i, ln in enumerate(lines) if ln.startswith("run ") and ln.split()[1] == str(shear["step_end"]))
+    # nothing between the shear phase's last run and the reference (write_restart would make the computes stale)
+    assert lines[last_run + 1].startswith("variable        ke_ref_stop1 equal ${ke_grain}")
+    assert lines[last_run + 2] == "variable        ke_lim_stop1 equal 0.3*${ke_ref_stop1}"
+    assert sum("${ke_grain} < ${ke_lim_stop1}" in ln for ln in lines) == len(range(0, 567, p["stops"]["chunk"]))
+    assert not any("run             0" in ln for ln in lines)
+
+
+def test_the_log_parser_reads_the_skeleton_columns_by_name():
+    """LIGGGHTS prints thermo names cut to 8 characters (c_n_skeleton -> n_skelet): the parser takes the exact
+    name first, then a cut one, never a shorter different column (KinEng is not ke_grain)."""
+    from dem_inputs.log import parse_log
+    text = ("PHASE_BEGIN stop1 kind=stop drive=0 steps=10 step_start=0 step_end=10\n"
+            "    Step    Atoms         KinEng       overlap_       ke_grain       n_skelet \n"
+            "       0     1185  1.0e-07  1.0e-5  1.05e-10  418\n      10     1185  2.0e-08  1.1e-5  6.1e-12  421\n"
+            "Loop time of 0.1 on 1 procs for 10 steps with 1185 atoms\n")
+    st = parse_log(text)
+    assert st.thermo_column("v_ke_grain") == [(0, 1.05e-10), (10, 6.1e-12)]
+    assert st.thermo_column("c_n_skeleton") == [(0, 418.0), (10, 421.0)]
+    assert st.thermo_column("c_overlap_max")[1] == (10, 1.1e-5) and st.thermo_column("ke") == []
+
+
+def test_a_skeleton_stop_at_rest_is_recorded_with_its_reference(tmp_path):
+    """Measured on the whole smoke_lid: the skeleton's KE fell to 0.13 of the shear phase's within 0.06 d of
+    stop1 and ended at 0.057 (the mobile mean at 0.11)."""
+    run = ensure_run(_smoke_lid({"measure": "skeleton", "ke_fraction": 0.3}), tmp_path, ranks=1, **QUIET)
+    meta = json.loads((run / "meta.json").read_text())
+    (s,) = meta["stops"]
+    ph = next(p for p in meta["phases"] if p["name"] == "stop1")
+    assert s["measure"] == "skeleton" and s["ref_step"] == ph["step_start"]
+    assert ph["step_start"] < s["rest_step"] <= s["end_step"] == ph["step_end"]
+    assert s["ke_limit"] == pytest.approx(0.3 * s["ke_ref"]) and s["ke_rest"] < s["ke_limit"] > s["ke_end"] > 0
+    assert 0 < s["n_end"] <= meta["grains"]["n_mobile"] and s["n_ref"] > 0
+    rows = [ln.split() for ln in (run / "stops.txt").read_text().splitlines()]
+    assert rows[0] == ["#", "phase", "event", "step", "ke_per_grain", "n_skeleton"]
+    assert [r[:2] for r in rows[1:]] == [["stop1", "ref"], ["stop1", "rest"], ["stop1", "end"]]
+
+
+def test_a_fraction_never_reached_fails_the_run(tmp_path):
+    sc = _smoke_lid({"measure": "skeleton", "ke_fraction": 1e-9})
+    with pytest.raises(RunError, match=r"scene smoke_lid_rest: stop stop1 did not come to rest by its planned end "
+                                       r".*stops.ke_fraction = 1e-09 x \S+ J at the end of the shear phase") as e:
         ensure_run(sc, tmp_path, ranks=1, **QUIET)
     assert not (e.value.run_dir / "DONE").exists()
