@@ -280,22 +280,30 @@ def _stops(doc: Doc, inputs: ReportInputs):
     rows = []
     for ra in _runs(inputs):
         c = ra.checks or {}
-        thr = c.get("stops_ke_threshold")
+        thr, frac = c.get("stops_ke_threshold"), c.get("stops_ke_fraction")
+        measured = thr is not None or frac is not None
+        limit = num(thr, ".2g") if thr is not None else (f"{frac:g} x reference" if frac is not None else "–")
         for s in c.get("stops") or []:
             rows.append([ra.meta["scene"]["name"], s["phase"], num(s.get("ke_dump"), ".2g"),
                          num(s.get("ke_over_shear"), ".2g"), num(s.get("ke_median_over_shear"), ".2g"),
-                         "not measured" if thr is None else num(s.get("ke_end"), ".2g"),
-                         "–" if thr is None else num(thr, ".2g"),
-                         "–" if s.get("rest_step") is None else str(s["rest_step"])])
+                         num(s.get("ke_end"), ".2g") if measured else "not measured", limit,
+                         "–" if s.get("rest_step") is None else str(s["rest_step"]),
+                         num(s.get("ke_skeleton_over_shear"), ".2g"),
+                         num(s.get("ke_ref"), ".2g") if s.get("ke_ref") is not None else "–",
+                         num(s.get("ke_end_over_ref"), ".2g") if s.get("ke_ref") is not None else "–",
+                         (c.get("stops_measure") or "mobile") if measured else "–"])
     if rows:
-        doc.p("Kinetic energy at the end of each stop (J per mobile grain): from the last particle frame of the stop "
-              "(1/2 m v^2), its mean and its median over the grains against the mean of the shear phase's last "
-              "frame before the stop (the median is the force skeleton's: without gravity a rattler keeps its "
-              "speed between rare collisions and carries most of the mean), and from LIGGGHTS at the planned end "
-              "where the scene sets [stops] ke_threshold ('not measured' where it does not: such a stop ends by "
-              "the clock).")
+        doc.p("Kinetic energy at the end of each stop (J per grain): from the last particle frame of the stop "
+              "(1/2 m v^2), its mean and its median over the mobile grains against the mean of the shear phase's "
+              "last frame before the stop, and the skeleton's mean (mobile grains with >= 2 grain contacts) against "
+              "the shear frame's skeleton mean (without gravity a rattler keeps its speed between rare collisions "
+              "and carries most of the mean); and from LIGGGHTS at the planned end where the scene sets [stops] "
+              "('not measured' where it does not: such a stop ends by the clock), in the scene's measure (mobile: "
+              "the mean over the mobile grains; skeleton: over those with >= 2 grain contacts), with the same "
+              "measure at the shear phase's end as the reference of a ke_fraction limit.")
         doc.table(["run", "stop", "KE, last dump frame", "mean / shear", "median / shear", "KE at the end (LIGGGHTS)",
-                   "threshold", "at rest from step"], rows)
+                   "limit", "at rest from step", "skeleton / shear skeleton", "reference (shear end, LIGGGHTS)",
+                   "end / reference", "measure"], rows)
 
 
 def _lid(doc: Doc, inputs: ReportInputs, out_dir=None):
