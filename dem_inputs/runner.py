@@ -364,7 +364,8 @@ def _finish(run_dir: Path, meta: dict, p: dict, st: LogState, phase_t: dict, wal
     # analysis stage (compare.checks) that writes analysis/checks.json.
     meta["checks"] = {"timestep_warnings": len(log.timestep_warnings), "warnings": len(log.warnings)}
     if p.get("stops"):
-        meta["stops"] = read_stops(run_dir / STOPS_FILE, p["stops"])   # the deck quit with an ERROR if a stop was not at rest
+        # the deck quit with an ERROR if a stop was not at rest; each row with its measure and limit
+        meta["stops"] = read_stops(run_dir / STOPS_FILE, p["stops"])
     if p.get("lid"):
         # A servo that did not hold the pressure: the run is marked failed (no DONE), not analysed.
         meta["servo"] = servo_check(read_lid(run_dir / LID_FILE), p["phases"], p["lid"], p["steps_per_d"])
