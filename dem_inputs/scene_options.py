@@ -83,7 +83,7 @@ OPTIONAL_KEYS: dict[str, dict[str, tuple]] = {
         # What is at rest (dem_inputs.stops): "mobile", the mean over the mobile grains (the deck of before the
         # key), or "skeleton", the mean over the mobile grains with >= 2 grain contacts (rattlers left out).
         "measure": ((str,), "mobile", lambda v: v in MEASURES, f"must be one of {MEASURES}"),
-        # At rest below this fraction of the same measure at the end of the shear phase just before the stop.
+        # At rest below this fraction of the same measure at the end of the last shear phase before the stop.
         "ke_fraction": ((float, int), 0.0, lambda v: 0 < v < 1, "must be in (0, 1) (of the shear phase's energy)"),
     },
 }
