@@ -38,7 +38,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from . import frames, lid
+from . import frames, lid, stops
 from .deck import RESTART_DIR, restart_file
 from .deck_sections import lid_phase_index
 from .lid import read_lid
@@ -218,6 +218,8 @@ def prepare(run_dir: Path, p: dict, step: int) -> dict:
     for kind in ("torque", "lid"):           # fix print tables: rows up to the restart step
         if kind in p["dumps"] and (f := run_dir / p["dumps"][kind]["files"][0]).exists():
             kept[kind] = cut_torque(f, step)
+    if p.get("stops") and (f := run_dir / stops.STOPS_FILE).exists():
+        kept["stops"] = stops.cut_stops(f, step)
     if "vtk" in p["dumps"]:
         again = rewritten_at(p, step, "vtk")
         for f in run_dir.glob(p["dumps"]["vtk"]["files"][0]):
@@ -247,11 +249,25 @@ def lid_z_at(path: Path, step: int) -> float:
     return z
 
 
-def resume_deck(deck: str, p: dict, step: int, lid_z: float | None = None) -> str:
+def stop_reference(p: dict, step: int) -> str | None:
+    """The stop whose ``ke_fraction`` reference a deck resumed at ``step`` needs from stops.txt: the resumed phase
+    is that stop (its reference was read at the end of the shear phase before, which the resumed deck skips)."""
+    ph = p["phases"][phase_of(p, step)]
+    return ph["name"] if (p.get("stops") or {}).get("ke_fraction") and ph["kind"] == "stop" else None
+
+
+def resume_deck(deck: str, p: dict, step: int, lid_z: float | None = None,
+                stop_refs: dict[str, float] | None = None) -> str:
     """The run's deck (``deck.render``) turned into one that continues from restart ``step`` (pure).
-    With the lid on at ``step`` (:func:`lid_engaged`) it is declared again at ``lid_z`` (:func:`lid_z_at`)."""
+    With the lid on at ``step`` (:func:`lid_engaged`) it is declared again at ``lid_z`` (:func:`lid_z_at`);
+    resumed in a stop with a ``ke_fraction`` rest test (:func:`stop_reference`), its reference comes from
+    ``stop_refs`` (stops.txt's ``ref`` row, :func:`dem_inputs.stops.read_stops`)."""
     if lid_engaged(p, step) and lid_z is None:
         raise ResumeError(f"the servo lid is on at the restart step {step}: give its height there (lid_z)")
+    need = stop_reference(p, step)
+    if need and need not in (stop_refs or {}):
+        raise ResumeError(f"{stops.STOPS_FILE} has no 'ref' row for stop {need}: its rest test's reference (the "
+                          "kinetic energy at the end of the shear phase before it) is unknown")
     i = phase_of(p, step)
     ph = p["phases"][i]
     fd = first_dumped(p)
@@ -285,7 +301,9 @@ def resume_deck(deck: str, p: dict, step: int, lid_z: float | None = None) -> st
     # Protocol: the drive at rest and the periodic restarts, then the resumed phase and the ones after it.
     phase1 = next(k for k in range(proto, len(lines)) if lines[k].startswith("# Phase 1/"))
     out.extend(_rename_drive(ln) for ln in lines[proto:phase1]
-               if ln.startswith(("#-", "# Protocol", "restart ", "fix             drive ")))
+               if ln.startswith(("#-", "# Protocol", "restart ", "fix             drive ", "variable ")))
+    if need:   # the reference as a number: the shear phase that measured it is not run again
+        out += stops.reference_restore_lines(p, need, stop_refs[need])
     skip: set[int] = set()
     if lid_engaged(p, step):
         out += lid.resume_lines(p, lid_z)

@@ -44,7 +44,7 @@ from .processes import stop as _stop
 from .processes import stop_live as _stop_live
 from .deck import plan as make_plan
 from .deck import render
-from .resume import ResumeError, lid_engaged, lid_z_at, merge_parts, resume_deck
+from .resume import ResumeError, lid_engaged, lid_z_at, merge_parts, resume_deck, stop_reference
 from .resume import last_complete as last_complete_restart
 from .resume import prepare as prepare_resume
 from .resume import prune as prune_restarts
@@ -315,7 +315,16 @@ def _resume(sc, run_dir: Path, h: str, p: dict, deck: str, exe: str, launcher: s
     except (ResumeError, OSError) as e:
         say(f"[{sc['name']}] cannot resume {run_dir}: {e}")
         return None
-    (run_dir / RESUME_DECK_NAME).write_text(resume_deck(deck, p, step, z))
+    refs = None
+    if stop_reference(p, step):
+        rows = read_stops(run_dir / STOPS_FILE) if (run_dir / STOPS_FILE).exists() else []
+        refs = {r["phase"]: r["ke_ref"] for r in rows if "ke_ref" in r}
+    try:
+        text = resume_deck(deck, p, step, z, refs)
+    except ResumeError as e:
+        say(f"[{sc['name']}] cannot resume {run_dir}: {e}")
+        return None
+    (run_dir / RESUME_DECK_NAME).write_text(text)
     command = _command(launcher, ranks, exe, RESUME_DECK_NAME, "-log", "none")
     meta.setdefault("resumed", []).append({"from_step": step, "last_logged_step": old.last_step,
                                            "command": command, "kept": kept})

@@ -26,8 +26,8 @@ The measure (``stops.measure``):
 The limit: ``ke_threshold`` (J per grain), or ``ke_fraction`` of the same measure at the end of the last shear
 phase before the stop: read right after that phase's last ``run`` (before write_restart or velocity, which
 initialise the system and so mark every compute not current) with immediate ``${ke_grain}`` into the constant
-``ke_ref_<stop>``, and written to stops.txt as the stop's ``ref`` row. A deck resumed from a restart between that
-shear phase's end and the stop does not have it (LIGGGHTS stops on the unknown variable).
+``ke_ref_<stop>``, and written to stops.txt as the stop's ``ref`` row. A deck resumed from the restart between that
+shear phase's end and the stop declares it again from that row (:func:`reference_restore_lines`).
 
 ``stops.txt`` (docs/contracts.md): per stop a ``ref`` row (with ke_fraction), a ``rest`` row (the rest step and
 its kinetic energy) and an ``end`` row (the planned end and the kinetic energy there); with the skeleton measure a
@@ -112,6 +112,23 @@ def reference_lines(p: dict, k: int) -> list[str]:
                     f"variable        ke_lim_{name} equal {frac}*${{ke_ref_{name}}}",
                     f"print           \"{name} ref ${{stp}} ${{ke_ref_{name}}}{extra}\" append {STOPS_FILE} screen no"]
     return out
+
+
+def reference_restore_lines(p: dict, name: str, ke_ref: float) -> list[str]:
+    """A deck resumed at the start of stop ``name`` (dem_inputs.resume): its reference and limit as the shear
+    phase before it set them, from stops.txt's ``ref`` row (no row is written again)."""
+    return [f"variable        ke_ref_{name} equal {ke_ref:.17g}   # stops.txt's ref row (resumed after the shear)",
+            f"variable        ke_lim_{name} equal {p['stops']['ke_fraction']:.10g}*${{ke_ref_{name}}}"]
+
+
+def cut_stops(path, step: int) -> int:
+    """stops.txt cut back to restart ``step`` for a resume: the rows after it go (the resumed run writes them
+    again); the header and the rows at or before it stay. Returns the rows kept."""
+    lines = open(path).read().splitlines(keepends=True)
+    keep = [ln for ln in lines if ln.startswith("#") or len(ln.split()) < 3 or int(ln.split()[2]) <= step]
+    with open(path, "w") as fh:
+        fh.writelines(keep)
+    return sum(1 for ln in keep if not ln.startswith("#"))
 
 
 def _limit(p: dict, name: str) -> tuple[str, str, str]:

@@ -128,7 +128,7 @@ def test_the_log_parser_reads_the_skeleton_columns_by_name():
     assert st.thermo_column("c_overlap_max")[1] == (10, 1.1e-5) and st.thermo_column("ke") == []
 
 
-def test_a_skeleton_stop_at_rest_is_recorded_with_its_reference(tmp_path):
+def test_a_skeleton_stop_at_rest_is_recorded_with_its_reference_and_resumes_with_it(tmp_path):
     """Measured on the whole smoke_lid: the skeleton's KE fell to 0.13 of the shear phase's within 0.06 d of
     stop1 and ended at 0.057 (the mobile mean at 0.11)."""
     run = ensure_run(_smoke_lid({"measure": "skeleton", "ke_fraction": 0.3}), tmp_path, ranks=1, **QUIET)
@@ -142,6 +142,27 @@ def test_a_skeleton_stop_at_rest_is_recorded_with_its_reference(tmp_path):
     rows = [ln.split() for ln in (run / "stops.txt").read_text().splitlines()]
     assert rows[0] == ["#", "phase", "event", "step", "ke_per_grain", "n_skeleton"]
     assert [r[:2] for r in rows[1:]] == [["stop1", "ref"], ["stop1", "rest"], ["stop1", "end"]]
+    # Killed in the stop: the resume starts from the restart at the shear phase's end, where the deck read the
+    # reference; the resumed deck takes it from stops.txt's ref row (the shear phase is not run again). With the
+    # lid declared anew the resumed trajectory is not bit-identical (measured: 7e-5 relative in the rest row's KE,
+    # the same rest step), so the rows match in events and steps and their energies closely.
+    from dem_inputs.resume import restart_steps
+    from dem_inputs.deck import restart_file
+    (run / "DONE").unlink()
+    meta["status"] = "running"                                  # as a killed run leaves it
+    (run / "meta.json").write_text(json.dumps(meta))
+    for st in restart_steps(run):
+        if st > ph["step_start"]:
+            for f in (run / restart_file(st), run / (restart_file(st) + ".done")):
+                f.unlink()
+    again = ensure_run(_smoke_lid({"measure": "skeleton", "ke_fraction": 0.3}), tmp_path, ranks=1, **QUIET)
+    assert again == run and (run / "DONE").exists()
+    resumed = (run / "in.resume").read_text()
+    assert f"variable        ke_ref_stop1 equal {float(rows[1][3]):.17g}"[:40] in resumed
+    assert json.loads((run / "meta.json").read_text())["resumed"][-1]["from_step"] == ph["step_start"]
+    rows2 = [ln.split() for ln in (run / "stops.txt").read_text().splitlines()]
+    assert rows2[:2] == rows[:2] and [r[:3] for r in rows2] == [r[:3] for r in rows]
+    assert [float(r[3]) for r in rows2[2:]] == pytest.approx([float(r[3]) for r in rows[2:]], rel=0.02)
 
 
 def test_a_fraction_never_reached_fails_the_run(tmp_path):
@@ -150,3 +171,39 @@ def test_a_fraction_never_reached_fails_the_run(tmp_path):
                                        r".*stops.ke_fraction = 1e-09 x \S+ J at the end of the shear phase") as e:
         ensure_run(sc, tmp_path, ranks=1, **QUIET)
     assert not (e.value.run_dir / "DONE").exists()
+
+
+def test_a_deck_resumed_at_a_stop_takes_its_reference_from_stops_txt(tmp_path):
+    from dem_inputs.resume import ResumeError, resume_deck, stop_reference
+    from dem_inputs.stops import cut_stops
+    sc = _smoke_lid({"measure": "skeleton", "ke_fraction": 0.3})
+    p, deck = plan(sc), render(sc)
+    stop = next(ph for ph in p["phases"] if ph["kind"] == "stop")
+    shear = next(ph for ph in p["phases"] if ph["kind"] == "shear")
+    assert stop_reference(p, stop["step_start"]) == "stop1" and stop_reference(p, shear["step_start"]) is None
+    text = resume_deck(deck, p, stop["step_start"], lid_z=0.01, stop_refs={"stop1": 1.25e-11})
+    lines = text.splitlines()
+    ref = lines.index("variable        ke_ref_stop1 equal 1.25e-11   # stops.txt's ref row (resumed after the shear)")
+    assert lines[ref + 1] == "variable        ke_lim_stop1 equal 0.3*${ke_ref_stop1}"
+    assert ref < next(i for i, ln in enumerate(lines) if ln.startswith("# Phase 5/"))
+    assert "stop1 ref" not in text                               # the ref row is not written a second time
+    # resumed inside the shear phase, the deck reads the reference itself as the uninterrupted run does
+    mid = resume_deck(deck, p, shear["step_start"] + 10 * p["restart_every"] // 10, lid_z=0.01)
+    assert "variable        ke_ref_stop1 equal ${ke_grain}" in mid
+    with pytest.raises(ResumeError, match="stops.txt has no 'ref' row for stop stop1"):
+        resume_deck(deck, p, stop["step_start"], lid_z=0.01, stop_refs={})
+    f = tmp_path / "stops.txt"
+    f.write_text("# phase event step ke_per_grain n_skeleton\nstop1 ref 100 1e-11 400\nstop1 rest 120 1e-12 401\n"
+                 "stop1 end 150 9e-13 402\n")
+    assert cut_stops(f, 100) == 1 and f.read_text().splitlines()[1:] == ["stop1 ref 100 1e-11 400"]
+
+
+def test_a_mobile_measure_keeps_its_variable_in_a_resumed_deck():
+    """The mobile measure's ke_grain is declared in the Protocol section: a resumed deck keeps it."""
+    from dem_inputs.resume import resume_deck
+    sc = _smoke({"ke_threshold": 3e-11})
+    p, deck = plan(sc), render(sc)
+    stop = next(ph for ph in p["phases"] if ph["kind"] == "stop")
+    text = resume_deck(deck, p, stop["step_start"])
+    assert "variable        ke_grain equal ke(mobile)/count(mobile)" in text
+    assert "file stops.txt" not in text                          # the header is not written again (no truncation)
