@@ -52,6 +52,7 @@ def short_scene(name: str, outputs: bool, ranks: int, rep: int = 0, replica: int
     lid = raw.get("confinement", {}).get("mode") == "lid"
     if lid:   # a lid cell: its lid phase (a settle) after the settle, so that the timed shear runs under the lid
         short.insert(2, (raw["confinement"]["lid_phase"], "settle", 0, LID_SETTLE_D))
+    raw.pop("stops", None)    # the shortened protocol has no stop to test at rest
     raw["phases"] = []
     for n, kind, drive, travel in short:
         ph = {"name": n, "kind": kind, "drive": drive, "travel_d": travel}

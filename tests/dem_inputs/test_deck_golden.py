@@ -32,7 +32,7 @@ FROZEN_NOW = {
     "bottom_1mm": ("0baf4903c8fce31f", "c5120d489b46d503"),
     "bottom_2mm": ("7d7dc7596e1d5edd", "83a1480b95996908"),
     # the servo-lid default: the ladder's lid_k1e3 with rest-tested stops, no pos, timestep limits
-    "default_1mm": ("97776ab42dd5cb8b", "c7b3d4a609b35324"),
+    "default_1mm": ("350aa5354beaa665", "d59d084dfc895a00"),
     # the kappa-390 rung of the stiffness ladder; changed on purpose: side walls through the glued centres (a
     # grain had got past the lid), the escape check, restarts with the lid on and the wall forces
     "default_1mm_lid": ("bc4205916c9e2689", "155ad6a872079b27"),
@@ -44,7 +44,7 @@ FROZEN_NOW = {
     "smoke": ("5e910fd6178767c0", "2e415ba1f5f53c0e"),
 }
 FROZEN_REPLICA_2_OF_3 = {"smoke": "0bd5ecf6b45073ec", "gravity_1mm": "8394fdbac37d81d4",
-                         "default_1mm": "e78f489f321acfc0", "default_1mm_lid": "9cddf8cb39476f16"}
+                         "default_1mm": "764a5b51d9ca839a", "default_1mm_lid": "9cddf8cb39476f16"}
 
 
 def _sha(text: str) -> str:

@@ -59,6 +59,7 @@ def test_default_cell_is_the_ladders_kappa_1e3_rung_with_lighter_outputs_and_che
     assert {k: v for k, v in a["outputs"].items() if k != "contacts_pos"} == \
         {k: v for k, v in b["outputs"].items() if k != "contacts_pos"}
     assert a["outputs"]["contacts_pos"] is False and a.get("timestep_check") is not None
+    assert a["stops"]["measure"] == "skeleton" and a["stops"]["ke_fraction"] == 0.1 and not b.get("stops")
     assert "convergence_of" not in a["scene"] or not a["scene"]["convergence_of"]
     g = a["grains"]
     kappa = (g["youngs_modulus"] / ((1 - g["poisson"] ** 2) * a["confinement"]["pressure"])) ** (2 / 3)

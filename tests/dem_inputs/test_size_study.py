@@ -69,7 +69,7 @@ def test_the_2mm_cell_is_the_default_scaled(plans):
     assert [ph["steps"] for ph in pc["phases"]] == [ph["steps"] for ph in pa["phases"]]
     assert pc["lid"]["target_force"] == pytest.approx(4 * pa["lid"]["target_force"])   # P A, A ~ s^2
     # the rest of the scene is default_1mm's (grains, walls, outputs, protocol)
-    for sec in ("walls", "outputs", "phases", "seeds", "timestep_check"):
+    for sec in ("walls", "outputs", "phases", "seeds", "timestep_check", "stops"):
         assert c.get(sec) == a.get(sec), sec
     assert {k: v for k, v in c["grains"].items() if k != "d_mean"} == \
         {k: v for k, v in a["grains"].items() if k != "d_mean"}
