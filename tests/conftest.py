@@ -35,6 +35,8 @@ LONGEST_FIRST = (
     "tests/stz/test_integrator.py::test_cached_kernels_work_in_a_fresh_process",
     "tests/dem_inputs/test_lid_resume.py",
     "tests/dem_inputs/test_resume.py",
+    "tests/dem_inputs/test_stops.py::test_a_skeleton_stop_at_rest_is_recorded_with_its_reference_and_resumes",
+    "tests/compare/test_lid_cell_smoke.py",
     "tests/compare/test_pipeline_smoke.py::test_identical_replicas",
     "tests/dem_inputs/test_dem_cli.py",
     "tests/compare/test_fit_cli.py",
