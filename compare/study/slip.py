@@ -33,14 +33,11 @@ KEYS = ("lam", "gamma", "zeta", "mu_over_sf")
 
 
 def ring_rates(ra, bmap: BoundaryMap) -> dict:
-    """Ring 1's rotation per wall rotation: over the steady phase before the reversal, over the reversal."""
-    proto = ra.proto
-    i_b = proto.phases.index(proto.phase_before)
-    x0b = proto.theta_acc_start[i_b]
-    rev = proto.phases[proto.i_rev]
-    x1r = proto.t_rev + abs(rev["theta_end"] - rev["theta_start"])
-    x1b = x0b + abs(proto.phase_before["theta_end"] - proto.phase_before["theta_start"])
-    return {"f_before": bmap.rate(x0b, x1b), "f_reversal": bmap.rate(proto.t_rev, min(x1r, bmap.x_end))}
+    """Ring 1's rotation per wall rotation: over the steady phase before the reversal, over the reversal (from
+    its start to its end or the last frame)."""
+    before, rev = ra.proto.phase_before, ra.proto.phases[ra.proto.i_rev]
+    return {"f_before": bmap.rate(before["step_start"], before["step_end"]),
+            "f_reversal": bmap.rate(rev["step_start"], min(rev["step_end"], bmap.c_end))}
 
 
 def ring_starts(ra, data, f_rev: float, cache_dir: Path | None = None) -> list[dict]:
