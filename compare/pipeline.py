@@ -40,7 +40,8 @@ from compare.study.sensitivity import sensitivity_table
 from dem_inputs.meta import atomic_write_text
 
 N_BOOT = 2000        # the report's bootstrap draws (skills, m verdict); `compare pipeline --n-boot`
-SLIP_N_BOOT = 500    # at most this many for the slip variant's m verdict
+SLIP_N_BOOT = N_BOOT  # the slip variant's m verdict draws as many as the main one (500 -> 2000 costs 26 s more
+# on the 4 g gravity cell's 3 replicas: 8.1 -> 34.6 s, all of it the draws, which refit only eps_c and lambda_fab)
 CHECKS_VERSION = 10  # bump when compare.runs.checks / compare.stats.stationarity change what they compute
 # (7: torque_steady_last_quarter; the steady profile and pressures from the tables; 9: wall terms in the end
 # depth slices)
@@ -158,8 +159,8 @@ def analyse_group(g: replicas.Group, cache_dir: Path, timer: Timer, fit_options:
                   n_boot: int = N_BOOT) -> replicas.Group:
     """Across the replicas of one scene: numbers with intervals, the joint fit, skill against the nulls, the
     stress-law fits and STZ against NGF; a new Group (the one given is not changed). n_boot: the bootstrap
-    draws of the skills and the m verdict; the slip variant and the sensitivity rows take at most their own
-    fewer (SLIP_N_BOOT, sensitivity.N_BOOT)."""
+    draws of the skills, the m verdict and the slip variant's m verdict (SLIP_N_BOOT = N_BOOT); the sensitivity
+    rows take at most their own fewer (sensitivity.N_BOOT)."""
     g = replicas.summarize(g)
     joint = None
     if g.n >= 2:

@@ -66,7 +66,7 @@ def _row(ra, fit_b, rates: dict) -> dict:
     return row
 
 
-def slip_variant(g: Group, cache_dir: Path, fit_options: dict, n_boot: int = 500) -> dict | None:
+def slip_variant(g: Group, cache_dir: Path, fit_options: dict, n_boot: int = 2000) -> dict | None:
     """Slip: each replica refitted with the model's domain from ring 1, driven by ring 1's measured rotation
     (``ring_drive``), and the m verdict redone with those fits when every replica's succeeds. Per replica: the
     parameters with and without slip with standard errors (or why the fit failed); None without an m verdict."""
