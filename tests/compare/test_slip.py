@@ -98,3 +98,18 @@ def test_a_replica_without_ring_data_is_reported_and_leaves_no_slip_verdict(tmp_
     assert out["rows"] is None and out["method"] == "ring-1 drive"
     assert "no displacement or ring table" in out["replicas"][0]["error"] and out["replicas"][0]["lam_no_slip"] == 0.05
     assert slip_variant(SimpleNamespace(mverdict=None), tmp_path, {}) is None
+
+
+def test_ring_rates_are_ring_1s_rotation_per_wall_rotation_over_the_phase_before_and_the_reversal():
+    from types import SimpleNamespace
+
+    from compare.models.ring_drive import boundary_map
+    from compare.study.slip import ring_rates
+    # prepare 0.5 rad, stop, restart 0.1, stop, reverse 0.2 (1e-4 rad per step); ring 1 at 0.6 then 0.5 of the wall
+    segments, clocks = [-0.5, "stop", -0.1, "stop", 0.2], [0, 5000, 5500, 6500, 7000, 9000]
+    phases = [{"kind": "stop" if s == "stop" else "shear", "step_start": a, "step_end": b}
+              for s, a, b in zip(segments, clocks[:-1], clocks[1:])]
+    frames = np.arange(7000, 9001, 100)
+    bm = boundary_map(segments, clocks, [0.6, 0.6], frames, 0.5 * (frames - 7000) * 1e-4)
+    ra = SimpleNamespace(proto=SimpleNamespace(phases=phases, phase_before=phases[2], i_rev=4))
+    assert ring_rates(ra, bm) == pytest.approx({"f_before": 0.6, "f_reversal": 0.5})
