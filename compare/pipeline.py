@@ -42,9 +42,9 @@ from dem_inputs.meta import atomic_write_text
 N_BOOT = 2000        # the report's bootstrap draws (skills, m verdict); `compare pipeline --n-boot`
 SLIP_N_BOOT = N_BOOT  # the slip variant's m verdict draws as many as the main one (500 -> 2000 costs 26 s more
 # on the 4 g gravity cell's 3 replicas: 8.1 -> 34.6 s, all of it the draws, which refit only eps_c and lambda_fab)
-CHECKS_VERSION = 10  # bump when compare.runs.checks / compare.stats.stationarity change what they compute
+CHECKS_VERSION = 11  # bump when compare.runs.checks / compare.stats.stationarity change what they compute
 # (7: torque_steady_last_quarter; the steady profile and pressures from the tables; 9: wall terms in the end
-# depth slices)
+# depth slices; 11: the stops' skeleton KE and their rest test's reference)
 
 
 class Timer:
