@@ -32,6 +32,8 @@ COARSEN_BELOW = 0.25  # a solve whose estimates add up to less than this share o
 COARSEN_TOTAL = 0.6   # ... to the coarsest plan whose estimates add up to at most this share
 LOOSEN = 3.0          # a solve whose time tolerance is at its cap with a time error below LOOSEN_BELOW rtol is
 LOOSEN_BELOW = 0.15   # solved again at LOOSEN times the tolerance (see solve_auto)
+SPLIT_BELOW = 0.4     # a plan of split steps whose estimates add up to less than this share of rtol tries coarser
+                      # rungs on its own (tight) step sequence (``_coarsen_split``), kept within COARSEN_TOTAL
 
 
 N_BASE = 8             # the rungs refine the panels of the Simpson grid of this many intervals
@@ -93,6 +95,9 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
        coarsest within COARSEN_TOTAL rtol, and one whose time tolerance is at its cap with a small time error
        is solved again at LOOSEN times it, kept if the measured difference leaves the total within
        COARSEN_TOTAL (zeta = 1e4, the r^-6 table: 0.05-0.10 rtol before, 0.13-0.52 now; docs/solver.md).
+    5. With split steps (gamma = 1e6) an uncorrected plan whose estimates add up to less than SPLIT_BELOW rtol
+       tries coarser rungs on its own step sequence at the final tolerance (``_coarsen_split``; k = 3 at
+       gamma = 1e6: 0.03 -> 0.27 rtol on half the nodes).
     """
     itol_n = _s._ITOL * rtol
     r_f, width = _zones(p, cell)
@@ -115,9 +120,13 @@ def solve_auto(p, cell, m0, seg, tau, radii, rtol, max_steps, max_intervals, war
         coarse = _coarsen(on, lad, itol_ladder, COARSEN_TOTAL * rtol - err_time, max_steps)
         if coarse is not None:
             plan, e_star = coarse
-    sol = on(plan[0], itol)
+    split = lad is not None and lad["split"]
+    sol = on(plan[0], itol, record=max_steps if split else 0)
     if plan[1] is not None:
         _correct(sol, plan[1], plan[2])
+    elif met and split and e_star + err_time < SPLIT_BELOW * rtol:
+        sol, rung, e_star = _coarsen_split(on, lad, plan[0], sol, itol, e_star, COARSEN_TOTAL * rtol - err_time)
+        plan = (rung, None, None)
     if met and err_time < LOOSEN_BELOW * rtol and itol >= ITOL_CAP * itol_n * (1.0 - 1e-12):
         # the time tolerance is at its cap and the time error still small (zeta = 1e4, the r^-6 table): the
         # same plan at LOOSEN times the tolerance, kept if its measured difference d from this solve (on
@@ -228,6 +237,32 @@ def _coarsen(on, lad, itol_ladder, budget, max_steps):
         if e_i <= budget:
             return (r_i, lv, lv_i), e_i
     return (rung, None, None), e_c
+
+
+def _coarsen_split(on, lad, rung, sol, itol, e_sol, budget):
+    """(solution, its rung, its estimated spatial error): the coarsest of at most two coarser rungs whose
+    error e_sol + d stays within ``budget``, d measured against ``sol`` (rung ``rung``, error e_sol) on sol's
+    own step sequence at the final tolerance itol; or sol itself.
+
+    With split steps (a node's fast mode, gamma = 1e6) the ladder's differences at its loose tolerance carry
+    the grid dependence of a time error of up to 100 rtol (k = 3: rungs (8, 7) ... (32, 7) at 97.8-98.0 rtol),
+    so its estimates of the coarser rungs are too large and the plan lands 10-30x below rtol (k = 3: rung
+    (16, 7), 0.03 rtol).  At the final tolerance the time error is a few per cent of rtol and nearly the same
+    on both grids, so d is their spatial difference and e_sol + d bounds the coarser rung's error (triangle
+    inequality).  The ladder's rung below ``rung`` first, then (if that is beyond budget) the rung of 3/4
+    of its panels: one extra solve when the first is taken."""
+    if rung[1] != Q_LADDER:
+        return sol, rung, e_sol
+    below = [r for r in lad["rungs"] if r[1] == Q_LADDER and r[0] < rung[0]]
+    cands = below[-1:]
+    if rung[0] % 4 == 0 and (not below or 3 * rung[0] // 4 > below[-1][0]):
+        cands.append((3 * rung[0] // 4, Q_LADDER))
+    for c in cands:
+        s = on(c, itol, replay=sol.steps)
+        e = e_sol + _s.difference(s, sol)
+        if e <= budget:
+            return s, c, e
+    return sol, rung, e_sol
 
 
 def _correct(sol, fine, coarse):

@@ -3,7 +3,8 @@ a converged reference, on every stress law and the extreme cases, with an achiev
 (it does not buy much more accuracy than asked), and reports estimates that hold (the true error at most 3x
 them; docs/solver.md has the table).
 
-Reference: the same equations at rtol 1e-9 on a far finer grid (``reference``)."""
+Reference: the same equations at rtol 1e-9 (1e-11 at gamma = 1e6) on a far finer grid (``reference``).
+"""
 import numpy as np
 import pytest
 
@@ -31,22 +32,28 @@ CASES = ([(law, "paper, one segment", {}, -1.0, [1.0]) for law in LAWS]
             for k, v in (("zeta", 1e4), ("gamma", 1e6), ("lam", 0.5), ("mu_over_sf", 1e4), ("zeta", 1.0))])
 
 
-def reference(p, m0, segments, n_auto=None):
-    """Gauss-Lobatto panels of 8 nodes, 8x the automatic grid's base panels (~400 nodes), rtol 1e-9.  It agrees
-    with composite Simpson on 2048 intervals to 1e-10 where that is converged (the paper case with a
-    reversal, k = 3 at zeta = 1e4); Simpson 2048 itself is 5e-7 off for the r^-6 table at mu/s_f = 1e4
-    (1024 vs 2048), too coarse to check 1e-6 there.  (n_auto: unused, kept for callers.)"""
+def reference_setting(p):
+    """(refine, rtol) of the reference: Gauss-Lobatto panels of 8 nodes, ``refine`` x the automatic grid's base
+    panels, at rtol.  Refine 8 at rtol 1e-9 (~400 nodes) agrees with refine 16 to 0.005 rtol and with rtol
+    1e-11 to 0.008 rtol on 43 of the 48 cases; on the other five it was off by 0.08-0.58 rtol
+    (docs/solver.md): at gamma = 1e6 (a fast m mode: its time error at 1e-9 is up to 0.36 rtol, and the
+    grid converges slowly) refine 32 at rtol 1e-11 (against refine 64: 0.0005-0.07 rtol), and for the r^-6
+    table at zeta = 1 refine 16 (against 32: 0.003 rtol)."""
+    if p.gamma >= 1e6:
+        return 32, 1e-11
+    if p.stress_law == "table" and p.zeta <= 1.0:
+        return 16, 1e-9
+    return 8, 1e-9
+
+
+def reference(p, m0, segments):
+    """The converged reference of a case (``reference_setting``); it agrees with composite Simpson on 2048
+    intervals to 1e-10 where that is converged (the paper case with a reversal, k = 3 at zeta = 1e4);
+    Simpson 2048 itself is 5e-7 off for the r^-6 table at mu/s_f = 1e4 (1024 vs 2048)."""
     r_f, width = autogrid._zones(p, CELL)
-    return stz.solve(p, CELL, m0, segments, TAU, RADII, rtol=1e-9,
-                     grid=GridSpec(autogrid.N_BASE, r_f, width, order=8, refine=8))
-
-
-# The 1 of 48 cases where the default call is more than 10x more accurate than asked (0.06 rtol), and why
-# (docs/solver.md): steps were split (gamma = 1e6) and the time tolerance is below its cap, so only the space
-# side can be coarsened; the coarser plan (433 nodes instead of 577) has the larger space error, as estimated,
-# but its time error cancels more of it (0.14 rtol before, 0.06 after).  The seven former exceptions (zeta =
-# 1e4, the r^-6 table) now land in [0.13, 0.52] through autogrid._coarsen and the LOOSEN re-solve.
-OVER_ACCURATE = {("table r^-6", "gamma=1e+06")}
+    refine, rtol = reference_setting(p)
+    return stz.solve(p, CELL, m0, segments, TAU, RADII, rtol=rtol,
+                     grid=GridSpec(autogrid.N_BASE, r_f, width, order=8, refine=refine))
 
 
 @pytest.mark.parametrize("law,name,kw,m0,segments", CASES, ids=[f"{c[0]}: {c[1]}" for c in CASES])
@@ -56,9 +63,8 @@ def test_default_settings_meet_rtol(law, name, kw, m0, segments):
     err = stz.difference(sol, reference(p, m0, segments))
     assert sol.info["rtol_met"], sol.info
     assert err <= 1e-6, (err, sol.info)
-    # ... without buying much more accuracy than asked (issue 20: within [0.1, 1] x rtol; the named
-    # exceptions within [0.03, 1])
-    assert err >= (0.03e-6 if (law, name) in OVER_ACCURATE else 0.1e-6), (err, sol.info)
+    # ... without buying much more accuracy than asked (issue 20: within [0.1, 1] x rtol, every case)
+    assert err >= 0.1e-6, (err, sol.info)
     # the estimate is of the right size: the true error is not far above it (3x: the time estimate comes
     # from a coarse probe grid, whose time error is up to 3x below the chosen grid's; measured at most 1.93x)
     assert err <= 3.0 * (sol.info["err_space"] + sol.info["err_time"]) + 1e-9
