@@ -3,7 +3,9 @@ import numpy as np
 import pytest
 
 import stz
+from stz import autogrid
 from stz.grid import make_grid
+from stz.solver import GridSpec
 from stz.steady import wall_stiffness
 from stz_oracle import Oracle, shape_function
 
@@ -65,7 +67,12 @@ def test_m0_just_below_one_still_yields():
     p = stz.Params(**BASE)
     tau = np.linspace(0, 1, 11)
     a = stz.solve(p, CELL, 1 - 1e-12, [1.0], tau=tau, radii=RADII, rtol=1e-6)
-    b = stz.solve(p, CELL, 1 - 1e-12, [1.0], tau=tau, radii=RADII, rtol=1e-9, n_intervals=a.info["n_intervals"])
+    # against a finer grid (Gauss-Lobatto panels of 8 nodes, 8x the automatic grid's base panels, ~400 nodes),
+    # not composite Simpson on a's interval count: a's grid is of order 7, and since the automatic grid may
+    # take 73 nodes here (split steps: autogrid._coarsen_split) Simpson on 72 intervals is 4e-5 off
+    zones = autogrid._zones(p, CELL)
+    b = stz.solve(p, CELL, 1 - 1e-12, [1.0], tau=tau, radii=RADII, rtol=1e-9,
+                  grid=GridSpec(autogrid.N_BASE, *zones, order=8, refine=8))
     check_sane(a)
     assert a.s_in[-1] < 2.0            # yielded (elastic loading alone would give K ~ 166)
     assert a.m[-1, 0] < 0.95           # m left the fixed point near the wall
