@@ -120,12 +120,14 @@ def p_table(zeta: float):
 
 
 def cheb_matrix() -> np.ndarray:
-    """T[k, j] = (2 - [k == 0]) / (DEG+1) cos(pi k (j + 1/2) / (DEG+1)): values at nodes -> coefficients."""
+    """(DEG+2, DEG+1): rows k <= DEG T[k, j] = (2 - [k == 0]) / (DEG+1) cos(pi k (j + 1/2) / (DEG+1)), values at
+    nodes -> coefficients; row DEG+1 the nodes cos(pi (j + 1/2) / (DEG+1)) on [-1, 1] (``_build_piece``)."""
     k = np.arange(DEG + 1)[:, None]
     j = np.arange(DEG + 1)[None, :]
     T = 2.0 / (DEG + 1) * np.cos(np.pi * k * (j + 0.5) / (DEG + 1))
     T[0] *= 0.5
-    return T
+    nodes = [math.cos(math.pi * (i + 0.5) / (DEG + 1)) for i in range(DEG + 1)]   # (as _build_piece formed them)
+    return np.vstack([T, nodes])
 
 
 @njit(cache=True, error_model="numpy")
@@ -133,27 +135,32 @@ def _build_piece(ip, coef, flag, n_unit, tcheb, z, a1, lca, kappa):
     """Fill table piece ip (see above) and return its flag.  M (below yield) or P = D M (above) from the
     series of ``_kummer_m`` where it is short (zeta up to ~150 near yield), else scipy's P at each node
     (P = 1 at every node once it is 1 at the piece's lower end)."""
-    nd = tcheb.shape[0]
+    nd = tcheb.shape[1]
     lo = ip / n_unit
     below = ip < n_unit
     series = _kummer_terms(z * (ip + 1) / n_unit, a1) <= KUMMER_MAX_TERMS
     p_one = False
     if not series and not below:
         p_one = _gammainc(a1, z * lo) == 1.0   # P rises with x: 1 on the whole piece
-    fvals = np.empty(nd)
-    xs = np.empty(nd)
-    ds = np.empty(nd)
+    wk = np.empty((3, nd))   # (one allocation: a tenth of a piece's cost each)
+    fvals = wk[0]
+    xs = wk[1]
+    ds = wk[2]
+    m_only = below and series   # M from the series: D only to see whether it underflows (below)
     for j in range(nd):
-        tj = math.cos(math.pi * (j + 0.5) / nd)
-        sj = lo + 0.5 * (tj + 1.0) / n_unit
+        sj = lo + 0.5 * (tcheb[nd, j] + 1.0) / n_unit
         xs[j] = z * sj
+        if m_only and j < nd - 1:
+            continue
         if below or series:
             # ln s + (1 - s), not (ln s - s) + 1: no rounding of O(1) terms that zeta would amplify
             ls = math.log(sj)
             ds[j] = math.exp(z * (ls + (1.0 - sj)) + ls - lca) * kappa
         if not series:
             fvals[j] = 1.0 if p_one else _gammainc(a1, xs[j])
-        if below and not (ds[j] > 1e-290 and (series or fvals[j] > 1e-290)):   # (series: P >= D, as M >= 1)
+        # (series: P >= D, as M >= 1; D rises with s below yield, d ln D / ds = a1 / s - zeta > 0, so with
+        # m_only it is checked at the lowest node, the last)
+        if below and not (ds[j] > 1e-290 and (series or fvals[j] > 1e-290)):
             flag[ip] = _FL_DIRECT
             return _FL_DIRECT
         if below and not series:
