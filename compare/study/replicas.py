@@ -277,10 +277,13 @@ def _what_changed(base: Group, twin: Group) -> str:
 
 
 def _stiffness_only(base: Group, twin: Group) -> bool:
-    """The twin changes only the grains' stiffness: another E at the same timestep fraction of the Rayleigh time."""
+    """The twin changes only the grains' stiffness: another E at the same timestep fraction of the Rayleigh time.
+    The grain counts (n_mobile, n_inner_wall, ...) are left out: the random glued walls differ by replica."""
     mb, mt = base.runs[0].meta, twin.runs[0].meta
-    same_rest = ({k: v for k, v in mb["grains"].items() if k != "youngs_modulus"} ==
-                 {k: v for k, v in mt["grains"].items() if k != "youngs_modulus"})
+
+    def material(g):
+        return {k: v for k, v in g.items() if k != "youngs_modulus" and not k.startswith("n_")}
+    same_rest = material(mb["grains"]) == material(mt["grains"])
     frac_b, frac_t = mb["timestep"] / mb["rayleigh_time"], mt["timestep"] / mt["rayleigh_time"]
     return (same_rest and mb["grains"]["youngs_modulus"] != mt["grains"]["youngs_modulus"]
             and abs(frac_b - frac_t) <= 1e-9 * frac_b)

@@ -91,8 +91,9 @@ def test_replicas_of_one_scene_are_grouped_and_repeated_indices_refused():
 
 def test_a_stiffness_ladder_is_compared_rung_by_rung_and_a_dt_twin_against_its_rung():
     def g(name, E, dt, conv=None):
+        # the glued wall's grain count differs between replicas (random walls): not a change of material
         meta = {"timestep": dt, "rayleigh_time": 10 * dt * (1 if "dt2" not in name else 2),
-                "grains": {"youngs_modulus": E, "poisson": 0.3}}
+                "grains": {"youngs_modulus": E, "poisson": 0.3, "n_inner_wall": 900 + len(name)}}
         return replicas.Group(name=name, label=name, runs=[_ra(meta) for _ in range(2)], convergence_of=conv)
     base = g("lid", 7e5, 2e-5)
     k1, k3, k10 = g("k1e3", 2.9e6, 1e-5, "lid"), g("k3e3", 1.5e7, 5e-6, "lid"), g("k1e4", 9e7, 2e-6, "lid")
