@@ -5,6 +5,7 @@ import numpy as np
 
 from compare.models.stz_fit import PAPER
 from compare.runs.checks import STRAIN_MIN, replica_table
+from compare.stats import ensemble
 from compare.study import replicas
 from compare.report.text import (
     Doc,
@@ -28,14 +29,23 @@ def section_dem_runs(doc: Doc, inputs: ReportInputs):
             m = ra.meta
             perf, chk = m.get("performance", {}), ra.checks or {}
             rows.append([ra.label, m["scene"]["name"], m["scene"].get("replica", 0), m["grains"]["n_mobile"],
-                         num(m["timestep"]), m["launch"]["ranks"], num(perf.get("wall_time_s"), ".0f"),
+                         num(m["timestep"]), m["launch"]["ranks"], _dem_time(m),
                          num(perf.get("grain_steps_per_s")), num(chk.get("max_overlap_over_d")),
                          num(chk.get("inertial_number_inner"))])
-    doc.table(["scene", "run", "replica", "mobile grains", "dt (s)", "ranks", "wall time (s)", "grain-steps/s",
+    doc.table(["scene", "run", "replica", "mobile grains", "dt (s)", "ranks", "LIGGGHTS time (s)", "grain-steps/s",
                "max overlap / d", "inertial number (inner)"], rows)
     for g in inputs.groups:
         _replica_checks(doc, g)
         _stationarity_tables(doc, g)
+
+
+def _dem_time(meta: dict) -> str:
+    """The run's LIGGGHTS loop time summed over every sitting (a resumed run's last sitting alone would pass a
+    part for the whole), with the number of sittings when it was resumed."""
+    perf = meta.get("performance", {})
+    t = perf.get("loop_time_s", perf.get("wall_time_s"))
+    n = len(meta.get("resumed", []))
+    return num(t, ".0f") + (f" ({n + 1} sittings)" if n else "")
 
 
 def _replica_checks(doc: Doc, g):
@@ -47,7 +57,7 @@ def _replica_checks(doc: Doc, g):
     tab["stress exponent k"] = k + [np.nanmean(k), np.nanstd(k, ddof=1) if len(k) > 1 else np.nan]
     rings = sorted(c for c in tab.columns if c.startswith("omega_ring"))
     cols = [("n_mobile", "mobile grains", ".0f"), ("steps", "steps", ".0f"),
-            ("wall_time_s", "wall time (s)", ".0f"), ("grain_steps_per_s", "grain-steps/s", ".3g"),
+            ("loop_time_s", "LIGGGHTS time (s)", ".0f"), ("grain_steps_per_s", "grain-steps/s", ".3g"),
             ("max_overlap_over_d_after_settle", "max overlap / d", ".2g"),
             ("inertial_number_wall", "I at the wall", ".2g")] + \
            [(c, "ring " + c[len("omega_ring"):-len("_over_wall")], ".2g") for c in rings] + \
@@ -272,8 +282,28 @@ def _depth_slices(doc: Doc, inputs: ReportInputs):
           + "; ".join(f"{n}: {num(v, '.2f')} (without the top and bottom slice {num(w, '.2f')})" for n, v, w in flat)
           + ". Torque balance fixes only the depth-integrated "
           "sigma_rtheta ~ r^-2; k per slice (sigma_rtheta = A r^-k over the rings, ± its standard error) says "
-          "whether every depth follows it.")
+          "whether every depth follows it; the last rows give each slice's mean over the replicas with the 95 % "
+          "interval of k across them.")
+    rows += _depth_slice_means(inputs)
     doc.table(["run", "slice", "z (mm)", "P (Pa)", "sigma_zz (Pa)", "k ± se"], rows)
+
+
+def _depth_slice_means(inputs: ReportInputs) -> list[list]:
+    """Per scene with >= 2 replicas and per slice: the replicas' mean P, sigma_zz and k with the 95 % interval
+    of k across them (the per-run se above is within-run only; whether one depth departs from r^-2 is a
+    replica question)."""
+    rows = []
+    for g in inputs.groups:
+        per_run = [(ra.checks or {}).get("depth_slices") or [] for ra in g.runs]
+        if g.n < 2 or not all(per_run) or len({len(s) for s in per_run}) != 1:
+            continue
+        for i in range(len(per_run[0])):
+            sl = [s[i] for s in per_run]
+            k = ensemble.interval([s["sigma_rt_exponent"] for s in sl], name=f"{g.label} slice {i + 1} k")
+            rows.append([f"{g.label}: mean of {g.n}", i + 1, num(1e3 * np.mean([s["z_mid"] for s in sl]), ".2f"),
+                         num(np.mean([s["pressure"] for s in sl])), num(np.mean([s["sigma_zz"] for s in sl])),
+                         f"{k.mean:.2f} [{k.lo:.2f}, {k.hi:.2f}]"])
+    return rows
 
 
 def _stops(doc: Doc, inputs: ReportInputs):

@@ -169,9 +169,12 @@ def why_rows(mv) -> list[list[str]]:
     return rows
 
 
-def replicas_line(mv, budget_s: float = 1200.0) -> str:
+MAKE_DEM_BUDGET_S = 2400.0      # make dem's budget here when nothing cheaper is converged (README)
+
+
+def replicas_line(mv, budget_s: float = MAKE_DEM_BUDGET_S) -> str:
     """Enough replicas? The count at which the total's and each part's interval would be within +-0.1, from the
-    measured scatter, its wall time, and whether it fits `make dem`'s 20-minute budget."""
+    measured scatter, its wall time, and whether it fits `make dem`'s 40-minute budget."""
     need = {k: v for k, v in mv.needed.items() if v.get("n") is not None}
     if not need:
         return ""
@@ -182,8 +185,8 @@ def replicas_line(mv, budget_s: float = 1200.0) -> str:
            if tot else "Enough replicas? ")
     out += (f"every row's at {need[worst]['n']} ({worst.replace('_', ' ')}, {need[worst]['wall_s'] / 3600:.1f} h)")
     fits = tot is not None and tot["wall_s"] <= budget_s
-    return out + ("; that fits the 20-minute make dem budget." if fits else
-                  f"; beyond the 20-minute make dem budget, so the default stays at {mv.n_rep} replicas.")
+    return out + ("; that fits the 40-minute make dem budget." if fits else
+                  f"; beyond the 40-minute make dem budget, so the default stays at {mv.n_rep} replicas.")
 
 
 def _section_why(doc: Doc, g, figs: dict):
@@ -203,7 +206,8 @@ def _section_why(doc: Doc, g, figs: dict):
           f"{', '.join(num(x) for x in p['lambda_kin'])}). Rows are ln MSE ratios (0: equal; ln 2 = 0.69: twice "
           "the error); flow + amplitude + m dynamics = total exactly. The last column: from the scatter of the "
           "per-replica values, the replica count at which a Student-t interval of their mean would be within "
-          "+-0.1, and its wall time at 3 replicas at once (~700 s each on this 2-core machine).")
+          f"+-0.1, and its wall time at {mverdict.CONCURRENT} replicas at once ({mv.replica_wall_s:.0f} s each on "
+          "this 2-core machine: these replicas' LIGGGHTS time).")
     for line in (replicas_line(mv), slip_sentence(g)):
         if line:
             doc.p(line)

@@ -281,6 +281,7 @@ def replica_table(metas: list[dict], checks: list[dict], keys=REPLICA_KEYS) -> p
         row = {"base": m["scene"].get("base", m["scene"]["name"]), "run": m["scene"]["name"],
                "replica": m["scene"].get("replica"), "n_mobile": m["grains"]["n_mobile"],
                "steps": m["total_steps"], "wall_time_s": perf.get("wall_time_s"),
+               "loop_time_s": perf.get("loop_time_s", perf.get("wall_time_s")),
                "grain_steps_per_s": perf.get("grain_steps_per_s")}
         for k in keys:
             row[k] = c.get(k)

@@ -36,7 +36,8 @@ GRID_PER_EFOLD = 16
 LAM_GRID = np.exp(np.arange(math.log(1e-3), math.log(1.0) + 1e-9, 1.0 / GRID_PER_EFOLD))
 EPS_C_GRID = np.exp(np.arange(math.log(1e-5), math.log(1e2) + 1e-9, 1.0 / GRID_PER_EFOLD))
 TARGET_HALF_WIDTH = 0.1          # the Verdict interval half-width asked for, in ln MSE ratio
-REPLICA_WALL_S = 700.0           # one default replica's wall time when 3 run at once on 2 cores
+REPLICA_WALL_S = 700.0           # fallback only (the 4 g cell's replica, 3 at once on 2 cores): m_verdict takes
+                                 # the group's measured LIGGGHTS time per replica
 CONCURRENT = 3
 ROW_NAMES = {"total": "total: ln MSE_STZ / MSE_relax", "flow": "flow: STZ vs kinematic STZ (own m0)",
              "amplitude": "amplitude: STZ's steady m -> measured m_pre", "m_dynamics": "m dynamics: kinematic STZ "
@@ -134,6 +135,7 @@ class MVerdict:
     block: list
     mse: dict = field(default_factory=dict)
     method: str = ""
+    replica_wall_s: float = REPLICA_WALL_S   # the wall time per replica the 'needed' column is costed at
 
 
 def _per_replica_rows(preds: dict, reps: list) -> dict:
@@ -149,9 +151,10 @@ def _per_replica_rows(preds: dict, reps: list) -> dict:
     return out
 
 
-def replicas_needed(values, target: float = TARGET_HALF_WIDTH, level: float = 0.95, n_max: int = 10000) -> dict:
+def replicas_needed(values, target: float = TARGET_HALF_WIDTH, level: float = 0.95, n_max: int = 10000,
+                    replica_wall_s: float = REPLICA_WALL_S) -> dict:
     """From the scatter sd of per-replica scores: the replica count n at which the Student-t interval of their
-    mean, t_{n-1} sd / sqrt(n), is within +-target; its wall time at CONCURRENT replicas per REPLICA_WALL_S."""
+    mean, t_{n-1} sd / sqrt(n), is within +-target; its wall time at CONCURRENT replicas per replica_wall_s."""
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
     if v.size < 2:
@@ -160,7 +163,7 @@ def replicas_needed(values, target: float = TARGET_HALF_WIDTH, level: float = 0.
     n = 2
     while n < n_max and stats.t.ppf(0.5 + level / 2, n - 1) * sd / math.sqrt(n) > target:
         n += 1
-    return {"sd": sd, "n": n, "wall_s": math.ceil(n / CONCURRENT) * REPLICA_WALL_S}
+    return {"sd": sd, "n": n, "wall_s": math.ceil(n / CONCURRENT) * replica_wall_s}
 
 
 def _predictions(drives, reps, lam_f, i_ec):
@@ -179,7 +182,8 @@ def _law_text(drives) -> str:
     return f"measured r^-k, k = {', '.join(f'{x:.2f}' for x in k)}" if np.all(np.isfinite(k)) else drives[0].law
 
 
-def m_verdict(drives, n_boot: int = 2000, level: float = 0.95, seed: int = 0) -> MVerdict:
+def m_verdict(drives, n_boot: int = 2000, level: float = 0.95, seed: int = 0,
+              replica_wall_s: float = REPLICA_WALL_S) -> MVerdict:
     """The m verdict of one scene from its replicas' StrainDrives (module docstring)."""
     drives = list(drives)
     if not drives:
@@ -232,7 +236,8 @@ def m_verdict(drives, n_boot: int = 2000, level: float = 0.95, seed: int = 0) ->
                                                   level=level, seed=seed)
     per = _per_replica_rows(preds, reps)
     eps_c_total = [float(EPS_C_GRID[j]) for j in i_tot]
-    needed = {k: replicas_needed(v, level=level) for k, v in per.items()} if len(drives) >= 2 else {}
+    needed = ({k: replicas_needed(v, level=level, replica_wall_s=replica_wall_s) for k, v in per.items()}
+              if len(drives) >= 2 else {})
     params = {"a*": [float(a) for a in a_st], "eps_c": [float(EPS_C_GRID[j]) for j in i_ec],
               "lambda_fab": [float(LAM_GRID[j]) for j in i_lam], "lambda_kin": [d.lam_kin for d in drives],
               "eps_c_total_clock": eps_c_total}
@@ -246,7 +251,7 @@ def m_verdict(drives, n_boot: int = 2000, level: float = 0.95, seed: int = 0) ->
     mse = {**dec.mse, "kin_f": dec_f.mse["kin"]}
     return MVerdict(rows, dec, dec_f, dec.charged, dec.sentence, params, per, needed, flip, oos, drives[0].law,
                     len(drives), n_frames, n_ring.pop(), int(n_boot), [int(math.ceil(b)) for b in block], mse,
-                    method)
+                    method, float(replica_wall_s))
 
 
 def _iv(v) -> str:

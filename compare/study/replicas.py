@@ -226,7 +226,9 @@ def m_verdict(g: Group, n_boot: int = 2000, seed: int = 0) -> Group:
     drives = [ra.m_track["drive"] for ra in g.runs if ra.m_track and ra.m_track.get("drive") is not None]
     if len(drives) != g.n or len({d.r.size for d in drives}) != 1:
         return g
-    return dataclasses.replace(g, mverdict=mverdict.m_verdict(drives, n_boot=n_boot, seed=seed))
+    wall = _cost(g) / g.n               # per replica: they run CONCURRENT at once, so each one's time is the wall's
+    return dataclasses.replace(g, mverdict=mverdict.m_verdict(drives, n_boot=n_boot, seed=seed,
+                                                              replica_wall_s=wall or mverdict.REPLICA_WALL_S))
 
 
 def _cost(g: Group) -> float:

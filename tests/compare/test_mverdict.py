@@ -100,6 +100,8 @@ def test_replicas_needed_follows_the_t_interval():
     nd = mverdict.replicas_needed([0.0, 0.2, 0.4])                # sd 0.2: t_{n-1} 0.2/sqrt(n) <= 0.1 at n = 18
     assert nd["n"] == 18 and nd["wall_s"] == 6 * mverdict.REPLICA_WALL_S
     assert mverdict.replicas_needed([1.0])["n"] is None
+    # costed at the replicas' own measured time when given (3 at once: 18 replicas are 6 sittings)
+    assert mverdict.replicas_needed([0.0, 0.2, 0.4], replica_wall_s=3800.0)["wall_s"] == 6 * 3800.0
 
 
 def _population(truth="memory", stz_flow=None):

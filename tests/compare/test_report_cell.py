@@ -52,3 +52,33 @@ def test_strain_cell_marks_rings_below_one_and_skips_profile_rows():
     assert _strain_cell(strains, 2) == "1"                                  # mean 1.01: qualifies
     assert _strain_cell(strains, -1) == "" and _strain_cell([], 1) == ""
     assert _strain_cell([None], 1) == "–"                                   # a replica without the check
+
+
+def _slices(ks):
+    return [{"slice": i, "z_mid": (i + 0.5) * 1e-3, "pressure": 100.0 + i, "sigma_zz": 100.0, "sigma_rt_exponent": k,
+             "sigma_rt_exponent_se": 0.3} for i, k in enumerate(ks)]
+
+
+def test_depth_slices_get_a_mean_row_per_slice_with_the_interval_of_k_across_replicas():
+    # slice 1 at k = 2.0, 2.2, 2.4 (mean 2.2, sd 0.2: t interval 2.2 +- 4.303 x 0.2 / sqrt 3 = [1.70, 2.70]);
+    # slice 2 at 1.5, 1.6, 1.7 ([1.35, 1.85]: excludes 2)
+    runs = [_ra(f"c_r{i + 1}", depth_slices=_slices([2.0 + 0.2 * i, 1.5 + 0.1 * i]), pressure_depth_flatness=0.02)
+            for i in range(3)]
+    doc = Doc()
+    section_cell(doc, _inputs(*runs))
+    md = doc.markdown(".")
+    assert "| default: mean of 3 | 1 | 0.50 | 100 | 100 | 2.20 [1.70, 2.70] |" in md
+    assert "| default: mean of 3 | 2 | 1.50 | 101 | 100 | 1.60 [1.35, 1.85] |" in md
+
+
+def test_a_single_run_gets_no_mean_row():
+    doc = Doc()
+    section_cell(doc, _inputs(_ra("c_r1", depth_slices=_slices([2.0]), pressure_depth_flatness=0.02)))
+    assert "mean of" not in doc.markdown(".")
+
+
+def test_a_resumed_run_reports_its_liggghts_time_over_every_sitting():
+    from compare.report.sections_runs import _dem_time
+    meta = {"performance": {"wall_time_s": 1511.0, "loop_time_s": 3826.1}, "resumed": [{"from_step": 496000}]}
+    assert _dem_time(meta) == "3826 (2 sittings)"
+    assert _dem_time({"performance": {"wall_time_s": 700.0, "loop_time_s": 690.0}}) == "690"
