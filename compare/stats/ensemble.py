@@ -272,13 +272,19 @@ class Change:
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
 
 
-def changed_beyond_scatter(base_values, twin_values, level: float = 0.95, name: str = "values") -> Change:
+def changed_beyond_scatter(base_values, twin_values, level: float = 0.95, name: str = "values",
+                           resolution: float = 0.0) -> Change:
     """Does the twin (dt/2, E x 10, ...) change a quantity beyond the replica scatter?
 
     Welch t interval of mean(twin) - mean(base) (unequal variances, Welch-Satterthwaite degrees of freedom)
     when both sides have >= 2 replicas. With one replica on one side the other side's variance stands for both
     (pooled t, method "pooled-t (one side single)"). With one replica on each side nothing can be said:
     changed = None.
+
+    resolution: the values are picked from a grid of this step, so each side's mean is rounded by up to half a
+    step and the difference by up to one: the interval is widened by it on both sides (method "... + grid").
+    Without it, replicas that land on one grid point have zero scatter and a difference of one step counts as
+    a change.
     """
     a = _values(base_values, f"{name} (base)")
     b = _values(twin_values, f"{name} (twin)")
@@ -288,6 +294,11 @@ def changed_beyond_scatter(base_values, twin_values, level: float = 0.95, name: 
     if na == 1 and nb == 1:
         return Change(d, math.nan, math.nan, None, "no scatter", 1, 1, level,
                       "one replica each: the difference cannot be set against run-to-run scatter")
+    if resolution > 0.0:
+        c = changed_beyond_scatter(a, b, level=level, name=name)
+        lo, hi = (c.lo if math.isfinite(c.lo) else d) - resolution, (c.hi if math.isfinite(c.hi) else d) + resolution
+        return Change(d, lo, hi, not (lo <= 0.0 <= hi), c.method + " + grid", na, nb, level,
+                      f"widened by the grid step {resolution:.3g} (the means' rounding)")
     if na >= 2 and nb >= 2:
         if a.var() == 0.0 and b.var() == 0.0:
             return Change(d, d, d, d != 0.0, "no scatter", na, nb, level, "all replicas equal on both sides")

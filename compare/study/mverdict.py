@@ -35,6 +35,7 @@ from compare.study import mflip
 GRID_PER_EFOLD = 16
 LAM_GRID = np.exp(np.arange(math.log(1e-3), math.log(1.0) + 1e-9, 1.0 / GRID_PER_EFOLD))
 EPS_C_GRID = np.exp(np.arange(math.log(1e-5), math.log(1e2) + 1e-9, 1.0 / GRID_PER_EFOLD))
+GRID_PARAMS = ("eps_c", "lambda_fab", "eps_c_total_clock")   # out-of-sample parameters picked from these grids
 TARGET_HALF_WIDTH = 0.1          # the Verdict interval half-width asked for, in ln MSE ratio
 REPLICA_WALL_S = 700.0           # fallback only (the 4 g cell's replica, 3 at once on 2 cores): m_verdict takes
                                  # the group's measured LIGGGHTS time per replica

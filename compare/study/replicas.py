@@ -9,6 +9,7 @@ means against the replica scatter (`compare.stats.ensemble.changed_beyond_scatte
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -327,15 +328,31 @@ def convergence(base: Group, twin: Group, level: float = 0.95) -> list[dict]:
         a, b = a[np.isfinite(a)], b[np.isfinite(b)]
         if not (a.size and b.size):
             continue
-        ch = ensemble.changed_beyond_scatter(a, b, level=level, name=k)
+        grid = _grid_param(k)
+        if grid:
+            # picked from a log grid: compare ln values, known to one grid step at best
+            a, b, k = np.log(a), np.log(b), f"ln {k}"
+            ch = ensemble.changed_beyond_scatter(a, b, level=level, name=k, resolution=grid)
+            rel = math.expm1(ch.diff)
+        else:
+            ch = ensemble.changed_beyond_scatter(a, b, level=level, name=k)
+            rel = ch.diff / abs(np.mean(a)) if np.mean(a) else np.nan
         rows.append({"base": base.name, "twin": twin.name, "run": base.label, "change": what, "quantity": k,
-                     "rel_change": ch.diff / abs(np.mean(a)) if np.mean(a) else np.nan,
+                     "rel_change": rel,
                      "cost_base_s": _cost(base), "cost_twin_s": _cost(twin),
                      "base_mean": float(np.mean(a)), "twin_mean": float(np.mean(b)),
                      "diff": ch.diff, "lo": ch.lo, "hi": ch.hi, "changed": ch.changed, "method": ch.method,
                      "n_base": ch.n_base, "n_twin": ch.n_twin, "replicas_base": base.n, "replicas_twin": twin.n,
                      "twin_verdict": verdict})
     return rows
+
+
+def _grid_param(quantity: str) -> float:
+    """The ln step of the grid a Verdict parameter is picked from (``mverdict.GRID_PARAMS``), else 0."""
+    for p in mverdict.GRID_PARAMS:
+        if quantity == f"m verdict parameter {p} (out of sample)":
+            return 1.0 / mverdict.GRID_PER_EFOLD
+    return 0.0
 
 
 def _skill_text(rep) -> str:

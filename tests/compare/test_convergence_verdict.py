@@ -13,7 +13,7 @@ import pytest
 from compare.models.decompose import Interval
 from compare.report.sections_models import convergence_rows, set_status, twin_verdicts
 from compare.stats import ensemble
-from compare.study import replicas
+from compare.study import mverdict, replicas
 
 N = 5
 
@@ -71,8 +71,23 @@ def test_every_verdict_number_is_compared_and_a_known_change_is_flagged():
     assert rows["flip strain measured / stz"]["twin_mean"] == pytest.approx(2 * rows["flip strain measured / stz"][
         "base_mean"])
     assert rows["skill vs frozen"]["diff"] == pytest.approx(0.3) and rows["skill vs frozen"]["n_twin"] == N
-    assert "m verdict parameter eps_c (out of sample)" in rows      # all equal on both sides: no scatter, no change
-    assert rows["m verdict parameter eps_c (out of sample)"]["changed"] is False
+    # picked from a log grid, compared in ln: all equal on both sides, no change
+    assert rows["ln m verdict parameter eps_c (out of sample)"]["changed"] is False
+
+
+def test_a_grid_picked_parameter_one_grid_step_apart_is_not_a_change():
+    """eps_c is picked from mverdict.EPS_C_GRID: replicas on one grid point have zero scatter, so without the
+    grid's resolution a single step (6.4 %) would count as a change (the ladder's eps_c_total_clock row did)."""
+    rng = np.random.default_rng(2)
+    g = mverdict.EPS_C_GRID
+    base, twin, far = (_group(n, rng, 0.3, 0.5, 1.0, conv=c) for n, c in (("x", None), ("x_dt2", "x"), ("x_k", "x")))
+    base.mverdict.params["eps_c"], twin.mverdict.params["eps_c"] = [g[40]] * N, [g[41]] * N
+    far.mverdict.params["eps_c"] = [g[44]] * N
+    key = "ln m verdict parameter eps_c (out of sample)"
+    one = {r["quantity"]: r for r in replicas.convergence(base, twin)}[key]
+    assert one["changed"] is False and one["diff"] == pytest.approx(1 / mverdict.GRID_PER_EFOLD)
+    assert one["rel_change"] == pytest.approx(np.expm1(1 / mverdict.GRID_PER_EFOLD))
+    assert {r["quantity"]: r for r in replicas.convergence(base, far)}[key]["changed"] is True
 
 
 def test_a_twin_that_changes_nothing_is_never_flagged():

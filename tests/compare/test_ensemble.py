@@ -211,6 +211,24 @@ def test_changed_beyond_scatter_cases():
         ensemble.changed_beyond_scatter([1.0, 2.0], [1.0, np.nan], name="lam")
 
 
+def test_a_grid_step_does_not_count_as_a_change():
+    # eps_c picked from a log grid of step h = 1/16: three base replicas on one grid point, the twin one step up
+    h = 1.0 / 16
+    base, twin = np.log([0.016, 0.016, 0.016]), np.log([0.016, 0.016, 0.016]) + h
+    bare = ensemble.changed_beyond_scatter(base, twin)
+    assert bare.changed is True and bare.method == "no scatter"            # the artifact the resolution removes
+    c = ensemble.changed_beyond_scatter(base, twin, resolution=h)
+    assert c.changed is False and (c.lo, c.hi) == pytest.approx((0.0, 2 * h)) and c.method == "no scatter + grid"
+    assert ensemble.changed_beyond_scatter(base, base + 3 * h, resolution=h).changed is True
+    # with real scatter: the Welch interval, one step wider on each side
+    wide = np.log([0.010, 0.016, 0.025])
+    w0, w1 = ensemble.changed_beyond_scatter(wide, wide + h), ensemble.changed_beyond_scatter(wide, wide + h,
+                                                                                               resolution=h)
+    assert (w1.lo, w1.hi) == pytest.approx((w0.lo - h, w0.hi + h)) and w1.method == "welch-t + grid"
+    one = ensemble.changed_beyond_scatter(base, np.log([0.016]) + h, resolution=h)
+    assert one.changed is False
+
+
 def test_scipy_t_and_welch_intervals_equal_the_textbook_formulas():
     """The intervals come from scipy (ttest_1samp, ttest_ind with equal_var=False): on a fixed example they equal
     mean +- t_{n-1} s / sqrt(n) and the Welch interval with Welch-Satterthwaite degrees of freedom."""
