@@ -91,6 +91,13 @@ def atomic_write_text(path, text: str) -> Path:
     return atomic_write(path, lambda t: t.write_text(text))
 
 
+def liggghts_time_s(meta: dict) -> float | None:
+    """A run's LIGGGHTS loop time summed over every sitting (``performance.loop_time_s``; a meta.json written
+    before it was recorded has only the last sitting's ``wall_time_s``)."""
+    perf = meta.get("performance", {})
+    return perf.get("loop_time_s") or perf.get("wall_time_s")
+
+
 def meta_hash(meta: dict) -> str:
     """What DONE holds: the SHA-256 of the final meta.json's canonical JSON."""
     return hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dem_inputs.meta import liggghts_time_s
 from compare.models.stz_fit import PAPER
 from compare.runs.checks import STRAIN_MIN, replica_table
 from compare.stats import ensemble
@@ -42,10 +43,8 @@ def section_dem_runs(doc: Doc, inputs: ReportInputs):
 def _dem_time(meta: dict) -> str:
     """The run's LIGGGHTS loop time summed over every sitting (a resumed run's last sitting alone would pass a
     part for the whole), with the number of sittings when it was resumed."""
-    perf = meta.get("performance", {})
-    t = perf.get("loop_time_s", perf.get("wall_time_s"))
     n = len(meta.get("resumed", []))
-    return num(t, ".0f") + (f" ({n + 1} sittings)" if n else "")
+    return num(liggghts_time_s(meta), ".0f") + (f" ({n + 1} sittings)" if n else "")
 
 
 def _replica_checks(doc: Doc, g):

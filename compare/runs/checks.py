@@ -16,6 +16,7 @@ import pandas as pd
 
 from dem_inputs.lid import read_lid
 from dem_inputs.log import read_log
+from dem_inputs.meta import liggghts_time_s
 
 from compare.geometry import Rings
 from compare.observables.rings import ring_shear_strain
@@ -281,7 +282,7 @@ def replica_table(metas: list[dict], checks: list[dict], keys=REPLICA_KEYS) -> p
         row = {"base": m["scene"].get("base", m["scene"]["name"]), "run": m["scene"]["name"],
                "replica": m["scene"].get("replica"), "n_mobile": m["grains"]["n_mobile"],
                "steps": m["total_steps"], "wall_time_s": perf.get("wall_time_s"),
-               "loop_time_s": perf.get("loop_time_s", perf.get("wall_time_s")),
+               "loop_time_s": liggghts_time_s(m),
                "grain_steps_per_s": perf.get("grain_steps_per_s")}
         for k in keys:
             row[k] = c.get(k)

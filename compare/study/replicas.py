@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dem_inputs.meta import liggghts_time_s
 from compare.models.stz_fit import PARAMS
 from compare.stats import ensemble, nulls
 from compare.stats.stationarity import set_verdict
@@ -234,8 +235,7 @@ def m_verdict(g: Group, n_boot: int = 2000, seed: int = 0) -> Group:
 
 def _cost(g: Group) -> float:
     """CPU seconds of LIGGGHTS' loops over the group's replicas."""
-    return float(sum(ra.meta.get("performance", {}).get("loop_time_s") or
-                     ra.meta.get("performance", {}).get("wall_time_s") or 0.0 for ra in g.runs))
+    return float(sum(liggghts_time_s(ra.meta) or 0.0 for ra in g.runs))
 
 
 def _flip_ratio(measured, predicted) -> float:
@@ -260,7 +260,7 @@ def verdict_numbers(g: Group) -> dict[str, list[float]]:
         for k, v in mv.per_replica.items():
             out[f"m verdict: {mverdict.ROW_NAMES.get(k, k)}"] = [float(x) for x in v]
         for k, v in mv.params.items():
-            out[f"m verdict parameter {k} (out of sample)"] = [float(x) for x in v]
+            out[_param_label(k)] = [float(x) for x in v]
         fr = mv.flip
         for model, pred in ((fr.predicted.items()) if fr is not None else ()):
             out[f"flip strain measured / {model}"] = [_flip_ratio(m, p) for m, p in zip(fr.measured, pred)]
@@ -347,12 +347,13 @@ def convergence(base: Group, twin: Group, level: float = 0.95) -> list[dict]:
     return rows
 
 
+def _param_label(p: str) -> str:
+    return f"m verdict parameter {p} (out of sample)"
+
+
 def _grid_param(quantity: str) -> float:
     """The ln step of the grid a Verdict parameter is picked from (``mverdict.GRID_PARAMS``), else 0."""
-    for p in mverdict.GRID_PARAMS:
-        if quantity == f"m verdict parameter {p} (out of sample)":
-            return 1.0 / mverdict.GRID_PER_EFOLD
-    return 0.0
+    return 1.0 / mverdict.GRID_PER_EFOLD if quantity in map(_param_label, mverdict.GRID_PARAMS) else 0.0
 
 
 def _skill_text(rep) -> str:
