@@ -62,6 +62,8 @@ def run(args) -> int:
         json.dump(res.as_dict(), fh, indent=1)
     for k in PARAMS:
         se = res.stderr.get(k)
-        print(f"{k:>11} = {res.values[k]:.6g}" + (f" ± {se:.2g}" if se is not None else " (fixed)"))
+        tail = (" (on its bound: the data push it past; the others refitted with it held there)"
+                if k in res.at_bound else f" ± {se:.2g}" if se is not None else " (fixed)")
+        print(f"{k:>11} = {res.values[k]:.6g}{tail}")
     print(f"{'r_f':>11} = {res.r_f:.6g} ± {res.r_f_stderr:.2g} m")
     return 0

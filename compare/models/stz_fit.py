@@ -15,14 +15,14 @@ import numpy as np
 
 import stz
 from compare.models import estimates
-
-PARAMS = ("lam", "gamma", "zeta", "mu_over_sf")
-BOUNDS = {"lam": (1e-4, 0.5), "gamma": (1e2, 1e6), "zeta": (1.0, 1e4), "mu_over_sf": (10.0, 1e4)}
-PAPER = {"lam": {"1 mm": 0.04, "2 mm": 0.005}, "gamma": 18000.0, "zeta": 100.0, "mu_over_sf": 100.0}
-
-
-class FitError(RuntimeError):
-    """The fit cannot be done (too little data) or did not converge."""
+from compare.models.stz_fit_result import (  # noqa: F401  (PAPER: the fit's public names)
+    BOUNDS,
+    PAPER,
+    PARAMS,
+    FitError,
+    FitResult,
+    on_bound,
+)
 
 
 @dataclass
@@ -128,52 +128,6 @@ def predict(values: dict, data: FitData, rtol: float = 1e-5, radii=None, extra_t
     return Prediction(u=du, torque_norm=tq, s_in_steady=s_ref, solution=(sol, inv))
 
 
-@dataclass
-class FitResult:
-    values: dict
-    stderr: dict
-    corr: np.ndarray
-    free: tuple
-    fixed: dict
-    cost: float
-    n_data: int
-    sigma_u: float
-    sigma_torque: float | None    # torque RMS residual (of steady), the noise scale of the torque
-    ring_rms: np.ndarray          # displacement RMS residual per ring (m)
-    r_f: float
-    r_f_stderr: float
-    starts: list
-    nfev: int
-    wall_time_s: float
-    message: str
-    n_replicas: int = 1           # > 1: a joint fit with shared parameters over replicas
-    grid: dict | None = None      # the radial grid held fixed during the fit, and its estimated spatial error
-
-    @classmethod
-    def from_dict(cls, d: dict) -> FitResult:
-        """The inverse of `as_dict` (a cached fit.json)."""
-        return cls(values={k: d[k] for k in PARAMS}, stderr={k: d[f"{k}_stderr"] for k in d["free"]},
-                   corr=np.array(d["correlation"]["matrix"]), free=tuple(d["free"]), fixed=d["fixed"],
-                   cost=d["cost"], n_data=d["n_data"], sigma_u=d["sigma_u"], sigma_torque=d["sigma_torque"],
-                   ring_rms=np.array(d["ring_rms_u"]), r_f=d["r_f"],
-                   r_f_stderr=d["r_f_stderr"], starts=d["starts"], nfev=d["nfev"], wall_time_s=d["wall_time_s"],
-                   message=d["message"], n_replicas=d.get("n_replicas", 1), grid=d.get("grid"))
-
-    def as_dict(self) -> dict:
-        return {
-            **{k: float(v) for k, v in self.values.items()},
-            **{f"{k}_stderr": float(v) for k, v in self.stderr.items()},
-            "r_f": self.r_f, "r_f_stderr": self.r_f_stderr,
-            "free": list(self.free), "fixed": self.fixed,
-            "correlation": {"names": list(self.free), "matrix": np.round(self.corr, 6).tolist()},
-            "sigma_u": self.sigma_u, "sigma_torque": self.sigma_torque,
-            "ring_rms_u": self.ring_rms.tolist(),
-            "cost": self.cost, "n_data": self.n_data, "nfev": self.nfev,
-            "wall_time_s": self.wall_time_s, "message": self.message,
-            "starts": self.starts, "n_replicas": self.n_replicas, "grid": self.grid,
-        }
-
-
 def initial_estimates(data: FitData, steady_r, steady_omega, zetas=(3.0, 10.0, 30.0, 100.0, 300.0, 1000.0),
                       mu_over_sf: float = 100.0) -> list[dict]:
     """Starts from the paper's steady-state procedure, one per zeta on a coarse scan."""
@@ -254,12 +208,37 @@ def _grid_info(values, data, grid, rtol) -> dict:
             "u_diff_vs_auto_rel": float(np.max(np.abs(pr_held.u - pr_auto.u)) / scale_u)}
 
 
-def _log_covariance(best, free):
-    """lmfit's covariance of the log-parameters ((J^T J)^-1 scaled by the reduced chi-square) and correlations."""
-    order = [best.var_names.index(f"log_{p}") for p in free]
-    cov_log = np.array(best.covar)[np.ix_(order, order)]
+def _log_covariance(best, free, held=()):
+    """lmfit's covariance of the log-parameters ((J^T J)^-1 scaled by the reduced chi-square) and correlations,
+    over ``free``; a parameter in ``held`` (fixed on its bound for the last pass) has NaN rows."""
+    varying = [p for p in free if p not in held]
+    order = [best.var_names.index(f"log_{p}") for p in varying]
+    cov_v = np.array(best.covar)[np.ix_(order, order)]
+    idx = [free.index(p) for p in varying]
+    cov_log = np.full((len(free), len(free)), np.nan)
+    cov_log[np.ix_(idx, idx)] = cov_v
     se_log = np.sqrt(np.clip(np.diag(cov_log), 0, None))
-    return cov_log, cov_log / np.outer(se_log, se_log)
+    with np.errstate(invalid="ignore"):
+        return cov_log, cov_log / np.outer(se_log, se_log)
+
+
+def _hold(params: lmfit.Parameters, held) -> lmfit.Parameters:
+    """A copy of ``params`` with the log-parameters of ``held`` fixed where they are (on their bound)."""
+    out = params.copy()
+    for p in held:
+        out[f"log_{p}"].set(vary=False)
+    return out
+
+
+def _distinct(cands, rtol: float = 1e-3) -> list:
+    """The refined starts (cost, result, grid) that ended in different minima (values apart by more than
+    ``rtol`` relative in some parameter), the cheaper of each pair kept."""
+    out = []
+    for c in sorted(cands, key=lambda t: t[0]):
+        v = _values(c[1].params)
+        if all(any(abs(v[p] - _values(o[1].params)[p]) > rtol * abs(v[p]) for p in PARAMS) for o in out):
+            out.append(c)
+    return out
 
 
 def _count_data(datas, free) -> int:
@@ -273,6 +252,76 @@ def _count_data(datas, free) -> int:
     return n_data
 
 
+@dataclass
+class _Problem:
+    """One least-squares problem: the data, each set's residual scales, and the radial grid held fixed inside a
+    minimisation (the model stays smooth in the parameters)."""
+    datas: list
+    scales: list
+    rtol: float
+    n_data: int
+    max_nfev: int
+    grid: list = field(default_factory=lambda: [None])
+    nfev: list = field(default_factory=lambda: [0])
+
+    def residuals(self, params):
+        return _residuals(params, self.datas, self.scales, self.rtol, self.grid, self.n_data, self.nfev)
+
+    def minimise(self, params):
+        return lmfit.minimize(_residuals, params, method="least_squares", diff_step=1e-4, max_nfev=self.max_nfev,
+                              args=(self.datas, self.scales, self.rtol, self.grid, self.n_data, self.nfev))
+
+    def regrid(self, params):
+        self.grid[0], _ = choose_grid(_values(params), self.datas[0], self.rtol)
+
+    def refine(self, ps):
+        """One start minimised on the grid of its own parameters, then its cost on the grid of its optimum. The
+        grid's r_f zone belongs to the parameters it was chosen for: a grid shared by every start misplaces the
+        others' yield zones and can make a worse basin win (a run whose fit went to zeta's bound at 2.7x the
+        displacement rms of the minimum one start away)."""
+        self.regrid(ps)
+        res = self.minimise(ps)
+        self.regrid(res.params)
+        r = self.residuals(res.params)
+        return 0.5 * float(r @ r), res, self.grid[0]
+
+    def set_noise(self, noises):
+        """Each data set's scales: the smallest displacement and torque rms among ``noises`` (``_noise`` of one
+        or more parameter sets)."""
+        for i, sc in enumerate(self.scales):
+            sc["u"] = max(min(n[i][0] for n in noises), 1e-15)
+            if self.datas[i].torque_norm is not None:
+                sc["t"] = max(min(n[i][1] for n in noises), 1e-12)
+
+    def best_basin(self, pss):
+        """The best minimum reached from the parameter sets ``pss``. Pass 1 weighs displacement and torque by
+        guessed scales, which can rank the basins wrongly (the torque against the displacement): distinct
+        minima are ranked again at one noise scale per data set, the smallest any of them reaches."""
+        cands = _distinct([self.refine(ps) for ps in pss])
+        if len(cands) > 1:
+            self.set_noise([_noise(_values(res.params), self.datas, self.rtol, g) for _, res, g in cands])
+            cands = [self.refine(res.params) for _, res, _ in cands]
+        _, best, self.grid[0] = min(cands, key=lambda t: t[0])
+        return best
+
+
+def _on_bound_refit(pb: _Problem, best, free):
+    """An optimum on a bound is a one-sided minimum with no two-sided error there (and often a zero Jacobian
+    column): hold those parameters on it and refit the rest, whose errors are then conditional on it."""
+    held = on_bound(_values(best.params), free)
+    if held:
+        if len(held) == len(free):
+            raise FitError(f"every free parameter ({', '.join(held)}) ended on a bound of {BOUNDS}: the data "
+                           "determine none of them")
+        best = pb.minimise(_hold(best.params, held))
+        if not best.success:
+            raise FitError(f"least squares with {', '.join(held)} held on its bound did not converge: {best.message}")
+    if best.covar is None:
+        raise FitError("singular Jacobian at the optimum: a parameter is not determined by the data"
+                       + (f" (even with {', '.join(held)} held on its bound)" if held else "") + "; fix it with --fix")
+    return best, held
+
+
 def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: dict | None = None,
         rtol: float = 1e-5, n_refine: int = 3, max_nfev: int = 200) -> FitResult:
     """Bounded least squares (lmfit, scipy's trf) in log-parameters from several starts; the best is kept.
@@ -281,56 +330,43 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
     parameters, each replica's residuals scaled by its own noise. Residuals are scaled by each data set's
     noise, estimated in a first pass (displacement and torque have different units and noise, and replicas
     different noise); standard errors come from the Jacobian at the optimum, scaled by the reduced chi-square
-    (lmfit's covariance).
+    (lmfit's covariance). The ``n_refine`` starts of lowest initial cost are refined (``_Problem.best_basin``);
+    a parameter that ends on its bound is held there (``at_bound``, its stderr NaN).
     """
     t0 = time.perf_counter()
     datas = list(data) if isinstance(data, list | tuple) else [data]
     fixed = dict(fixed or {})
     free = tuple(p for p in free if p not in fixed)
-    n_data = _count_data(datas, free)
     # pass-1 scales: displacement by its range, torque by 1 (it is normalised)
-    scales = [{"u": max(np.ptp(d.u), 1e-12) * 0.01, "t": 0.05} for d in datas]
-    nfev = [0]
-    grid = [None]                # held fixed inside a minimisation: the model stays smooth in the parameters
-
-    def minimise(params):
-        return lmfit.minimize(_residuals, params, method="least_squares", diff_step=1e-4, max_nfev=max_nfev,
-                              args=(datas, scales, rtol, grid, n_data, nfev))
-
+    pb = _Problem(datas, [{"u": max(np.ptp(d.u), 1e-12) * 0.01, "t": 0.05} for d in datas], rtol,
+                  _count_data(datas, free), max_nfev)
     tried = []
     for st in starts:
         ps = parameters(st, free, fixed)
-        r = _residuals(ps, datas, scales, rtol, grid, n_data, nfev)
+        r = pb.residuals(ps)
         tried.append((0.5 * float(r @ r), ps, _values(ps)))
     tried.sort(key=lambda t: t[0])
-    grid[0], _ = choose_grid(tried[0][2], datas[0], rtol)      # from the best start (issue: smooth model)
-    best = min((minimise(ps) for _, ps, _ in tried[:n_refine]), key=lambda res: res.chisqr)
-    # the grid's r_f zone belongs to the parameters it was chosen for: choose again at the pass-1 optimum
-    grid[0], _ = choose_grid(_values(best.params), datas[0], rtol)
-    # pass 2: per-set noise from pass-1 residuals, then refit from the optimum
-    for sc, (sig_u, sig_t, _) in zip(scales, _noise(_values(best.params), datas, rtol, grid[0])):
-        sc["u"] = max(sig_u, 1e-15)
-        if sig_t is not None:
-            sc["t"] = max(sig_t, 1e-12)
-    best = minimise(best.params)
+    best = pb.best_basin([ps for _, ps, _ in tried[:n_refine]])
+    # pass 2: per-set noise from the pass-1 optimum's residuals, then refit from it
+    pb.set_noise([_noise(_values(best.params), datas, rtol, pb.grid[0])])
+    best = pb.minimise(best.params)
     if not best.success or not np.all(np.isfinite([best.params[p].value for p in PARAMS])):
         raise FitError(f"least squares did not converge: {best.message}")
-    if best.covar is None:
-        raise FitError("singular Jacobian at the optimum: a parameter is not determined by the data; "
-                       "fix it with --fix")
+    best, held = _on_bound_refit(pb, best, free)
     values = _values(best.params)
-    cov_log, corr = _log_covariance(best, free)
-    final = _noise(values, datas, rtol, grid[0])
+    cov_log, corr = _log_covariance(best, free, held)
+    final = _noise(values, datas, rtol, pb.grid[0])
     tq = [n[1] for n in final if n[1] is not None]
-    r_f, r_f_se = _r_f_with_error(values, datas[0], free, cov_log)
-    return FitResult(values=values, stderr={p: float(best.params[p].stderr) for p in free}, corr=corr, free=free,
-                     fixed=fixed, cost=0.5 * float(best.chisqr), n_data=n_data,
+    r_f, r_f_se = _r_f_with_error(values, datas[0], free, np.nan_to_num(cov_log))
+    stderr = {p: float("nan") if p in held else float(best.params[p].stderr) for p in free}
+    return FitResult(values=values, stderr=stderr, corr=corr, free=free, at_bound=tuple(held),
+                     fixed=fixed, cost=0.5 * float(best.chisqr), n_data=pb.n_data,
                      sigma_u=float(np.sqrt(np.mean([n[0] ** 2 for n in final]))),
                      sigma_torque=float(np.sqrt(np.mean(np.square(tq)))) if tq else None,
                      ring_rms=np.sqrt(np.mean([n[2] ** 2 for n in final], axis=0)), r_f=r_f, r_f_stderr=r_f_se,
-                     starts=[t[2] for t in tried], nfev=nfev[0], wall_time_s=time.perf_counter() - t0,
+                     starts=[t[2] for t in tried], nfev=pb.nfev[0], wall_time_s=time.perf_counter() - t0,
                      message=str(best.message), n_replicas=len(datas),
-                     grid=_grid_info(values, datas[0], grid[0], rtol))
+                     grid=_grid_info(values, datas[0], pb.grid[0], rtol))
 
 
 def chi2(values: dict, datas: list[FitData], sigma_u: float, sigma_t: float | None, rtol: float = 1e-5) -> float:

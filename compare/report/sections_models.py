@@ -219,7 +219,8 @@ def convergence_rows(tab) -> list[list[str]]:
         nb, nt = getattr(r, "n_base", None), getattr(r, "n_twin", None)
         return f"{nb} / {nt}" if nb is not None else "–"
     return [[r.base, r.twin, r.change, r.quantity, reps(r), num(r.base_mean, ".4g"), num(r.twin_mean, ".4g"),
-             f"{num(r.diff, '.3g')} [{num(r.lo, '.3g')}, {num(r.hi, '.3g')}]", CHANGED[r.changed]]
+             f"{num(r.diff, '.3g')} [{num(r.lo, '.3g')}, {num(r.hi, '.3g')}]",
+             CHANGED[r.changed] + (f" ({r.at_bound})" if getattr(r, "at_bound", "") else "")]
             for r in tab.itertuples()]
 
 
@@ -276,7 +277,9 @@ def section_convergence(doc: Doc, inputs: ReportInputs):
           "excludes 0: a change within the replica scatter is not a change. The quantities are every number of "
           "the report per replica, and the Verdict's: the skill of STZ's m against each null, the m verdict's "
           "decomposition rows (ln MSE ratios), its out-of-sample parameters and the flip test's measured / "
-          "predicted flip strain. 'replicas' is the count on each side (base / twin) that has the number.")
+          "predicted flip strain. 'replicas' is the count on each side (base / twin) that has the number. A fit "
+          "parameter that a replica's fit left on its bound is a bound there, not an estimate: the row says how "
+          "many.")
     doc.table(["base", "twin", "change", "quantity", "replicas", "base mean", "twin mean", "difference [95 %]",
                "changed"], convergence_rows(tab))
     verdicts = twin_verdicts(tab)
@@ -355,8 +358,11 @@ def _se(p, k, fmt=".3g") -> str:
     """'no slip +- se -> slip +- se' of one parameter."""
     if k not in p:
         return f"{num(p[k + '_no_slip'], fmt)}"
-    return (f"{num(p[k + '_no_slip'], fmt)} +- {num(p.get(k + '_no_slip_se'), '.2g')} -> "
-            f"{num(p[k], fmt)} +- {num(p.get(k + '_se'), '.2g')}")
+    def one(x):
+        if p.get(x + "_at_bound"):
+            return f"{num(p[x], fmt)} (on its bound)"
+        return f"{num(p[x], fmt)} +- {num(p.get(x + '_se'), '.2g')}"
+    return f"{one(k + '_no_slip')} -> {one(k)}"
 
 
 def section_slip(doc: Doc, inputs: ReportInputs):

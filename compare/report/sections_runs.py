@@ -11,6 +11,7 @@ from compare.study import replicas
 from compare.report.text import (
     Doc,
     failing_text,
+    estimate_text,
     num,
     interval_text,
     plus_minus,
@@ -139,6 +140,20 @@ def _stationarity_tables(doc: Doc, g):
                    "within-run test", "strain (prep.)"], rows)
 
 
+def bound_lines(groups) -> list[str]:
+    """One sentence per scene whose fits (a replica's or the joint one) left a parameter on its bound (pure)."""
+    out = []
+    for g in groups:
+        fits = [(f"replica {ra.meta['scene'].get('replica', i + 1)}", ra.fit) for i, ra in enumerate(g.runs)]
+        fits += [("the joint fit", g.joint)] if g.joint is not None else []
+        hits = [f"{p} in {who}" for who, f in fits for p in f.at_bound]
+        if hits:
+            out.append(f"{g.label}: on a bound of the fit ({', '.join(hits)}). The data push that parameter past "
+                       "its bound, so its value there is a bound, not an estimate, and the mean across replicas "
+                       "is one-sided; the other parameters were refitted with it held there.")
+    return out
+
+
 def section_fit(doc: Doc, inputs: ReportInputs):
     groups = inputs.groups
     doc.h(2, "Fitted STZ parameters")
@@ -158,9 +173,7 @@ def section_fit(doc: Doc, inputs: ReportInputs):
         for g in groups:
             j = g.joint
             if key in ("lam", "gamma", "zeta", "mu_over_sf"):
-                fit0 = j or g.runs[0].fit
-                se = fit0.stderr.get(key)
-                joint = plus_minus(fit0.values[key], se) + ("" if se is not None else " (fixed)")
+                joint = estimate_text(j or g.runs[0].fit, key)
             elif key == "r_f (mm)":
                 fit0 = j or g.runs[0].fit
                 joint = plus_minus(1e3 * fit0.r_f, 1e3 * fit0.r_f_stderr)
@@ -169,6 +182,8 @@ def section_fit(doc: Doc, inputs: ReportInputs):
             cells.append(f"{interval_text(g, key)}; joint {joint}" if joint else interval_text(g, key))
         rows.append([key] + cells + [paper])
     doc.table(["parameter"] + [f"{g.label} ({g.n} replicas)" for g in groups] + ["paper"], rows)
+    for line in bound_lines(groups):
+        doc.p(line)
     for g in groups:
         ra = g.runs[0]
         est = next((st for st in ra.fit.starts if st.get("zeta") == 100.0), None)

@@ -30,6 +30,15 @@ def plus_minus(v, e, fmt=".3g"):
     return f"{num(v, fmt)} ± {num(e, '.2g')}" if e is not None else num(v, fmt)
 
 
+def estimate_text(fit, key, fmt=".3g"):
+    """A fit parameter as 'value ± se', 'value (on its bound)' (the data push it past its bound: a bound, not an
+    estimate) or 'value (fixed)'."""
+    if key in getattr(fit, "at_bound", ()):
+        return f"{num(fit.values[key], fmt)} (on its bound)"
+    se = fit.stderr.get(key)
+    return plus_minus(fit.values[key], se, fmt) + ("" if se is not None else " (fixed)")
+
+
 class Doc:
     def __init__(self):
         self.blocks = []

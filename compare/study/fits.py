@@ -18,7 +18,8 @@ from dem_inputs.meta import atomic_write_text
 if TYPE_CHECKING:
     from compare.study.replicas import Group
 
-FIT_VERSION = 2   # 2: lmfit, grid held fixed, joint fits
+FIT_VERSION = 3   # 2: lmfit, grid held fixed, joint fits; 3: each start on its own grid, basins ranked at one
+# noise scale, a parameter on its bound held there
 
 
 def fit_key(datas, options: dict, starts) -> str:

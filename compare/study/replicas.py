@@ -343,8 +343,19 @@ def convergence(base: Group, twin: Group, level: float = 0.95) -> list[dict]:
                      "base_mean": float(np.mean(a)), "twin_mean": float(np.mean(b)),
                      "diff": ch.diff, "lo": ch.lo, "hi": ch.hi, "changed": ch.changed, "method": ch.method,
                      "n_base": ch.n_base, "n_twin": ch.n_twin, "replicas_base": base.n, "replicas_twin": twin.n,
-                     "twin_verdict": verdict})
+                     "at_bound": _bound_text(k, base, twin), "twin_verdict": verdict})
     return rows
+
+
+def _bound_text(quantity: str, base: Group, twin: Group) -> str:
+    """'twin: 1 of 2 on its bound' for a fit parameter that some replicas' fits left on a bound of
+    stz_fit.BOUNDS (their value is a bound, so the mean is one-sided), else ''."""
+    out = []
+    for side, g in (("base", base), ("twin", twin)):
+        n = sum(quantity in getattr(getattr(ra, "fit", None), "at_bound", ()) for ra in g.runs)
+        if n:
+            out.append(f"{side}: {n} of {g.n} on its bound")
+    return "; ".join(out)
 
 
 def _param_label(p: str) -> str:

@@ -58,11 +58,14 @@ def _row(ra, fit_b, rates: dict) -> dict:
     for k in KEYS:
         row[f"{k}_no_slip"], row[f"{k}_no_slip_se"] = fit0.values[k], fit0.stderr.get(k, float("nan"))
         row[k], row[f"{k}_se"] = fit_b.values[k], fit_b.stderr.get(k, float("nan"))
+        row[f"{k}_no_slip_at_bound"], row[f"{k}_at_bound"] = k in fit0.at_bound, k in fit_b.at_bound
     row["gamma_per_wall_radian"] = fit_b.values["gamma"] * rates["f_reversal"]
     row["displacement_rms_d_no_slip"] = float(np.sqrt(np.mean(np.square(fit0.ring_rms[1:])))) / ra.d_mean
     row["displacement_rms_d"] = fit_b.sigma_u / ra.d_mean
     row["torque_rms"], row["torque_rms_no_slip"] = fit_b.sigma_torque, fit0.sigma_torque
-    row["max_abs_corr"] = float(np.max(np.abs(fit_b.corr - np.eye(len(fit_b.free))))) if len(fit_b.free) > 1 else 0.0
+    # NaN rows belong to a parameter held on its bound (no correlation to give)
+    row["max_abs_corr"] = (float(np.nanmax(np.abs(fit_b.corr - np.eye(len(fit_b.free)))))
+                           if len(fit_b.free) - len(fit_b.at_bound) > 1 else 0.0)
     return row
 
 

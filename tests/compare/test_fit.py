@@ -63,3 +63,64 @@ def test_fit_that_cannot_converge_is_an_error():
     data = synthetic()
     with pytest.raises(FitError):
         fit(data, [TRUE], max_nfev=1)
+
+
+def test_a_parameter_the_data_push_past_its_bound_is_held_there_and_marked(monkeypatch):
+    """Truth zeta = 100 with zeta's bounds moved to (300, 1e4): the optimum lies on the lower bound. The fit
+    must not fail (a zero or singular Jacobian column there) nor give zeta a two-sided error: it holds zeta on
+    300, refits the rest with finite errors, and says so, also through its cache (as_dict / from_dict)."""
+    from compare.models import stz_fit
+    monkeypatch.setitem(stz_fit.BOUNDS, "zeta", (300.0, 1e4))
+    data = synthetic()
+    res = fit(data, [{**TRUE, "zeta": 1000.0}], rtol=1e-6)
+    assert res.at_bound == ("zeta",)
+    assert res.values["zeta"] == pytest.approx(300.0, rel=1e-5)
+    assert np.isnan(res.stderr["zeta"]) and np.all(np.isnan(res.corr[res.free.index("zeta")]))
+    for k in ("lam", "gamma", "mu_over_sf"):
+        assert res.stderr[k] > 0 and np.isfinite(res.stderr[k]), k
+    assert np.isfinite(res.r_f_stderr)
+    back = stz_fit.FitResult.from_dict(res.as_dict())
+    assert back.at_bound == ("zeta",) and np.isnan(back.stderr["zeta"])
+    # a cache from before at_bound was recorded: found again from the values, its old stderr dropped
+    old = {k: v for k, v in res.as_dict().items() if k != "at_bound"} | {"zeta_stderr": 0.0}
+    assert stz_fit.FitResult.from_dict(old).at_bound == ("zeta",)
+    assert np.isnan(stz_fit.FitResult.from_dict(old).stderr["zeta"])
+    # a fit whose optimum is inside the bounds marks nothing
+    monkeypatch.setitem(stz_fit.BOUNDS, "zeta", (1.0, 1e4))
+    assert fit(data, [TRUE], rtol=1e-6).at_bound == ()
+
+
+def test_every_free_parameter_on_its_bound_is_an_error(monkeypatch):
+    from compare.models import stz_fit
+    monkeypatch.setitem(stz_fit.BOUNDS, "zeta", (300.0, 1e4))
+    with pytest.raises(FitError, match="every free parameter"):
+        fit(synthetic(), [{**TRUE, "zeta": 1000.0}], free=("zeta",), rtol=1e-6)
+
+
+def _dem_two_basins():
+    """A real run's fit data (kappa 1e3 at dt/2, replica 1, its power-law stress exponent), where the
+    section-IV starts lead to two minima: zeta on its lower bound, and zeta about 60 with 2.7x smaller
+    displacement rms."""
+    import json
+    from pathlib import Path
+    z = np.load(Path(__file__).parent / "data" / "fit_two_basins.npz")
+    m = json.loads(str(z["meta"]))
+    return FitData(stz.CouetteCell(r_in=m["r_in"], r_out=m["r_out"]), m["segments"], m["t_rev"], z["theta"], z["r"],
+                   z["u"], z["torque_theta_acc"], z["torque_norm"], m0=m["m0"], stress_law=m["stress_law"], k=m["k"])
+
+
+def test_of_two_basins_the_fit_keeps_the_one_with_the_smaller_chi_square_at_one_noise_scale():
+    """Each start alone finds its basin; the multi-start fit must keep the better one as judged at one noise
+    scale (stz_fit.chi2), not the one the guessed pass-1 weights prefer (it kept the bound one before)."""
+    from compare.models import stz_fit
+    data = _dem_two_basins()
+    starts = [{"lam": 0.03, "gamma": 850.0, "zeta": 3.0, "mu_over_sf": 100.0},
+              {"lam": 0.02, "gamma": 780.0, "zeta": 100.0, "mu_over_sf": 100.0}]
+    alone = [fit(data, [st], n_refine=1) for st in starts]
+    assert alone[0].at_bound == ("zeta",) and not alone[1].at_bound       # two basins, as the fixture says
+    su = min(r.sigma_u for r in alone)
+    st = min(r.sigma_torque for r in alone)
+    chi = [stz_fit.chi2(r.values, [data], su, st) for r in alone]
+    res = fit(data, starts)
+    assert stz_fit.chi2(res.values, [data], su, st) <= min(chi) * (1 + 1e-3)
+    assert not res.at_bound and res.values["zeta"] == pytest.approx(alone[1].values["zeta"], rel=0.05)
