@@ -220,7 +220,8 @@ def convergence_rows(tab) -> list[list[str]]:
         return f"{nb} / {nt}" if nb is not None else "–"
     return [[r.base, r.twin, r.change, r.quantity, reps(r), num(r.base_mean, ".4g"), num(r.twin_mean, ".4g"),
              f"{num(r.diff, '.3g')} [{num(r.lo, '.3g')}, {num(r.hi, '.3g')}]",
-             CHANGED[r.changed] + (f" ({r.at_bound})" if getattr(r, "at_bound", "") else "")]
+             CHANGED[r.changed] + (f" ({r.at_bound})" if isinstance(getattr(r, "at_bound", None), str)
+                                   and r.at_bound else "")]
             for r in tab.itertuples()]
 
 

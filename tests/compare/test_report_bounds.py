@@ -33,3 +33,13 @@ def test_convergence_note_counts_replicas_on_the_bound():
     base, twin = _group("b", [_fit(), _fit(), _fit()]), _group("t", [_fit(("zeta",)), _fit()])
     assert _bound_text("zeta", base, twin) == "twin: 1 of 2 on its bound"
     assert _bound_text("lam", base, twin) == ""
+
+
+def test_convergence_row_carries_the_bound_note():
+    import pandas as pd
+    from compare.report.sections_models import convergence_rows
+    row = {"base": "b", "twin": "t", "change": "dt", "quantity": "zeta", "n_base": 3, "n_twin": 2, "base_mean": 40.0,
+           "twin_mean": 61.0, "diff": 21.0, "lo": 1.0, "hi": 41.0, "changed": True}
+    tab = pd.DataFrame([{**row, "at_bound": "twin: 1 of 2 on its bound"}, {**row, "at_bound": ""}])
+    marked, plain = convergence_rows(tab)
+    assert marked[-1] == "changed (twin: 1 of 2 on its bound)" and plain[-1] == "changed"
