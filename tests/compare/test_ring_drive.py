@@ -94,12 +94,17 @@ def _synthetic(bm: BoundaryMap, phi1, noise_u=2e-6, noise_t=0.01, seed=3) -> Fit
     return _wall_data(u, pr.torque_norm + rng.normal(0, noise_t, n))
 
 
-def test_ring_driven_data_start_at_ring_1_and_sample_the_model_at_ring_1s_rotation_at_each_time():
+def _driven_case():
+    """Ring 1's measured rotation, its boundary map, the synthetic data and their ring-driven fit data."""
     phi = ring1_measured()
     bm = boundary_map(SEGMENTS, CLOCKS, [0.5], FRAMES, phi)
     data = _synthetic(bm, phi)
     after = WALL > 0
-    d = ring_driven(data, bm, FRAMES[after], FRAMES[after])
+    return phi, bm, data, after, ring_driven(data, bm, FRAMES[after], FRAMES[after])
+
+
+def test_ring_driven_data_start_at_ring_1_and_sample_the_model_at_ring_1s_rotation_at_each_time():
+    phi, bm, data, after, d = _driven_case()
     assert d.cell.r_in == R[0] and d.cell.r_out == CELL.r_out
     np.testing.assert_array_equal(d.r, R[1:])
     assert d.t_rev == pytest.approx(0.25)
@@ -127,11 +132,7 @@ def _stop_residuals(res, d) -> tuple[float, float]:
 
 
 def test_synthetic_truth_a_creep_in_a_stop_is_fitted_back_and_the_drive_that_holds_the_stop_misses_it():
-    phi = ring1_measured()
-    bm = boundary_map(SEGMENTS, CLOCKS, [0.5], FRAMES, phi)
-    data = _synthetic(bm, phi)
-    after = WALL > 0
-    d = ring_driven(data, bm, FRAMES[after], FRAMES[after])
+    phi, bm, data, after, d = _driven_case()
     res = fit(d, [START], rtol=1e-6)
     for k, v in TRUE.items():
         assert abs(res.values[k] - v) < 3.5 * res.stderr[k], (k, res.values[k], v, res.stderr[k])
