@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -267,3 +268,14 @@ def test_log_interval_is_a_geometric_mean_that_stays_positive():
     assert interval([1.0, 10.0, 100.0]).lo < 0          # the linear t-interval reaches below zero
     with pytest.raises(ValueError, match="positive"):
         log_interval([1.0, -1.0, 2.0])
+
+
+def test_identical_replicas_give_a_zero_width_interval_without_a_warning():
+    # a model that does not depend on the replica (equal values whose var() rounds above 0) is no scatter,
+    # not scipy's "precision loss" t test
+    x = np.log([3.3, 3.3, 3.3]) + 1.0 / 16
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert ensemble.t_interval(x, 0.95) == (x[0], x[0])
+        c = ensemble.changed_beyond_scatter(x, x + 0.1)
+    assert c.method == "no scatter" and c.changed is True and c.lo == c.hi == pytest.approx(0.1)
