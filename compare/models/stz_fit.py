@@ -24,6 +24,10 @@ from compare.models.stz_fit_result import (  # noqa: F401  (PAPER: the fit's pub
     on_bound,
 )
 
+HOLD_FIRST = ("zeta",)      # the parameter the section-IV starts scan (initial_estimates)
+SETTLE_RTOL, SETTLE_MAX = 1e-4, 25      # the noise reweighting's fixed point: scales' relative change, passes
+RANK_PASSES = 1                         # reweightings before the basins are ranked
+
 
 @dataclass
 class FitData:
@@ -222,22 +226,11 @@ def _log_covariance(best, free, held=()):
         return cov_log, cov_log / np.outer(se_log, se_log)
 
 
-def _hold(params: lmfit.Parameters, held) -> lmfit.Parameters:
-    """A copy of ``params`` with the log-parameters of ``held`` fixed where they are (on their bound)."""
+def _hold(params: lmfit.Parameters, held, vary: bool = False) -> lmfit.Parameters:
+    """A copy of ``params`` with the log-parameters of ``held`` fixed where they are (``vary=True``: freed)."""
     out = params.copy()
     for p in held:
-        out[f"log_{p}"].set(vary=False)
-    return out
-
-
-def _distinct(cands, rtol: float = 1e-3) -> list:
-    """The refined starts (cost, result, grid) that ended in different minima (values apart by more than
-    ``rtol`` relative in some parameter), the cheaper of each pair kept."""
-    out = []
-    for c in sorted(cands, key=lambda t: t[0]):
-        v = _values(c[1].params)
-        if all(any(abs(v[p] - _values(o[1].params)[p]) > rtol * abs(v[p]) for p in PARAMS) for o in out):
-            out.append(c)
+        out[f"log_{p}"].set(vary=vary)
     return out
 
 
@@ -257,12 +250,16 @@ class _Problem:
     """One least-squares problem: the data, each set's residual scales, and the radial grid held fixed inside a
     minimisation (the model stays smooth in the parameters)."""
     datas: list
-    scales: list
+    guess: list
     rtol: float
     n_data: int
     max_nfev: int
     grid: list = field(default_factory=lambda: [None])
     nfev: list = field(default_factory=lambda: [0])
+    scales: list = field(default_factory=list)
+
+    def __post_init__(self):
+        self.scales = [dict(sc) for sc in self.guess]
 
     def residuals(self, params):
         return _residuals(params, self.datas, self.scales, self.rtol, self.grid, self.n_data, self.nfev)
@@ -274,35 +271,80 @@ class _Problem:
     def regrid(self, params):
         self.grid[0], _ = choose_grid(_values(params), self.datas[0], self.rtol)
 
-    def refine(self, ps):
-        """One start minimised on the grid of its own parameters, then its cost on the grid of its optimum. The
-        grid's r_f zone belongs to the parameters it was chosen for: a grid shared by every start misplaces the
-        others' yield zones and can make a worse basin win (a run whose fit went to zeta's bound at 2.7x the
-        displacement rms of the minimum one start away)."""
-        self.regrid(ps)
-        res = self.minimise(ps)
-        self.regrid(res.params)
-        r = self.residuals(res.params)
-        return 0.5 * float(r @ r), res, self.grid[0]
+    def noise(self, params):
+        return _noise(_values(params), self.datas, self.rtol, self.grid[0])
 
-    def set_noise(self, noises):
-        """Each data set's scales: the smallest displacement and torque rms among ``noises`` (``_noise`` of one
-        or more parameter sets)."""
-        for i, sc in enumerate(self.scales):
-            sc["u"] = max(min(n[i][0] for n in noises), 1e-15)
-            if self.datas[i].torque_norm is not None:
-                sc["t"] = max(min(n[i][1] for n in noises), 1e-12)
+    def settle(self, params, passes: int | None = None):
+        """Least squares reweighted to a fixed point: minimise at the current scales, set each data set's scales
+        to its rms at the optimum, repeat until they change by less than ``SETTLE_RTOL``. The fixed point is a
+        stationary point of the concentrated likelihood (``neg2_loglik``); stopping after one reweighting
+        leaves the estimate wherever the first weights pulled it (a kappa-1e3 replica: lambda 0.057 after one,
+        0.048 at the fixed point, which is exp(10.7) more likely). ``passes``: stop after that many, settled or
+        not (enough to rank basins, whose likelihoods differ far more than the last passes move them).
+        Returns (result, noise at it)."""
+        cur = params
+        for _ in range(passes or SETTLE_MAX):
+            self.regrid(cur)
+            res = self.minimise(cur)
+            cur = res.params
+            self.regrid(cur)
+            noise = self.noise(cur)
+            old = [dict(sc) for sc in self.scales]
+            self.set_noise(noise)
+            if all(abs(sc[k] / o[k] - 1.0) < SETTLE_RTOL for sc, o in zip(self.scales, old) for k in sc):
+                return res, noise
+        if passes:
+            return res, noise
+        raise FitError(f"the noise reweighting did not settle in {SETTLE_MAX} passes (scales still moving by more "
+                       f"than {SETTLE_RTOL:g}): the weighting of torque against displacement has no fixed point "
+                       "near this minimum; fit one data kind alone or fix a parameter with --fix")
+
+    def explore(self, ps, hold: tuple = ()):
+        """One start taken to a minimum of the concentrated likelihood: minimised at the guessed scales (with
+        its ``hold`` parameters held at the start's values, then released at that optimum's own noise), then
+        reweighted ``RANK_PASSES`` times (``settle``). Returns (-2 ln L, result, grid, scales)."""
+        self.scales = [dict(sc) for sc in self.guess]
+        held = [p for p in hold if f"log_{p}" in ps and ps[f"log_{p}"].vary]
+        if held:
+            self.regrid(ps)
+            ps = _hold(self.minimise(_hold(ps, held)).params, held, vary=True)
+            self.set_noise(self.noise(ps))
+        res, noise = self.settle(ps, passes=RANK_PASSES)
+        return neg2_loglik(noise, self.datas), res, self.grid[0], [dict(sc) for sc in self.scales]
+
+    def set_noise(self, noise):
+        """Each data set's scales: its displacement and torque rms in ``noise`` (``_noise`` of one parameter set)."""
+        for sc, (su, st, _), d in zip(self.scales, noise, self.datas):
+            sc["u"] = max(su, 1e-15)
+            if d.torque_norm is not None:
+                sc["t"] = max(st, 1e-12)
 
     def best_basin(self, pss):
-        """The best minimum reached from the parameter sets ``pss``. Pass 1 weighs displacement and torque by
-        guessed scales, which can rank the basins wrongly (the torque against the displacement): distinct
-        minima are ranked again at one noise scale per data set, the smallest any of them reaches."""
-        cands = _distinct([self.refine(ps) for ps in pss])
-        if len(cands) > 1:
-            self.set_noise([_noise(_values(res.params), self.datas, self.rtol, g) for _, res, g in cands])
-            cands = [self.refine(res.params) for _, res, _ in cands]
-        _, best, self.grid[0] = min(cands, key=lambda t: t[0])
-        return best
+        """The most likely minimum reached from the parameter sets ``pss``, each explored twice (``explore``):
+        free from the guessed scales, and with zeta first held at the start's value (``HOLD_FIRST``). Settled to
+        its fixed point; the problem keeps its grid and noise scales.
+
+        Why both: the guessed scales can send every free start to the basin the guess favours (a dt/2 replica:
+        all six starts to zeta's lower bound, though the likelihood is exp(121) higher at zeta 24); held, each
+        start keeps its zeta's basin, and that basin's own noise then weighs the data as it fits them. But a
+        held start far from the truth fits badly, and its own noise then misweighs the data (a synthetic fit
+        from lambda 7x and zeta 1/12 of the truth went to lambda's bound): the free path finds that one."""
+        paths = [self.explore(ps, hold) for ps in pss for hold in ((), HOLD_FIRST)]
+        _, best, self.grid[0], self.scales = min(paths, key=lambda t: t[0])
+        return self.settle(best.params)[0]
+
+
+def neg2_loglik(noises, datas) -> float:
+    """-2 ln L (up to a constant) of the Gaussian model in which every data set (each replica's displacements,
+    its torque) has its own unknown noise, concentrated out (set to the set's rms at the parameters): the sum
+    of N ln(rms^2). Least squares with each set scaled by its own rms is stationary where this is, so it ranks
+    the minima without a chosen weighting of torque against displacement."""
+    out = 0.0
+    for d, (su, st, _) in zip(datas, noises):
+        out += d.u.size * np.log(max(su, 1e-300) ** 2)
+        if st is not None:
+            out += d.torque_norm.size * np.log(max(st, 1e-300) ** 2)
+    return float(out)
 
 
 def _on_bound_refit(pb: _Problem, best, free):
@@ -313,7 +355,7 @@ def _on_bound_refit(pb: _Problem, best, free):
         if len(held) == len(free):
             raise FitError(f"every free parameter ({', '.join(held)}) ended on a bound of {BOUNDS}: the data "
                            "determine none of them")
-        best = pb.minimise(_hold(best.params, held))
+        best, _ = pb.settle(_hold(best.params, held))
         if not best.success:
             raise FitError(f"least squares with {', '.join(held)} held on its bound did not converge: {best.message}")
     if best.covar is None:
@@ -328,9 +370,11 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
 
     ``data`` is one run's FitData, or a list of them (replicas of one scene): a joint fit with shared
     parameters, each replica's residuals scaled by its own noise. Residuals are scaled by each data set's
-    noise, estimated in a first pass (displacement and torque have different units and noise, and replicas
-    different noise); standard errors come from the Jacobian at the optimum, scaled by the reduced chi-square
-    (lmfit's covariance). The ``n_refine`` starts of lowest initial cost are refined (``_Problem.best_basin``);
+    noise (displacement and torque have different units and noise, and replicas different noise), which is
+    not known: it is concentrated out of the likelihood (``neg2_loglik``), i.e. the fit is reweighted until
+    each set's scale is its own rms at the optimum (``_Problem.settle``). Standard errors come from the
+    Jacobian there, scaled by the reduced chi-square (lmfit's covariance). The ``n_refine`` starts of lowest
+    initial cost at guessed scales are explored, and the most likely minimum kept (``_Problem.best_basin``);
     a parameter that ends on its bound is held there (``at_bound``, its stderr NaN).
     """
     t0 = time.perf_counter()
@@ -347,9 +391,6 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
         tried.append((0.5 * float(r @ r), ps, _values(ps)))
     tried.sort(key=lambda t: t[0])
     best = pb.best_basin([ps for _, ps, _ in tried[:n_refine]])
-    # pass 2: per-set noise from the pass-1 optimum's residuals, then refit from it
-    pb.set_noise([_noise(_values(best.params), datas, rtol, pb.grid[0])])
-    best = pb.minimise(best.params)
     if not best.success or not np.all(np.isfinite([best.params[p].value for p in PARAMS])):
         raise FitError(f"least squares did not converge: {best.message}")
     best, held = _on_bound_refit(pb, best, free)
@@ -371,7 +412,7 @@ def fit(data: FitData | list[FitData], starts: list[dict], free=PARAMS, fixed: d
 
 def chi2(values: dict, datas: list[FitData], sigma_u: float, sigma_t: float | None, rtol: float = 1e-5) -> float:
     """Chi-square of parameter values against data at GIVEN noise levels: fits with different stress laws are
-    compared at one noise scale (each fit's own pass-2 scale would make every chi-square equal n)."""
+    compared at one noise scale (each fit's own settled scale would make every chi-square about n)."""
     out = 0.0
     for d in datas:
         pr = predict(values, d, rtol=rtol)

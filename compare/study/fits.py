@@ -18,8 +18,9 @@ from dem_inputs.meta import atomic_write_text
 if TYPE_CHECKING:
     from compare.study.replicas import Group
 
-FIT_VERSION = 3   # 2: lmfit, grid held fixed, joint fits; 3: each start on its own grid, basins ranked at one
-# noise scale, a parameter on its bound held there
+FIT_VERSION = 4   # 2: lmfit, grid held fixed, joint fits; 3: each start on its own grid, basins ranked at one
+# noise scale, a parameter on its bound held there; 4: reweighted to the fixed point, basins ranked by the
+# likelihood with each set's noise concentrated out, each start also explored with zeta held first
 
 
 def fit_key(datas, options: dict, starts) -> str:

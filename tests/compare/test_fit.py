@@ -97,30 +97,49 @@ def test_every_free_parameter_on_its_bound_is_an_error(monkeypatch):
         fit(synthetic(), [{**TRUE, "zeta": 1000.0}], free=("zeta",), rtol=1e-6)
 
 
-def _dem_two_basins():
-    """A real run's fit data (kappa 1e3 at dt/2, replica 1, its power-law stress exponent), where the
-    section-IV starts lead to two minima: zeta on its lower bound, and zeta about 60 with 2.7x smaller
-    displacement rms."""
+def _dem_fit_data(name):
+    """A real run's fit data (kappa 1e3 at dt/2, its power-law stress exponent) and its section-IV starts."""
     import json
     from pathlib import Path
-    z = np.load(Path(__file__).parent / "data" / "fit_two_basins.npz")
+    z = np.load(Path(__file__).parent / "data" / name)
     m = json.loads(str(z["meta"]))
-    return FitData(stz.CouetteCell(r_in=m["r_in"], r_out=m["r_out"]), m["segments"], m["t_rev"], z["theta"], z["r"],
+    data = FitData(stz.CouetteCell(r_in=m["r_in"], r_out=m["r_out"]), m["segments"], m["t_rev"], z["theta"], z["r"],
                    z["u"], z["torque_theta_acc"], z["torque_norm"], m0=m["m0"], stress_law=m["stress_law"], k=m["k"])
+    return data, m.get("starts")
 
 
-def test_of_two_basins_the_fit_keeps_the_one_with_the_smaller_chi_square_at_one_noise_scale():
-    """Each start alone finds its basin; the multi-start fit must keep the better one as judged at one noise
-    scale (stz_fit.chi2), not the one the guessed pass-1 weights prefer (it kept the bound one before)."""
+def _neg2_loglik(res, data):
     from compare.models import stz_fit
-    data = _dem_two_basins()
+    return stz_fit.neg2_loglik([(res.sigma_u, res.sigma_torque, None)], [data])
+
+
+def test_of_two_basins_the_fit_keeps_the_more_likely():
+    """Replica 1: two starts alone find two minima (zeta on its lower bound; zeta about 60 with 2.7x smaller
+    displacement rms). The multi-start fit must keep the more likely one (each data set's noise concentrated
+    out), not the one the guessed pass-1 weights prefer (it kept the bound one before fit version 3)."""
+    data, _ = _dem_fit_data("fit_two_basins.npz")
     starts = [{"lam": 0.03, "gamma": 850.0, "zeta": 3.0, "mu_over_sf": 100.0},
               {"lam": 0.02, "gamma": 780.0, "zeta": 100.0, "mu_over_sf": 100.0}]
     alone = [fit(data, [st], n_refine=1) for st in starts]
     assert alone[0].at_bound == ("zeta",) and not alone[1].at_bound       # two basins, as the fixture says
-    su = min(r.sigma_u for r in alone)
-    st = min(r.sigma_torque for r in alone)
-    chi = [stz_fit.chi2(r.values, [data], su, st) for r in alone]
     res = fit(data, starts)
-    assert stz_fit.chi2(res.values, [data], su, st) <= min(chi) * (1 + 1e-3)
+    assert _neg2_loglik(res, data) <= min(_neg2_loglik(r, data) for r in alone) + 1e-3
     assert not res.at_bound and res.values["zeta"] == pytest.approx(alone[1].values["zeta"], rel=0.05)
+
+
+def test_a_basin_that_no_free_start_reaches_is_found_by_holding_zeta():
+    """Replica 2: from all six section-IV starts, fits free from the guessed weights flow to zeta's lower bound
+    (what fit version 3 returned). With zeta held at each start's value first, the start at zeta 30 keeps an
+    interior minimum (zeta about 24) whose likelihood is exp(121) higher; the fit must return it, and it must
+    be a fixed point of the reweighting (each set's scale its own rms there)."""
+    from compare.models import stz_fit
+    data, starts = _dem_fit_data("fit_hidden_basin.npz")
+    free_only = min((stz_fit._Problem([data], [{"u": 0.01 * np.ptp(data.u), "t": 0.05}], 1e-5,
+                                      stz_fit._count_data([data], stz_fit.PARAMS), 200).explore(
+                                          stz_fit.parameters(st)) for st in starts[:3]), key=lambda t: t[0])
+    assert stz_fit.on_bound(stz_fit._values(free_only[1].params), stz_fit.PARAMS) == ["zeta"]
+    res = fit(data, starts)
+    assert not res.at_bound and 15.0 < res.values["zeta"] < 40.0
+    assert _neg2_loglik(res, data) < free_only[0] - 200.0
+    again = fit(data, [res.values], n_refine=1)                            # the fixed point returns itself
+    assert again.values["zeta"] == pytest.approx(res.values["zeta"], rel=1e-2)
