@@ -143,3 +143,13 @@ def test_a_basin_that_no_free_start_reaches_is_found_by_holding_zeta():
     assert _neg2_loglik(res, data) < free_only[0] - 200.0
     again = fit(data, [res.values], n_refine=1)                            # the fixed point returns itself
     assert again.values["zeta"] == pytest.approx(res.values["zeta"], rel=1e-2)
+
+
+def test_a_reweighting_that_does_not_settle_is_a_clear_error(monkeypatch):
+    """The fit must not return a point that is not the reweighting's fixed point: with a tolerance no pass can
+    meet, the fit says so instead of returning the last pass."""
+    from compare.models import stz_fit
+    monkeypatch.setattr(stz_fit, "SETTLE_MAX", 2)
+    monkeypatch.setattr(stz_fit, "SETTLE_RTOL", 0.0)
+    with pytest.raises(FitError, match="did not settle in 2 passes"):
+        fit(synthetic(), [TRUE], rtol=1e-6)
