@@ -30,7 +30,7 @@ from compare.report import document
 from compare.report import figures
 from compare.runs import protocol
 from compare.runs.checks import run_checks
-from compare.study import analysis, replicas
+from compare.study import analysis, replicas, sizes
 from compare.study.analysis import RunAnalysis
 from compare.study.fits import cached_fit, cached_starts, primary_law, stress_law_fits
 from compare.study.slip import slip_variant
@@ -206,6 +206,9 @@ def build_report(run_dirs, name: str, out_dir: Path, n_rings=6, fit_options=None
               for g in replicas.group_runs(analysed)]
     main = sorted((g for g in groups if not g.convergence_of), key=lambda g: g.runs[0].d_mean)
     conv_rows = [row for base, tw in replicas.convergence_pairs(groups) for row in replicas.convergence(base, tw)]
+    # a cell against its copy scaled in d: the dimensionless numbers must stay (the DEM is scale-free)
+    conv_rows += [row for a, b in sizes.scaled_pairs(main) for row in replicas.convergence(a, b)
+                  if row["quantity"] not in sizes.DIMENSIONAL]
     conv_tab = pd.DataFrame(conv_rows)
     runs = [ra for g in main for ra in g.runs]
     fig_dir = Path(out_dir) / "figures"

@@ -275,7 +275,9 @@ def all_numbers(g: Group) -> dict[str, list[float]]:
 
 def _what_changed(base: Group, twin: Group) -> str:
     mb, mt = base.runs[0].meta, twin.runs[0].meta
-    return (f"dt {mb['timestep']:.3g} -> {mt['timestep']:.3g} s, E {mb['grains']['youngs_modulus']:.3g} -> "
+    d = (f"d {1e3 * base.runs[0].d_mean:.3g} -> {1e3 * twin.runs[0].d_mean:.3g} mm, "
+         if not math.isclose(base.runs[0].d_mean, twin.runs[0].d_mean, rel_tol=1e-6) else "")
+    return (f"{d}dt {mb['timestep']:.3g} -> {mt['timestep']:.3g} s, E {mb['grains']['youngs_modulus']:.3g} -> "
             f"{mt['grains']['youngs_modulus']:.3g} Pa")
 
 

@@ -20,6 +20,7 @@ PAPER_GAP = 0.044                                   # m, r_out - r_in of the pap
 PAPER_LAMBDA = {0.001: 0.04, 0.002: 0.005}          # d (m) -> the paper's fitted lambda
 PAPER_EXPONENT = math.log(PAPER_LAMBDA[0.001] / PAPER_LAMBDA[0.002]) / math.log(2.0)   # = 3
 PARAMETERS = ("lam", "gamma", "zeta", "mu_over_sf")
+DIMENSIONAL = ("r_f (mm)", "grain-steps/s")          # report numbers with units: they scale with d by design
 _REL = 1e-6                                         # two cells "share" a number within this relative distance
 
 
@@ -61,6 +62,19 @@ def _log_values(g, key):
     v = np.asarray(g.numbers.get(key, []), float)
     v = v[np.isfinite(v) & (v > 0)]
     return np.log(v)
+
+
+def scaled_pairs(groups) -> list[tuple]:
+    """(a, b) for every two groups that are one cell in units of d (equal gap/d, different d): every
+    dimensionless number of the report must then agree within the replica scatter, so the pair enters the
+    convergence table (``replicas.convergence``) beside the numerical twins."""
+    out = []
+    for i, a in enumerate(groups):
+        for b in groups[i + 1:]:
+            if (math.isclose(mobile_gap_d(a), mobile_gap_d(b), rel_tol=_REL)
+                    and not math.isclose(a.runs[0].d_mean, b.runs[0].d_mean, rel_tol=_REL)):
+                out.append((a, b) if a.runs[0].d_mean < b.runs[0].d_mean else (b, a))
+    return out
 
 
 def size_contrasts(groups, level: float = 0.95) -> list[dict]:

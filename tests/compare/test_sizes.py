@@ -79,3 +79,12 @@ def test_one_replica_each_gives_no_interval_and_no_reading():
     a, b = _group("default_1mm", 0.001, 8.1, BASE[:1]), _group("size_1mm_x2", 0.001, 18.2, BASE[:1])
     lam = {x["parameter"]: x for x in sizes.size_contrasts([a, b])}["lam"]
     assert math.isnan(lam["lo"]) and lam["consistent"] is None
+
+
+def test_only_a_cell_and_its_copy_scaled_in_d_are_a_scaled_pair_smaller_grains_first():
+    a = _group("default_1mm", 0.001, 8.1, BASE)
+    b = _group("size_1mm_x2", 0.001, 18.2, BASE)                       # same d, other gap/d: a size pair
+    c = _group("size_2mm_x2", 0.002, 8.1, BASE)                        # the scaled copy of a
+    assert sizes.scaled_pairs([c, b, a]) == [(a, c)]
+    assert sizes.scaled_pairs([a, b]) == []
+    assert "r_f (mm)" in sizes.DIMENSIONAL and "grain-steps/s" in sizes.DIMENSIONAL
