@@ -89,12 +89,18 @@ def _level(level) -> float:
     return lv
 
 
+def _no_spread(x: np.ndarray) -> bool:
+    """Replicas equal to rounding (spread within 1e-12 of the mean): no scatter. var() of equal floats can round
+    above 0, and scipy's t tests then warn of precision loss."""
+    return bool(np.ptp(x) <= 1e-12 * max(abs(float(np.mean(x))), 1e-300))
+
+
 def t_interval(x: np.ndarray, level: float) -> tuple[float, float]:
     """Student-t interval of the mean: mean +- t_{n-1} s / sqrt(n) (exact for normal replicas); scipy's
     one-sample t test gives it. Identical replicas (a model that does not depend on the replica) give the
     zero-width interval directly: scipy's moment calculation warns of precision loss there."""
-    if np.ptp(x) == 0.0:
-        return float(x[0]), float(x[0])
+    if _no_spread(x):
+        return float(np.mean(x)), float(np.mean(x))
     ci = stats.ttest_1samp(x, 0.0).confidence_interval(confidence_level=level)
     return float(ci.low), float(ci.high)
 
@@ -303,7 +309,7 @@ def changed_beyond_scatter(base_values, twin_values, level: float = 0.95, name: 
         return Change(d, lo, hi, not (lo <= 0.0 <= hi), c.method + " + grid", na, nb, level,
                       f"widened by the grid step {resolution:.3g} (the means' rounding)")
     if na >= 2 and nb >= 2:
-        if np.ptp(a) == 0.0 and np.ptp(b) == 0.0:        # (var() of equal floats can round above 0)
+        if _no_spread(a) and _no_spread(b):
             return Change(d, d, d, d != 0.0, "no scatter", na, nb, level, "all replicas equal on both sides")
         # Welch: scipy's unequal-variance t test, its Welch-Satterthwaite degrees of freedom and interval
         ci = stats.ttest_ind(b, a, equal_var=False).confidence_interval(confidence_level=level)
@@ -312,7 +318,7 @@ def changed_beyond_scatter(base_values, twin_values, level: float = 0.95, name: 
     many = a if na >= 2 else b
     s = many.std(ddof=1)
     se = s * math.sqrt(1.0 / na + 1.0 / nb)
-    if se == 0.0 or np.ptp(many) == 0.0:
+    if se == 0.0 or _no_spread(many):
         return Change(d, d, d, d != 0.0, "no scatter", na, nb, level, "all replicas equal")
     half = float(stats.t.ppf(0.5 * (1.0 + level), many.size - 1) * se)
     lo, hi = d - half, d + half

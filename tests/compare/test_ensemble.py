@@ -276,6 +276,6 @@ def test_identical_replicas_give_a_zero_width_interval_without_a_warning():
     x = np.log([3.3, 3.3, 3.3]) + 1.0 / 16
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert ensemble.t_interval(x, 0.95) == (x[0], x[0])
+        assert ensemble.t_interval(x, 0.95) == pytest.approx((x[0], x[0]), rel=1e-15)
         c = ensemble.changed_beyond_scatter(x, x + 0.1)
     assert c.method == "no scatter" and c.changed is True and c.lo == c.hi == pytest.approx(0.1)
