@@ -64,17 +64,20 @@ def _log_values(g, key):
     return np.log(v)
 
 
+def pair_kind(a, b) -> str | None:
+    """"size" (same d, other gap/d), "scaled" (same gap/d, other d: one cell in units of d) or None (both
+    differ, or neither: no single reading)."""
+    same_gap = math.isclose(mobile_gap_d(a), mobile_gap_d(b), rel_tol=_REL)
+    same_d = math.isclose(a.runs[0].d_mean, b.runs[0].d_mean, rel_tol=_REL)
+    return None if same_gap == same_d else ("scaled" if same_gap else "size")
+
+
 def scaled_pairs(groups) -> list[tuple]:
-    """(a, b) for every two groups that are one cell in units of d (equal gap/d, different d): every
+    """(a, b), smaller grains first, for every two groups that are one cell in units of d: every
     dimensionless number of the report must then agree within the replica scatter, so the pair enters the
     convergence table (``replicas.convergence``) beside the numerical twins."""
-    out = []
-    for i, a in enumerate(groups):
-        for b in groups[i + 1:]:
-            if (math.isclose(mobile_gap_d(a), mobile_gap_d(b), rel_tol=_REL)
-                    and not math.isclose(a.runs[0].d_mean, b.runs[0].d_mean, rel_tol=_REL)):
-                out.append((a, b) if a.runs[0].d_mean < b.runs[0].d_mean else (b, a))
-    return out
+    return [(a, b) if a.runs[0].d_mean < b.runs[0].d_mean else (b, a)
+            for i, a in enumerate(groups) for b in groups[i + 1:] if pair_kind(a, b) == "scaled"]
 
 
 def size_contrasts(groups, level: float = 0.95) -> list[dict]:
@@ -88,12 +91,10 @@ def size_contrasts(groups, level: float = 0.95) -> list[dict]:
     out = []
     for i, a in enumerate(groups):
         for b in groups[i + 1:]:
-            ga, gb = mobile_gap_d(a), mobile_gap_d(b)
-            da, db = a.runs[0].d_mean, b.runs[0].d_mean
-            same_gap, same_d = math.isclose(ga, gb, rel_tol=_REL), math.isclose(da, db, rel_tol=_REL)
-            if same_gap == same_d:
+            kind = pair_kind(a, b)
+            if kind is None:
                 continue
-            kind = "scaled" if same_gap else "size"
+            ga, gb = mobile_gap_d(a), mobile_gap_d(b)
             for k in PARAMETERS:
                 la, lb = _log_values(a, k), _log_values(b, k)
                 if not (la.size and lb.size):
