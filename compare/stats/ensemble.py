@@ -311,6 +311,13 @@ def changed_beyond_scatter(base_values, twin_values, level: float = 0.95, name: 
     if na >= 2 and nb >= 2:
         if _no_spread(a) and _no_spread(b):
             return Change(d, d, d, d != 0.0, "no scatter", na, nb, level, "all replicas equal on both sides")
+        if _no_spread(a) or _no_spread(b):
+            # Welch with one variance 0 is the other side's t interval (Welch-Satterthwaite gives its n - 1
+            # degrees of freedom); scipy would warn of precision loss on the equal side
+            many = b if _no_spread(a) else a
+            half = float(stats.t.ppf(0.5 * (1.0 + level), many.size - 1) * many.std(ddof=1) / math.sqrt(many.size))
+            return Change(d, d - half, d + half, not (d - half <= 0.0 <= d + half), "welch-t", na, nb, level,
+                          "one side's replicas all equal")
         # Welch: scipy's unequal-variance t test, its Welch-Satterthwaite degrees of freedom and interval
         ci = stats.ttest_ind(b, a, equal_var=False).confidence_interval(confidence_level=level)
         lo, hi = float(ci.low), float(ci.high)

@@ -279,3 +279,20 @@ def test_identical_replicas_give_a_zero_width_interval_without_a_warning():
         assert ensemble.t_interval(x, 0.95) == pytest.approx((x[0], x[0]), rel=1e-15)
         c = ensemble.changed_beyond_scatter(x, x + 0.1)
     assert c.method == "no scatter" and c.changed is True and c.lo == c.hi == pytest.approx(0.1)
+
+
+def test_welch_with_one_side_equal_is_the_other_sides_t_interval_without_a_warning():
+    # grid-picked values (the relax null's eps_c) can land on one point in every base replica: Welch is then
+    # the twin's own t interval, and scipy's test (same numbers) would warn of precision loss
+    import scipy.stats as st
+    base, twin = np.full(3, np.log(0.3)), np.log([0.35, 0.41, 0.38])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = st.ttest_ind(twin, base, equal_var=False).confidence_interval(confidence_level=0.95)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        c = ensemble.changed_beyond_scatter(base, twin)
+        c_rev = ensemble.changed_beyond_scatter(twin, base)
+    assert c.method == "welch-t" and (c.lo, c.hi) == pytest.approx((ref.low, ref.high), rel=1e-12)
+    assert c.changed is (not ref.low <= 0.0 <= ref.high)
+    assert (c_rev.lo, c_rev.hi) == pytest.approx((-ref.high, -ref.low), rel=1e-12)
