@@ -274,11 +274,16 @@ def all_numbers(g: Group) -> dict[str, list[float]]:
 
 
 def _what_changed(base: Group, twin: Group) -> str:
-    mb, mt = base.runs[0].meta, twin.runs[0].meta
-    d = (f"d {1e3 * base.runs[0].d_mean:.3g} -> {1e3 * twin.runs[0].d_mean:.3g} mm, "
-         if not math.isclose(base.runs[0].d_mean, twin.runs[0].d_mean, rel_tol=1e-6) else "")
-    return (f"{d}dt {mb['timestep']:.3g} -> {mt['timestep']:.3g} s, E {mb['grains']['youngs_modulus']:.3g} -> "
-            f"{mt['grains']['youngs_modulus']:.3g} Pa")
+    """The settings the twin changes, base -> twin: grain size, timestep, Young's modulus, wall speed (only those
+    that differ; the timestep and E always when nothing else does, so a row never reads empty)."""
+    ra, rt = base.runs[0], twin.runs[0]
+    mb, mt = ra.meta, rt.meta
+    items = [("d", 1e3 * ra.d_mean, 1e3 * rt.d_mean, "mm"), ("dt", mb["timestep"], mt["timestep"], "s"),
+             ("E", mb["grains"]["youngs_modulus"], mt["grains"]["youngs_modulus"], "Pa"),
+             ("wall speed", mb.get("drive", {}).get("wall_speed", math.nan),
+              mt.get("drive", {}).get("wall_speed", math.nan), "m/s")]
+    moved = [it for it in items if math.isfinite(it[1]) and not math.isclose(it[1], it[2], rel_tol=1e-6)]
+    return ", ".join(f"{k} {a:.3g} -> {b:.3g} {u}" for k, a, b, u in (moved or items[1:3]))
 
 
 def _stiffness_only(base: Group, twin: Group) -> bool:

@@ -72,7 +72,18 @@ def test_convergence_says_changed_only_beyond_the_scatter():
     rows = {r["quantity"]: r for r in replicas.convergence(base, twin)}
     assert rows["same"]["changed"] is False and rows["moved"]["changed"] is True
     assert rows["moved"]["lo"] < rows["moved"]["diff"] < rows["moved"]["hi"] and rows["moved"]["lo"] > 0
-    assert "dt 0.0001 -> 5e-05 s" in rows["same"]["change"] and rows["same"]["cost_base_s"] == 50.0
+    assert rows["same"]["change"] == "dt 0.0001 -> 5e-05 s" and rows["same"]["cost_base_s"] == 50.0
+
+
+def test_the_convergence_row_names_what_the_twin_changes():
+    def group(name, conv=None, **meta):
+        return replicas.Group(name=name, label="x", runs=[_ra(meta)], convergence_of=conv)
+    base = group("x", drive={"wall_speed": 0.0025})
+    fast = group("x_v2", "x", drive={"wall_speed": 0.005})
+    assert replicas._what_changed(base, fast) == "wall speed 0.0025 -> 0.005 m/s"
+    stiff = group("x_k", "x", drive={"wall_speed": 0.0025}, timestep=5e-5, grains={"youngs_modulus": 2.8e6})
+    assert replicas._what_changed(base, stiff) == "dt 0.0001 -> 5e-05 s, E 7e+05 -> 2.8e+06 Pa"
+    assert replicas._what_changed(base, base) == "dt 0.0001 -> 0.0001 s, E 7e+05 -> 7e+05 Pa"
 
 
 def test_replicas_of_one_scene_are_grouped_and_repeated_indices_refused():
