@@ -273,9 +273,10 @@ def section_convergence(doc: Doc, inputs: ReportInputs):
         doc.p(line)
     if tab is None or not len(tab):
         return
-    doc.p("Each twin set (same scene, one numerical setting changed) against its base, and in a size study each "
-          "cell against its copy scaled in d (the same cell in units of d: every dimensionless number must stay; "
-          "r_f in mm and the grain-steps/s are left out), quantity by quantity: the "
+    doc.p("Each twin set (same scene, one setting changed: the timestep, the stiffness or the wall speed) against "
+          "its base, and in a size study each cell against its copy scaled in d (the same cell in units of d: "
+          "every dimensionless number must stay; r_f in mm and the grain-steps/s are left out), quantity by "
+          "quantity: the "
           "difference of the ensemble means with its 95 % interval (Welch). 'changed' only where the interval "
           "excludes 0: a change within the replica scatter is not a change. The quantities are every number of "
           "the report per replica, and the Verdict's: the skill of STZ's m against each null, the m verdict's "
