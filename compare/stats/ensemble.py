@@ -314,8 +314,8 @@ def changed_beyond_scatter(base_values, twin_values, level: float = 0.95, name: 
         if _no_spread(a) or _no_spread(b):
             # Welch with one variance 0 is the other side's t interval (Welch-Satterthwaite gives its n - 1
             # degrees of freedom); scipy would warn of precision loss on the equal side
-            many = b if _no_spread(a) else a
-            half = float(stats.t.ppf(0.5 * (1.0 + level), many.size - 1) * many.std(ddof=1) / math.sqrt(many.size))
+            lo_m, hi_m = t_interval(b if _no_spread(a) else a, level)
+            half = 0.5 * (hi_m - lo_m)
             return Change(d, d - half, d + half, not (d - half <= 0.0 <= d + half), "welch-t", na, nb, level,
                           "one side's replicas all equal")
         # Welch: scipy's unequal-variance t test, its Welch-Satterthwaite degrees of freedom and interval
