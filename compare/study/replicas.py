@@ -319,17 +319,23 @@ def convergence_pairs(groups) -> list[tuple[Group, Group]]:
     return pairs
 
 
+# How fast LIGGGHTS ran, not what it computed: it moves with the machine's load, so it is no convergence number
+# (each row carries both sides' cost instead).
+COST = ("grain-steps/s",)
+
+
 def convergence(base: Group, twin: Group, level: float = 0.95) -> list[dict]:
     """Twin against base, quantity by quantity (``all_numbers``: the Verdict's skills, decomposition and flip
-    ratios included), on ensemble means against the replica scatter. A replica whose value is not finite (a
-    null it cannot be scored against, a ring that does not flip) is left out of that quantity, and the counts
-    say so. Each row carries the twin's own Verdict sentence (``twin_verdict``)."""
+    ratios included; the run speed, ``COST``, left out), on ensemble means against the replica scatter. A
+    replica whose value is not finite (a null it cannot be scored against, a ring that does not flip) is left
+    out of that quantity, and the counts say so. Each row carries the twin's own Verdict sentence
+    (``twin_verdict``)."""
     rows = []
     what = _what_changed(base, twin)
     nb, nt = all_numbers(base), all_numbers(twin)
     verdict = twin_verdict(twin)
     for k in nb:
-        if k not in nt:
+        if k not in nt or k in COST:
             continue
         a, b = np.asarray(nb[k], float), np.asarray(nt[k], float)
         a, b = a[np.isfinite(a)], b[np.isfinite(b)]

@@ -65,11 +65,14 @@ def test_convergence_says_changed_only_beyond_the_scatter():
     rng = np.random.default_rng(1)
     base = replicas.Group(name="x", label="x", runs=[_ra() for _ in range(5)],
                           numbers={"same": list(1 + 0.01 * rng.normal(size=5)),
-                                   "moved": list(1 + 0.01 * rng.normal(size=5))})
+                                   "moved": list(1 + 0.01 * rng.normal(size=5)),
+                                   "grain-steps/s": list(1e6 + 1e3 * rng.normal(size=5))})
     twin = replicas.Group(name="x_dt2", label="x", runs=[_ra({"timestep": 5e-5}) for _ in range(5)], convergence_of="x",
                           numbers={"same": list(1 + 0.01 * rng.normal(size=5)),
-                                   "moved": list(1.2 + 0.01 * rng.normal(size=5))})
+                                   "moved": list(1.2 + 0.01 * rng.normal(size=5)),
+                                   "grain-steps/s": list(2e6 + 1e3 * rng.normal(size=5))})
     rows = {r["quantity"]: r for r in replicas.convergence(base, twin)}
+    assert set(rows) == {"same", "moved"}      # the run speed (doubled here) is a cost, not a convergence number
     assert rows["same"]["changed"] is False and rows["moved"]["changed"] is True
     assert rows["moved"]["lo"] < rows["moved"]["diff"] < rows["moved"]["hi"] and rows["moved"]["lo"] > 0
     assert rows["same"]["change"] == "dt 0.0001 -> 5e-05 s" and rows["same"]["cost_base_s"] == 50.0
