@@ -87,4 +87,4 @@ def test_only_a_cell_and_its_copy_scaled_in_d_are_a_scaled_pair_smaller_grains_f
     c = _group("size_2mm_x2", 0.002, 8.1, BASE)                        # the scaled copy of a
     assert sizes.scaled_pairs([c, b, a]) == [(a, c)]
     assert sizes.scaled_pairs([a, b]) == []
-    assert "r_f (mm)" in sizes.DIMENSIONAL and "grain-steps/s" in sizes.DIMENSIONAL
+    assert sizes.DIMENSIONAL == ("r_f (mm)",)
