@@ -273,16 +273,16 @@ def section_convergence(doc: Doc, inputs: ReportInputs):
         doc.p(line)
     if tab is None or not len(tab):
         return
-    doc.p('Each twin set (same scene, one setting changed: the timestep, the stiffness or the wall speed) against '
-          'its base, and in a size study each cell against its copy scaled in d (the same cell in units of d: every'
-          " dimensionless number must stay; r_f in mm is left out), quantity by quantity (the run's speed, grain-"
-          'steps/s, is a cost and in no row): the difference of the ensemble means with its 95 % interval (Welch). '
-          "'changed' only where the interval excludes 0: a change within the replica scatter is not a change. The "
-          "quantities are every number of the report per replica, and the Verdict's: the skill of STZ's m against "
-          "each null, the m verdict's decomposition rows (ln MSE ratios), its out-of-sample parameters and the flip"
-          " test's measured / predicted flip strain. 'replicas' is the count on each side (base / twin) that has "
-          "the number. A fit parameter that a replica's fit left on its bound is a bound there, not an estimate: "
-          'the row says how many.')
+    doc.p("Each twin set (same scene, one setting changed: the timestep, the stiffness or the wall speed) against "
+          "its base, and in a size study each cell against its copy scaled in d (the same cell in units of d: every "
+          "dimensionless number must stay; r_f in mm is left out), quantity by quantity (the run's speed, "
+          "grain-steps/s, is a cost and in no row): the difference of the ensemble means with its 95 % interval "
+          "(Welch). 'changed' only where the interval excludes 0: a change within the replica scatter is not a "
+          "change. The quantities are every number of the report per replica, and the Verdict's: the skill of STZ's "
+          "m against each null, the m verdict's decomposition rows (ln MSE ratios), its out-of-sample parameters "
+          "and the flip test's measured / predicted flip strain. 'replicas' is the count on each side (base / twin) "
+          "that has the number. A fit parameter that a replica's fit left on its bound is a bound there, not an "
+          "estimate: the row says how many.")
     doc.table(["base", "twin", "change", "quantity", "replicas", "base mean", "twin mean", "difference [95 %]",
                "changed"], convergence_rows(tab))
     verdicts = twin_verdicts(tab)
