@@ -20,7 +20,7 @@ PAPER_GAP = 0.044                                   # m, r_out - r_in of the pap
 PAPER_LAMBDA = {0.001: 0.04, 0.002: 0.005}          # d (m) -> the paper's fitted lambda
 PAPER_EXPONENT = math.log(PAPER_LAMBDA[0.001] / PAPER_LAMBDA[0.002]) / math.log(2.0)   # = 3
 PARAMETERS = ("lam", "gamma", "zeta", "mu_over_sf")
-DIMENSIONAL = ("r_f (mm)",)          # not for the scale-free check: a length (the run speed is in no convergence row)
+DIMENSIONAL = ("r_f (mm)",)                         # not for the scale-free check: a length
 _REL = 1e-6                                         # two cells "share" a number within this relative distance
 
 
