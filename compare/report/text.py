@@ -224,7 +224,8 @@ def numerical_settings_text(conv_tab) -> str:
         return "DEM numerical settings (timestep, stiffness): see 'Numerical convergence on ensemble means'."
     return ("DEM numerical settings (timestep, stiffness): not checked in this report; the section 'Numerical "
             "convergence on ensemble means' comes with the stiffness ladder (`make dem SCENE=stiffness`: the lid "
-            "cell at kappa 390, 1e3 (the default's), 3e3, 1e4, and dt / 2 at 1e3; hours here) or the 4 g cell's twins "
+            "cell at kappa 390, 1e3 (the default's), 3e3, 1e4, and dt / 2 at 1e3; hours here), the default's own "
+            "twin at kappa 1e4 (`make dem SCENE=kappa`; hours here) or the 4 g cell's twins "
             "(`make dem SCENE=gravity_convergence`: dt / 2 and E x 10); docs/liggghts.md has what they measured.")
 
 

@@ -298,7 +298,7 @@ def test_report_text_names_replicas_from_one_formats_numbers_and_points_only_to_
     assert text.replica_text(Group(runs), 1) == "replica 2 (smoke_b)"
     for missing in (None, pd.DataFrame()):
         s = text.numerical_settings_text(missing)
-        assert "make dem SCENE=gravity_convergence" in s and "make dem SCENE=stiffness" in s
+        assert "make dem SCENE=gravity_convergence" in s and "make dem SCENE=stiffness" in s and "SCENE=kappa" in s
         assert "see 'Numerical" not in s
     assert "see 'Numerical convergence on ensemble means'" in text.numerical_settings_text(pd.DataFrame([{"x": 1}]))
     pts = pd.concat([dem_error_cost(r) for r in runs], ignore_index=True)

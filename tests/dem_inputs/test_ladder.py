@@ -64,3 +64,22 @@ def test_a_servo_gain_at_which_the_lid_oscillates_is_refused():
     with pytest.raises(SceneError, match=r"x.toml: confinement.kp = 5: at kappa = 1e\+04 the servo's gain .* = 6.25 "
                                          r"is above 6, where the lid oscillates .* gives kp = 3.2"):
         validate(raw, "x", "x.toml")
+
+
+def test_the_default_stiffness_twin_differs_from_the_default_in_stiffness_alone():
+    # default_1mm_k1e4: the ladder's top rung on the default's protocol (stops at rest, contact dumps without pos)
+    a, b = load_scene("default_1mm"), load_scene("default_1mm_k1e4")
+    gr = b["grains"]
+    assert kappa_of(b["confinement"]["pressure"], gr["youngs_modulus"], gr["poisson"]) == pytest.approx(1e4, rel=1e-9)
+    for sec in ("geometry", "walls", "seeds", "phases", "numerics", "outputs", "run", "stops", "timestep_check"):
+        assert a[sec] == b[sec], sec
+    assert {k: v for k, v in a["grains"].items() if k != "youngs_modulus"} == \
+        {k: v for k, v in gr.items() if k != "youngs_modulus"}
+    assert {k: v for k, v in a["confinement"].items() if k != "kp"} == \
+        {k: v for k, v in b["confinement"].items() if k != "kp"}
+    assert b["confinement"]["kp"] == pytest.approx(servo_kp(b["numerics"]["wall_speed"], 100.0, gr["density"], 1e4))
+    assert b["scene"]["convergence_of"] == "default_1mm"
+    pa, pb = plan(a), plan(b)
+    assert pb["total_steps"] / pa["total_steps"] == pytest.approx(5.62, abs=0.01)
+    assert pb["lid"]["kp"] == 3.2 and pb["lid"]["vel_max"] == pa["lid"]["vel_max"]
+    assert load_sets()["kappa"] == ["default_1mm", "default_1mm_k1e4"]
