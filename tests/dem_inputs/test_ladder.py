@@ -15,6 +15,11 @@ from dem_inputs.scene import SCENES_DIR, SceneError, load_sets, validate
 LADDER = {"lid_k1e3": 1e3, "lid_k3e3": 3e3, "lid_k1e4": 1e4, "lid_k1e3_dt2": 1e3}
 
 
+def _but(section: dict, key: str) -> dict:
+    """The scene section without one key (the one a twin changes)."""
+    return {k: v for k, v in section.items() if k != key}
+
+
 @pytest.mark.parametrize("name", sorted(LADDER))
 def test_ladder_scene_is_the_lid_cell_at_another_stiffness(name):
     a, b = load_scene("default_1mm_lid"), load_scene(name)
@@ -24,14 +29,11 @@ def test_ladder_scene_is_the_lid_cell_at_another_stiffness(name):
     assert gr["youngs_modulus"] == pytest.approx(youngs_for_kappa(LADDER[name], 100.0, 0.3), rel=1e-9)
     for sec in ("geometry", "walls", "seeds", "phases"):
         assert a[sec] == b[sec], sec
-    assert {k: v for k, v in a["grains"].items() if k != "youngs_modulus"} == \
-        {k: v for k, v in gr.items() if k != "youngs_modulus"}
+    assert _but(a["grains"], "youngs_modulus") == _but(gr, "youngs_modulus")
     dt2 = name.endswith("_dt2")
     assert b["numerics"]["timestep_rayleigh_fraction"] == (0.1 if dt2 else a["numerics"]["timestep_rayleigh_fraction"])
-    assert {k: v for k, v in a["numerics"].items() if k != "timestep_rayleigh_fraction"} == \
-        {k: v for k, v in b["numerics"].items() if k != "timestep_rayleigh_fraction"}
-    assert {k: v for k, v in a["confinement"].items() if k != "kp"} == \
-        {k: v for k, v in b["confinement"].items() if k != "kp"}
+    assert _but(a["numerics"], "timestep_rayleigh_fraction") == _but(b["numerics"], "timestep_rayleigh_fraction")
+    assert _but(a["confinement"], "kp") == _but(b["confinement"], "kp")
     assert b["outputs"] == a["outputs"]
     assert b["outputs"]["wall_forces"] and b["run"]["restarts_with_lid"]
     assert b["scene"]["convergence_of"] == ("lid_k1e3" if dt2 else "default_1mm_lid")
@@ -73,10 +75,8 @@ def test_the_default_stiffness_twin_differs_from_the_default_in_stiffness_alone(
     assert kappa_of(b["confinement"]["pressure"], gr["youngs_modulus"], gr["poisson"]) == pytest.approx(1e4, rel=1e-9)
     for sec in ("geometry", "walls", "seeds", "phases", "numerics", "outputs", "run", "stops", "timestep_check"):
         assert a[sec] == b[sec], sec
-    assert {k: v for k, v in a["grains"].items() if k != "youngs_modulus"} == \
-        {k: v for k, v in gr.items() if k != "youngs_modulus"}
-    assert {k: v for k, v in a["confinement"].items() if k != "kp"} == \
-        {k: v for k, v in b["confinement"].items() if k != "kp"}
+    assert _but(a["grains"], "youngs_modulus") == _but(gr, "youngs_modulus")
+    assert _but(a["confinement"], "kp") == _but(b["confinement"], "kp")
     assert b["confinement"]["kp"] == pytest.approx(servo_kp(b["numerics"]["wall_speed"], 100.0, gr["density"], 1e4))
     assert b["scene"]["convergence_of"] == "default_1mm"
     pa, pb = plan(a), plan(b)
